@@ -1,0 +1,1 @@
+"""Agents and the nbt-bench command line."""

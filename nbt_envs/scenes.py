@@ -1,0 +1,215 @@
+"""Build the task scenes (MjModel) from the package's MJCF, and move their objects.
+
+Composition uses MuJoCo's native ``mujoco.MjSpec``, not ``dm_control.mjcf``: both
+compose these files (``<include>`` of the hand and of ``common/``), but a screwdriver
+radius variant takes ~7 ms with ``MjSpec.copy()`` + ``compile()`` against ~26 ms with
+``mjcf`` (edit, ``to_xml_string``, recompile) on the reference machine, and ``MjSpec``
+handles the ``touch_grid`` plugin natively. ``nbt-bench bench scenes`` measures both
+(the ``mjcf`` column needs ``pip install dm-control``, which the package does not use).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+SCENES: tuple[str, ...] = ("door_handle", "screwdriver", "mug", "cup")
+"""Names of the shipped scenes (files ``nbt_envs/xml/<name>.xml``)."""
+
+RADIUS_RANGE: tuple[float, float] = (0.008, 0.020)
+"""Allowed screwdriver handle radius (m), inclusive: the task's prior range."""
+
+NOMINAL_RADIUS = 0.014
+"""Handle radius (m) of ``screwdriver.xml`` as written."""
+
+SETTLE_TIME = 0.3
+"""Simulated seconds a free object rests on the table when a scene is built."""
+
+
+def xml_dir() -> Path:
+    """Directory of the shipped MJCF files (inside the installed package)."""
+    return Path(str(resources.files("nbt_envs") / "xml"))
+
+
+def scene_path(name: str) -> Path:
+    """Path of the MJCF file of scene ``name``; ``ValueError`` for an unknown name."""
+    if not isinstance(name, str) or name not in SCENES:
+        raise ValueError(f"scene name {name!r} is unknown; allowed: {', '.join(SCENES)}")
+    return xml_dir() / f"{name}.xml"
+
+
+def load_spec(path: str | Path) -> mujoco.MjSpec:
+    """Parse an MJCF file into an ``MjSpec``; errors name the file.
+
+    Raises ``ValueError`` for a missing file, and re-raises MuJoCo's parse error
+    as ``ValueError`` with the file name in front.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"MJCF file {str(path)!r} does not exist")
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except ValueError as err:  # MuJoCo reports XML errors as ValueError
+        raise ValueError(f"{path}: {err}") from err
+
+
+def compile_spec(spec: mujoco.MjSpec, path: str | Path) -> mujoco.MjModel:
+    """Compile ``spec``; a MuJoCo compile error is re-raised naming ``path``."""
+    try:
+        return spec.compile()
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from err
+
+
+def load_model(path: str | Path) -> mujoco.MjModel:
+    """Load any MJCF file as an ``MjModel`` (errors name the file)."""
+    return compile_spec(load_spec(path), path)
+
+
+def check_radius(radius: float) -> float:
+    """Validate a screwdriver handle radius (m) and return it as float."""
+    lo, hi = RADIUS_RANGE
+    try:
+        r = float(radius)
+    except (TypeError, ValueError):
+        raise ValueError(f"radius must be a number in [{lo}, {hi}] m, got {radius!r}") from None
+    if not (lo <= r <= hi):  # also rejects NaN
+        raise ValueError(f"radius must be in [{lo}, {hi}] m, got {radius!r}")
+    return r
+
+
+_BASE_SPECS: dict[str, mujoco.MjSpec] = {}
+
+
+def _base_spec(name: str) -> mujoco.MjSpec:
+    # Parse each shipped file once per process; variants are cheap copies.
+    if name not in _BASE_SPECS:
+        _BASE_SPECS[name] = load_spec(scene_path(name))
+    return _BASE_SPECS[name]
+
+
+def build_spec(name: str, radius: float | None = None) -> mujoco.MjSpec:
+    """The ``MjSpec`` of scene ``name``; for the screwdriver, with handle ``radius`` (m).
+
+    The screwdriver variant sets the handle radius and lifts the body so that
+    the handle rests on the table (its axis at height ``radius``): geometry
+    changes, nothing else. ``radius`` is only allowed for the screwdriver.
+    """
+    spec = _base_spec(name).copy()
+    if name == "screwdriver":
+        r = NOMINAL_RADIUS if radius is None else check_radius(radius)
+        handle = spec.geom("handle")
+        handle.size[0] = r
+        body = spec.body("object")
+        body.pos[2] = body.pos[2] - NOMINAL_RADIUS + r
+    elif radius is not None:
+        raise ValueError(f"radius is only a parameter of the screwdriver scene, not of {name!r}")
+    return spec
+
+
+def build_model(name: str, radius: float | None = None) -> mujoco.MjModel:
+    """Compile scene ``name`` (see :func:`build_spec`)."""
+    return compile_spec(build_spec(name, radius), scene_path(name))
+
+
+@dataclass
+class Scene:
+    """A compiled task scene with its ``MjData`` and the handles to move the object.
+
+    The object is the body named ``object``. Fixed objects (the door) are mocap
+    bodies; free objects (mug, cup, screwdriver) rest on the mocap ``table`` and
+    move with it. :meth:`set_object_offset` places the object (and table) at
+    ``nominal + offset``, the hidden state of the tasks.
+    """
+
+    name: str
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    radius: float | None = None
+    object_body: int = field(init=False)
+    free_object: bool = field(init=False)
+    _qpos_adr: int = field(init=False, default=-1)
+    _dof_adr: int = field(init=False, default=-1)
+    _mocap_object: int = field(init=False, default=-1)
+    _mocap_table: int = field(init=False, default=-1)
+    _rest_qpos: np.ndarray = field(init=False, repr=False)
+    _table_nominal: np.ndarray | None = field(init=False, default=None, repr=False)
+    _object_nominal: np.ndarray = field(init=False, repr=False)
+
+    @classmethod
+    def build(cls, name: str, radius: float | None = None) -> "Scene":
+        """Build scene ``name`` (``radius`` for the screwdriver), object at rest."""
+        model = build_model(name, radius)
+        if name == "screwdriver" and radius is None:
+            radius = NOMINAL_RADIUS
+        scene = cls(name=name, model=model, data=mujoco.MjData(model), radius=radius)
+        return scene
+
+    def __post_init__(self) -> None:
+        m = self.model
+        self.object_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+        if self.object_body < 0:
+            raise ValueError(f"scene {self.name!r} has no body named 'object'")
+        jnt = m.body_jntadr[self.object_body]
+        self.free_object = bool(m.body_jntnum[self.object_body] == 1
+                                and m.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE)
+        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "table")
+        if table >= 0:
+            self._mocap_table = int(m.body_mocapid[table])
+            self._table_nominal = m.body_pos[table].copy()
+        if self.free_object:
+            self._qpos_adr = int(m.jnt_qposadr[jnt])
+            self._dof_adr = int(m.jnt_dofadr[jnt])
+            self._settle()
+            self._object_nominal = self._rest_qpos[:3].copy()
+        else:
+            self._mocap_object = int(m.body_mocapid[self.object_body])
+            if self._mocap_object < 0:
+                raise ValueError(f"scene {self.name!r}: 'object' must be a free or a mocap body")
+            self._object_nominal = m.body_pos[self.object_body].copy()
+            mujoco.mj_forward(m, self.data)
+
+    def _settle(self) -> None:
+        # Let the free object find its resting contact once; later placements
+        # translate this resting state (the table is flat, so it stays at rest).
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        mujoco.mj_step(m, d, nstep=max(1, int(round(SETTLE_TIME / m.opt.timestep))))
+        self._rest_qpos = d.qpos[self._qpos_adr:self._qpos_adr + 7].copy()
+        mujoco.mj_resetData(m, d)
+        self.set_object_offset(np.zeros(3))
+
+    @property
+    def nominal_position(self) -> np.ndarray:
+        """World position of the object origin at zero offset (m)."""
+        return self._object_nominal.copy()
+
+    def set_object_offset(self, offset) -> None:
+        """Place the object (and its table) at ``nominal_position + offset`` (m), at rest."""
+        off = np.asarray(offset, dtype=float)
+        if off.shape != (3,) or not np.all(np.isfinite(off)):
+            raise ValueError(f"offset must be 3 finite numbers (m), got {offset!r}")
+        m, d = self.model, self.data
+        if self._mocap_table >= 0:
+            d.mocap_pos[self._mocap_table] = self._table_nominal + off
+        if self.free_object:
+            q = self._rest_qpos.copy()
+            q[:3] += off
+            d.qpos[self._qpos_adr:self._qpos_adr + 7] = q
+            d.qvel[self._dof_adr:self._dof_adr + 6] = 0.0
+        else:
+            d.mocap_pos[self._mocap_object] = self._object_nominal + off
+        mujoco.mj_forward(m, d)
+
+    def object_position(self) -> np.ndarray:
+        """Current world position of the object origin (m)."""
+        return self.data.xpos[self.object_body].copy()
+
+    def object_quat(self) -> np.ndarray:
+        """Current world orientation (w, x, y, z) of the object."""
+        return self.data.xquat[self.object_body].copy()
+

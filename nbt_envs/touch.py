@@ -1,0 +1,394 @@
+"""Touching actions and their execution in MuJoCo as guarded moves.
+
+A :class:`TouchAction` is a trajectory sampled at ``T`` steps of the travel
+parameter tau in [0, 1]: the palm position and the finger opening at each
+step, and one hand orientation (every touching action of the papers keeps its
+hand posture while it moves; reorienting happens in free space, before the
+action). :func:`execute_touch` drives the compliant hand along it and stops at
+the first step whose contact detector fires (a touch sensor above the force
+threshold, through the noise model of :mod:`nbt_envs.sensing`), or at the end.
+
+Between two steps the hand's servo targets move at constant velocity inside
+MuJoCo (``mj_step(..., nstep=n)``, no Python per physics step); the detector is
+read once per step of tau. The hand thus reaches the commanded pose of step k
+when step k is checked, which is what the belief's contact prediction assumes.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from nbt_envs.hand import OPENING_RANGE, SURFACE_NORMALS, SURFACES, TAXEL_PADS, TAXEL_SHAPE, Hand
+from nbt_envs.scenes import Scene
+from nbt_envs.sensing import SensorNoise
+
+KINDS: tuple[str, ...] = ("poke", "pinch", "cage")
+"""Kinds of touching action (paper Section III-C)."""
+
+T_MIN = 2
+
+
+def _as_array(name: str, value, shape: tuple) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN or inf), got {arr!r}")
+    return arr
+
+
+def _check_T(T) -> int:
+    if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < T_MIN:
+        raise ValueError(f"T (number of steps) must be an integer >= {T_MIN}, got {T!r}")
+    return int(T)
+
+
+@dataclass(frozen=True, eq=False)
+class TouchAction:
+    """A touching action: palm positions (T, 3) in the world (m), finger openings
+    (T,) (m), hand orientation ``quat`` (w, x, y, z), sampled at tau = linspace(0, 1, T).
+
+    ``kind`` is ``poke``, ``pinch`` or ``cage``; ``surface`` the hand surface meant
+    to make the contact (one of :data:`nbt_envs.hand.SURFACES`).
+    """
+
+    name: str
+    kind: str
+    surface: str
+    positions: np.ndarray
+    openings: np.ndarray
+    quat: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        if self.surface not in SURFACES:
+            raise ValueError(f"surface must be one of {', '.join(SURFACES)}, got {self.surface!r}")
+        pos = np.array(self.positions, dtype=float) if _is_numeric(self.positions) else None
+        if pos is None or pos.ndim != 2 or pos.shape[1] != 3:
+            raise ValueError(f"positions must be a (T, 3) array, got {np.shape(self.positions)}")
+        T = _check_T(pos.shape[0])
+        pos = _as_array("positions", pos, (T, 3))
+        op = _as_array("openings", self.openings, (T,))
+        lo, hi = OPENING_RANGE
+        if np.any(op < lo) or np.any(op > hi):
+            raise ValueError(f"openings must lie in [{lo}, {hi}] m, got min {op.min()} max {op.max()}")
+        q = _as_array("quat", self.quat, (4,))
+        norm = float(np.linalg.norm(q))
+        if abs(norm - 1.0) > 1e-6:
+            raise ValueError(f"quat must be a unit quaternion (w, x, y, z), got norm {norm}")
+        for attr, arr in (("positions", pos), ("openings", op), ("quat", q)):
+            arr.setflags(write=False)
+            object.__setattr__(self, attr, arr)
+
+    @property
+    def T(self) -> int:
+        """Number of steps."""
+        return self.positions.shape[0]
+
+    @property
+    def tau(self) -> np.ndarray:
+        """Travel parameter at each step."""
+        return np.linspace(0.0, 1.0, self.T)
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit world direction of the palm's motion (zero for a motion-less pinch)."""
+        d = self.positions[-1] - self.positions[0]
+        n = float(np.linalg.norm(d))
+        return d / n if n > 0 else np.zeros(3)
+
+    @property
+    def path_length(self) -> float:
+        """Length (m) of the palm's path."""
+        return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
+
+    @classmethod
+    def line(cls, name: str, kind: str, surface: str, start, end, quat, opening, T: int = 40,
+             opening_end=None) -> "TouchAction":
+        """A straight-line action from ``start`` to ``end`` (world, m) in ``T`` steps,
+        the opening going linearly from ``opening`` to ``opening_end`` (default: constant)."""
+        T = _check_T(T)
+        start = _as_array("start", start, (3,))
+        end = _as_array("end", end, (3,))
+        tau = np.linspace(0.0, 1.0, T)[:, None]
+        o_end = opening if opening_end is None else opening_end
+        openings = np.linspace(float(opening), float(o_end), T)
+        return cls(name=name, kind=kind, surface=surface, positions=start + tau * (end - start),
+                   openings=openings, quat=quat)
+
+
+def _is_numeric(value) -> bool:
+    try:
+        np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+@dataclass(frozen=True)
+class TouchConfig:
+    """How a guarded move is executed.
+
+    ``force_threshold`` (N): a surface is in contact when its touch sensor reads
+    more. ``speed`` (m/s): palm speed; ``finger_speed`` (m/s): rate of change of
+    the opening. The physics timestep is the model's.
+    """
+
+    force_threshold: float = 0.05
+    speed: float = 0.15
+    finger_speed: float = 0.1
+
+    def __post_init__(self):
+        for name in ("force_threshold", "speed", "finger_speed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class TouchReading:
+    """What the hand read at the end of a guarded move.
+
+    Per sensing surface (order :data:`nbt_envs.hand.SURFACES`): ``contact`` (0/1
+    after the detector's noise), ``force`` (touch sensor, N), ``position`` and
+    ``normal`` of the contact in the hand frame (force-weighted over MuJoCo's
+    contacts on that surface, with position/normal noise; the normal is the
+    touched object's outward surface normal); zeros where ``contact`` is 0.
+    ``taxels`` (pads x 4 x 4, N) likewise. ``stop_index`` is the step where the
+    move stopped (``T - 1`` if it ran to the end), ``tau`` its travel parameter,
+    ``stopped`` whether the detector fired. ``palm_pos``/``palm_quat``: palm pose
+    (world) at the stop. ``wrist_force``/``wrist_torque``: the wrist sensor (palm
+    frame). ``touched_geoms``: per surface, the id of the object geom carrying
+    the largest force (-1 if none), for diagnostics and tests. ``physics_steps``:
+    MuJoCo steps simulated.
+    """
+
+    contact: np.ndarray
+    force: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+    taxels: np.ndarray
+    stop_index: int
+    tau: float
+    stopped: bool
+    palm_pos: np.ndarray
+    palm_quat: np.ndarray
+    wrist_force: np.ndarray
+    wrist_torque: np.ndarray
+    touched_geoms: np.ndarray
+    physics_steps: int
+
+    def to_world(self, point_hand) -> np.ndarray:
+        """Transform a point from the hand frame at the stop into the world frame."""
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, self.palm_quat)
+        return self.palm_pos + R.reshape(3, 3) @ np.asarray(point_hand, dtype=float)
+
+    def direction_to_world(self, vec_hand) -> np.ndarray:
+        """Rotate a direction from the hand frame at the stop into the world frame."""
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, self.palm_quat)
+        return R.reshape(3, 3) @ np.asarray(vec_hand, dtype=float)
+
+
+class Toucher:
+    """Executes touching actions in one :class:`~nbt_envs.scenes.Scene`.
+
+    Holds what does not change between touches (hand addresses, buffers).
+    """
+
+    def __init__(self, scene: Scene, config: TouchConfig | None = None):
+        if not isinstance(scene, Scene):
+            raise ValueError(f"scene must be an nbt_envs.scenes.Scene, got {type(scene).__name__}")
+        if config is not None and not isinstance(config, TouchConfig):
+            raise ValueError(f"config must be a TouchConfig, got {type(config).__name__}")
+        self.scene = scene
+        self.config = config or TouchConfig()
+        self.hand = Hand(scene.model)
+        self._force6 = np.zeros(6)
+        self._R = np.empty(9)
+        self._plans: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+    def steps_per_segment(self, action: TouchAction) -> np.ndarray:
+        """MuJoCo steps between consecutive action steps (>= 1 each)."""
+        dt = self.scene.model.opt.timestep
+        dist = np.linalg.norm(np.diff(action.positions, axis=0), axis=1)
+        dopen = np.abs(np.diff(action.openings))
+        duration = np.maximum(dist / self.config.speed, dopen / self.config.finger_speed)
+        return np.maximum(1, np.ceil(duration / dt - 1e-9)).astype(int)
+
+    def _plan(self, action: TouchAction):
+        # What the move needs besides the state, computed once per action.
+        plan = self._plans.get(action)
+        if plan is None:
+            dt = self.scene.model.opt.timestep
+            nsub = self.steps_per_segment(action)
+            vel = np.diff(action.positions, axis=0) / (nsub * dt)[:, None]
+            orate = np.diff(action.openings) / (nsub * dt)
+            # Where consecutive segments share a velocity the servo command stays
+            # as it is: the targets integrate exactly (act += dt * ctrl), so they
+            # arrive on each sample without re-anchoring.
+            change = np.ones(len(nsub), dtype=bool)
+            change[1:] = np.any(vel[1:] != vel[:-1], axis=1) | (orate[1:] != orate[:-1])
+            plan = (nsub.tolist(), vel, orate, change.tolist())
+            self._plans[action] = plan
+        return plan
+
+    def execute(self, action: TouchAction, noise: SensorNoise | None = None,
+                rng: np.random.Generator | None = None) -> TouchReading:
+        """Run ``action`` as a guarded move and return the readings.
+
+        ``noise`` defaults to noise-free; a noisy model needs ``rng`` (a
+        ``numpy.random.Generator``: all randomness comes from it).
+        """
+        if not isinstance(action, TouchAction):
+            raise ValueError(f"action must be a TouchAction, got {type(action).__name__}")
+        noise = SensorNoise() if noise is None else noise
+        if not isinstance(noise, SensorNoise):
+            raise ValueError(f"noise must be a SensorNoise, got {type(noise).__name__}")
+        if rng is None:
+            if not noise.is_noise_free:
+                raise ValueError("rng (a numpy.random.Generator) is required with sensor noise")
+        elif not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        m, d, hand = self.scene.model, self.scene.data, self.hand
+        nsub, vel, orate, change = self._plan(action)
+        pos, op = action.positions, action.openings
+        # One uniform draw per step for the detector (Eq. 9), drawn up front.
+        u = rng.random(action.T).tolist() if noise.has_detector_noise else None
+        thr = self.config.force_threshold
+        sd = d.sensordata
+        t0, t1 = hand.touch.start, hand.touch.stop
+        step = mujoco.mj_step
+        last = action.T - 1
+
+        hand.place(d, pos[0], action.quat, op[0], vel[0], orate[0])
+        mujoco.mj_forward(m, d)
+        steps = 0
+        k = 0
+        contact = max(sd[t0:t1].tolist()) > thr
+        fired = contact if u is None else noise.detect(contact, u[0])
+        while not fired and k < last:
+            if change[k]:
+                d.act[hand.act_adr[:3]] = pos[k] - hand.home
+                d.act[hand.act_adr[3:]] = 0.5 * op[k]
+                hand.command(d, vel[k], orate[k])
+            n = nsub[k]
+            step(m, d, n)
+            steps += n
+            k += 1
+            contact = max(sd[t0:t1].tolist()) > thr
+            fired = contact if u is None else noise.detect(contact, u[k])
+        return self._read(action, noise, rng, k, fired, steps)
+
+    def surface_contacts(self):
+        """MuJoCo's current hand-object contacts, sorted by sensing surface.
+
+        Returns ``(surface, force, point, normal, geom)`` arrays over those
+        contacts: surface index (-1 outside every surface), normal force (N),
+        contact point (world), the touched object's outward unit normal (world)
+        and the touched geom's id. A contact belongs to a surface by the rule of
+        MuJoCo's touch sensor: a contact of the site's body inside the site's box.
+        """
+        m, d, hand = self.scene.model, self.scene.data, self.hand
+        if d.ncon == 0:
+            return (np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)),
+                    np.zeros(0, dtype=int))
+        pair = d.contact.geom
+        on_hand = hand.is_hand_geom[pair]
+        rows = np.flatnonzero(on_hand[:, 0] != on_hand[:, 1])
+        pair, on_hand2 = pair[rows], on_hand[rows, 1]
+        hand_geom = np.where(on_hand2, pair[:, 1], pair[:, 0])
+        geom = np.where(on_hand2, pair[:, 0], pair[:, 1])
+        point = d.contact.pos[rows]
+        # The contact frame's x axis points from geom1 to geom2.
+        normal = d.contact.frame[rows, :3] * np.where(on_hand2, 1.0, -1.0)[:, None]
+        force = np.zeros(len(rows))
+        for j, i in enumerate(rows.tolist()):
+            mujoco.mj_contactForce(m, d, i, self._force6)
+            force[j] = max(float(self._force6[0]), 0.0)
+        # Point-in-site-box test for every (contact, surface) pair.
+        sites = hand.surface_sites
+        rel = point[:, None, :] - d.site_xpos[sites][None, :, :]          # (c, s, 3)
+        mats = d.site_xmat[sites].reshape(-1, 3, 3)                          # (s, 3, 3)
+        local = np.einsum("sji,csj->csi", mats, rel)                         # R^T rel
+        inside = np.all(np.abs(local) <= m.site_size[sites][None], axis=2)
+        inside &= (m.geom_bodyid[hand_geom][:, None] == hand.surface_bodies[None, :])
+        surface = np.where(inside.any(axis=1), np.argmax(inside, axis=1), -1)
+        return surface, force, point, normal, geom
+
+    def _read(self, action, noise, rng, k, fired, steps) -> TouchReading:
+        d, hand = self.scene.data, self.hand
+        n = len(SURFACES)
+        touch = d.sensordata[hand.touch].copy()
+        true_contact = touch > self.config.force_threshold
+        palm_pos, palm_quat = hand.palm_pose(d)
+        mujoco.mju_quat2Mat(self._R, palm_quat)
+        R = self._R.reshape(3, 3)
+        position = np.zeros((n, 3))
+        normal = np.zeros((n, 3))
+        touched = np.full(n, -1)
+        surface, force, point, nrm, geom = self.surface_contacts()
+        for s in np.flatnonzero(true_contact):
+            on = (surface == s) & (force > 0)
+            if not on.any():
+                continue
+            w = force[on] / force[on].sum()
+            position[s] = R.T @ (w @ point[on] - palm_pos)
+            mean_n = w @ nrm[on]
+            normal[s] = R.T @ (mean_n / np.linalg.norm(mean_n))
+            touched[s] = geom[on][np.argmax(force[on])]
+
+        if fired and not true_contact.any():
+            # A false positive (Eq. 9, alpha): the detector fired without contact.
+            # The phantom contact is reported on the action's surface, at its centre.
+            s = SURFACES.index(action.surface)
+            flags = np.zeros(n, dtype=bool)
+            flags[s] = True
+            position[s] = R.T @ (d.site_xpos[hand.surface_sites[s]] - palm_pos)
+            normal[s] = -SURFACE_NORMALS[s]
+            touch = np.where(flags, self.config.force_threshold, 0.0)
+        else:
+            flags = true_contact & fired
+        out_pos = np.zeros((n, 3))
+        out_nrm = np.zeros((n, 3))
+        for s in np.flatnonzero(flags):
+            out_pos[s] = noise.position(position[s], rng)
+            out_nrm[s] = noise.normal(normal[s], rng)
+        taxels = np.zeros((len(TAXEL_PADS), *TAXEL_SHAPE))
+        for p, sl in enumerate(hand.taxels):
+            s = SURFACES.index(TAXEL_PADS[p])
+            if flags[s] and true_contact[s]:
+                taxels[p] = d.sensordata[sl].reshape(TAXEL_SHAPE)
+        return TouchReading(
+            contact=flags.astype(float),
+            force=np.where(flags, touch, 0.0),
+            position=out_pos,
+            normal=out_nrm,
+            taxels=taxels,
+            stop_index=int(k),
+            tau=k / (action.T - 1),
+            stopped=bool(fired),
+            palm_pos=palm_pos,
+            palm_quat=palm_quat,
+            wrist_force=d.sensordata[hand.wrist_force].copy(),
+            wrist_torque=d.sensordata[hand.wrist_torque].copy(),
+            touched_geoms=np.where(flags & true_contact, touched, -1),
+            physics_steps=int(steps),
+        )
+
+
+def execute_touch(scene: Scene, action: TouchAction, noise: SensorNoise | None = None,
+                  rng: np.random.Generator | None = None,
+                  config: TouchConfig | None = None) -> TouchReading:
+    """Execute ``action`` in ``scene`` as a guarded move (see :class:`Toucher`)."""
+    return Toucher(scene, config).execute(action, noise, rng)
