@@ -190,7 +190,10 @@ class Scene:
 
     def set_object_offset(self, offset) -> None:
         """Place the object (and its table) at ``nominal_position + offset`` (m), at rest."""
-        off = np.asarray(offset, dtype=float)
+        try:
+            off = np.asarray(offset, dtype=float)
+        except (TypeError, ValueError):
+            off = np.full(1, np.nan)
         if off.shape != (3,) or not np.all(np.isfinite(off)):
             raise ValueError(f"offset must be 3 finite numbers (m), got {offset!r}")
         m, d = self.model, self.data

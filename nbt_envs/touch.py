@@ -160,16 +160,17 @@ class TouchReading:
 
     Per sensing surface (order :data:`nbt_envs.hand.SURFACES`): ``contact`` (0/1
     after the detector's noise), ``force`` (touch sensor, N), ``position`` and
-    ``normal`` of the contact in the hand frame (force-weighted over MuJoCo's
-    contacts on that surface, with position/normal noise; the normal is the
+    ``normal`` of the contact in the hand frame (of MuJoCo's contact nearest the
+    surface's centre of pressure, with position/normal noise; the normal is the
     touched object's outward surface normal); zeros where ``contact`` is 0.
     ``taxels`` (pads x 4 x 4, N) likewise. ``stop_index`` is the step where the
     move stopped (``T - 1`` if it ran to the end), ``tau`` its travel parameter,
     ``stopped`` whether the detector fired. ``palm_pos``/``palm_quat``: palm pose
     (world) at the stop. ``wrist_force``/``wrist_torque``: the wrist sensor (palm
-    frame). ``touched_geoms``: per surface, the id of the object geom carrying
-    the largest force (-1 if none), for diagnostics and tests. ``physics_steps``:
-    MuJoCo steps simulated.
+    frame). ``touched_geoms``: per surface, the id of the object geom of the
+    reported contact (-1 if none), for diagnostics and tests. ``physics_steps``:
+    MuJoCo steps simulated. ``start_blocked``: the start pose already penetrated
+    something, so the move did not start (stop at step 0, contact certain).
     """
 
     contact: np.ndarray
@@ -186,6 +187,7 @@ class TouchReading:
     wrist_torque: np.ndarray
     touched_geoms: np.ndarray
     physics_steps: int
+    start_blocked: bool = False
 
     def to_world(self, point_hand) -> np.ndarray:
         """Transform a point from the hand frame at the stop into the world frame."""
@@ -275,8 +277,11 @@ class Toucher:
         mujoco.mj_forward(m, d)
         steps = 0
         k = 0
+        # A start pose that already penetrates something is a planning error: the
+        # move never starts (stepping would fling what the hand was put into).
+        blocked = self._penetrating()
         contact = max(sd[t0:t1].tolist()) > thr
-        fired = contact if u is None else noise.detect(contact, u[0])
+        fired = blocked or (contact if u is None else noise.detect(contact, u[0]))
         while not fired and k < last:
             if change[k]:
                 d.act[hand.act_adr[:3]] = pos[k] - hand.home
@@ -288,7 +293,15 @@ class Toucher:
             k += 1
             contact = max(sd[t0:t1].tolist()) > thr
             fired = contact if u is None else noise.detect(contact, u[k])
-        return self._read(action, noise, rng, k, fired, steps)
+        return self._read(action, noise, rng, k, fired, steps, blocked)
+
+    def _penetrating(self) -> bool:
+        d = self.scene.data
+        if d.ncon == 0:
+            return False
+        pair = d.contact.geom
+        on_hand = self.hand.is_hand_geom[pair]
+        return bool(np.any((on_hand[:, 0] != on_hand[:, 1]) & (d.contact.dist < 0)))
 
     def surface_contacts(self):
         """MuJoCo's current hand-object contacts, sorted by sensing surface.
@@ -326,27 +339,36 @@ class Toucher:
         surface = np.where(inside.any(axis=1), np.argmax(inside, axis=1), -1)
         return surface, force, point, normal, geom
 
-    def _read(self, action, noise, rng, k, fired, steps) -> TouchReading:
+    def _read(self, action, noise, rng, k, fired, steps, blocked) -> TouchReading:
         d, hand = self.scene.data, self.hand
         n = len(SURFACES)
         touch = d.sensordata[hand.touch].copy()
+        surface, force, point, nrm, geom = self.surface_contacts()
         true_contact = touch > self.config.force_threshold
+        if blocked:
+            true_contact |= np.isin(np.arange(n), surface)
         palm_pos, palm_quat = hand.palm_pose(d)
         mujoco.mju_quat2Mat(self._R, palm_quat)
         R = self._R.reshape(3, 3)
         position = np.zeros((n, 3))
         normal = np.zeros((n, 3))
         touched = np.full(n, -1)
-        surface, force, point, nrm, geom = self.surface_contacts()
         for s in np.flatnonzero(true_contact):
-            on = (surface == s) & (force > 0)
-            if not on.any():
-                continue
-            w = force[on] / force[on].sum()
-            position[s] = R.T @ (w @ point[on] - palm_pos)
-            mean_n = w @ nrm[on]
-            normal[s] = R.T @ (mean_n / np.linalg.norm(mean_n))
-            touched[s] = geom[on][np.argmax(force[on])]
+            on = np.flatnonzero((surface == s) & (force > 0))
+            if len(on) == 0:
+                on = np.flatnonzero(surface == s)
+                if len(on) == 0:
+                    continue
+            # The reported contact is MuJoCo's contact nearest the surface's centre
+            # of pressure: a point on the touched surface (a pad pressed on a rim
+            # or an edge has its centre of pressure off the material), with that
+            # contact's normal.
+            w = force[on] if force[on].sum() > 0 else np.ones(len(on))
+            centre = w @ point[on] / w.sum()
+            j = on[np.argmin(np.linalg.norm(point[on] - centre, axis=1))]
+            position[s] = R.T @ (point[j] - palm_pos)
+            normal[s] = R.T @ nrm[j]
+            touched[s] = geom[j]
 
         if fired and not true_contact.any():
             # A false positive (Eq. 9, alpha): the detector fired without contact.
@@ -384,6 +406,7 @@ class Toucher:
             wrist_torque=d.sensordata[hand.wrist_torque].copy(),
             touched_geoms=np.where(flags & true_contact, touched, -1),
             physics_steps=int(steps),
+            start_blocked=bool(blocked),
         )
 
 

@@ -103,15 +103,15 @@
     <intvelocity name="hand_x" joint="hand_x" kp="20" actrange="-2 2" forcerange="-0.25 0.25"/>
     <intvelocity name="hand_y" joint="hand_y" kp="20" actrange="-2 2" forcerange="-0.25 0.25"/>
     <intvelocity name="hand_z" joint="hand_z" kp="20" actrange="-2 2" forcerange="-0.25 0.25"/>
-    <intvelocity name="finger_left" joint="finger_left" kp="10" actrange="0 0.06"
+    <intvelocity name="finger_left" joint="finger_left" kp="50" actrange="0 0.06"
                  forcerange="-0.15 0.15"/>
-    <intvelocity name="finger_right" joint="finger_right" kp="10" actrange="0 0.06"
+    <intvelocity name="finger_right" joint="finger_right" kp="50" actrange="0 0.06"
                  forcerange="-0.15 0.15"/>
     <velocity name="hand_vx" joint="hand_x" kv="2" forcerange="-0.25 0.25"/>
     <velocity name="hand_vy" joint="hand_y" kv="2" forcerange="-0.25 0.25"/>
     <velocity name="hand_vz" joint="hand_z" kv="2" forcerange="-0.25 0.25"/>
-    <velocity name="finger_vleft" joint="finger_left" kv="0.45" forcerange="-0.15 0.15"/>
-    <velocity name="finger_vright" joint="finger_right" kv="0.45" forcerange="-0.15 0.15"/>
+    <velocity name="finger_vleft" joint="finger_left" kv="1" forcerange="-0.15 0.15"/>
+    <velocity name="finger_vright" joint="finger_right" kv="1" forcerange="-0.15 0.15"/>
   </actuator>
 
   <sensor>
