@@ -239,8 +239,11 @@ class Toucher:
             # Where consecutive segments share a velocity the servo command stays
             # as it is: the targets integrate exactly (act += dt * ctrl), so they
             # arrive on each sample without re-anchoring.
+            # (Equal up to rounding: a straight line sampled by linspace.)
             change = np.ones(len(nsub), dtype=bool)
-            change[1:] = np.any(vel[1:] != vel[:-1], axis=1) | (orate[1:] != orate[:-1])
+            scale = max(float(np.abs(vel).max()), float(np.abs(orate).max()), 1e-12)
+            change[1:] = (np.any(np.abs(vel[1:] - vel[:-1]) > 1e-9 * scale, axis=1)
+                          | (np.abs(orate[1:] - orate[:-1]) > 1e-9 * scale))
             plan = (nsub.tolist(), vel, orate, change.tolist())
             self._plans[action] = plan
         return plan

@@ -1,0 +1,139 @@
+"""Speed benchmarks: ``nbt-bench bench touch`` and ``nbt-bench bench scenes``.
+
+Benchmarks measure, tests never time. Each prints a table; ``--json`` saves it.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import mujoco
+import numpy as np
+
+from nbt_envs.hand import orientation_for
+from nbt_envs.scenes import RADIUS_RANGE, SCENES, Scene, build_spec
+from nbt_envs.sensing import SensorNoise
+from nbt_envs.touch import TouchAction, Toucher
+
+PRIOR_HALF_WIDTH = {"door_handle": 0.04, "screwdriver": 0.03, "mug": 0.03, "cup": 0.03}
+"""Half-width (m) of each task's default uniform prior (DESIGN.md section 2)."""
+
+
+def typical_poke(scene: Scene) -> TouchAction:
+    """A fingertip poke that sweeps the task's prior extent onto the object's top.
+
+    It starts a margin above the highest surface the prior allows and ends below
+    the lowest: 2 x half-width + 30 mm of travel, T = 40 steps.
+    """
+    half = PRIOR_HALF_WIDTH[scene.name]
+    p = scene.nominal_position
+    top = {"door_handle": p + [-0.06, -0.055, 0.01],
+           "screwdriver": p + [0.0, 0.0, scene.radius or 0.0],
+           "mug": p + [0.038, 0.0, 0.095],
+           "cup": p + [0.038, 0.0, 0.095]}[scene.name]
+    q = orientation_for("tip_left", [0, 0, -1], 0.0 if scene.name == "door_handle" else np.pi / 2)
+    tip = np.array([0.006, 0.0, 0.08])  # palm origin relative to the left fingertip (roll 0)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    palm = top + R.reshape(3, 3) @ tip
+    return TouchAction.line("typical_poke", "poke", "tip_left", palm + [0, 0, half + 0.02],
+                            palm - [0, 0, half + 0.01], q, 0.0, T=40)
+
+
+def _median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def bench_touch(touches: int = 300, seed: int = 0, progress=None) -> list[dict]:
+    """Touches per second of a typical poke per scene, and its time over raw mj_step.
+
+    Each touch hits the object at a random offset inside the prior box (noise as
+    in the envs' defaults). The raw baseline replays, in the same process, the
+    same number of MuJoCo steps from the same start states with ``mj_step``.
+    """
+    rows = []
+    state_kind = mujoco.mjtState.mjSTATE_INTEGRATION
+    for name in SCENES:
+        scene = Scene.build(name)
+        toucher = Toucher(scene)
+        action = typical_poke(scene)
+        rng = np.random.default_rng(seed)
+        noise = SensorNoise(alpha=0.01, beta=0.05, sigma_p=0.001, sigma_n=0.05)
+        half = PRIOR_HALF_WIDTH[name]
+        offsets = rng.uniform(-half, half, (touches, 3))
+        m, d = scene.model, scene.data
+        starts, nsteps = [], []
+        toucher.execute(action, noise, rng)  # warm-up (plan cache, allocations)
+        t_touch = 0.0
+        for off in offsets:
+            scene.set_object_offset(off)
+            # Record the start state exactly as the touch will see it.
+            toucher.hand.place(d, action.positions[0], action.quat, action.openings[0])
+            mujoco.mj_forward(m, d)
+            t = time.perf_counter()
+            r = toucher.execute(action, noise, rng)
+            t_touch += time.perf_counter() - t
+            nsteps.append(r.physics_steps)
+            starts.append(off)
+            if progress:
+                progress()
+        # Raw physics: the same step counts from the same start states.
+        nsub = toucher.steps_per_segment(action)
+        v = (action.positions[1] - action.positions[0]) / (nsub[0] * m.opt.timestep)
+        state = np.empty(mujoco.mj_stateSize(m, state_kind))
+        t_raw = 0.0
+        for off, n in zip(starts, nsteps):
+            scene.set_object_offset(off)
+            toucher.hand.place(d, action.positions[0], action.quat, action.openings[0], v)
+            mujoco.mj_forward(m, d)
+            mujoco.mj_getState(m, d, state, state_kind)
+            t = time.perf_counter()
+            mujoco.mj_setState(m, d, state, state_kind)
+            mujoco.mj_step(m, d, n)
+            t_raw += time.perf_counter() - t
+        rows.append({
+            "scene": name,
+            "touches_per_s": touches / t_touch,
+            "ms_per_touch": 1e3 * t_touch / touches,
+            "steps_per_touch": float(np.mean(nsteps)),
+            "us_per_mj_step": 1e6 * t_raw / max(1, sum(nsteps)),
+            "ratio_to_mj_step": t_touch / t_raw,
+            "warnings": int(d.warning.number.sum()),
+        })
+    return rows
+
+
+def bench_scenes(repeats: int = 20) -> list[dict]:
+    """Time to build a screwdriver radius variant: MjSpec (used) vs dm_control.mjcf."""
+    radii = np.linspace(*RADIUS_RANGE, repeats)
+    it = iter(np.tile(radii, 3))
+    spec_t = _median_time(lambda: build_spec("screwdriver", next(it)).compile(), repeats)
+    rows = [{"composer": "mujoco.MjSpec (used)", "ms_per_variant": 1e3 * spec_t}]
+    try:
+        from dm_control import mjcf  # optional: only to justify the choice
+    except ImportError:
+        rows.append({"composer": "dm_control.mjcf", "ms_per_variant": float("nan"),
+                     "note": "not installed (pip install dm-control)"})
+    else:
+        from nbt_envs.scenes import scene_path
+
+        root = mjcf.from_path(str(scene_path("screwdriver")))
+
+        def variant():
+            r = float(next(it))
+            root.find("geom", "handle").size = [r]
+            root.find("body", "object").pos = [0.0, 0.0, 0.75 + r]
+            mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+
+        rows.append({"composer": "dm_control.mjcf",
+                     "ms_per_variant": 1e3 * _median_time(variant, repeats)})
+    for name in SCENES:
+        rows.append({"composer": f"build {name} (Scene.build, incl. settling)",
+                     "ms_per_variant": 1e3 * _median_time(lambda: Scene.build(name), 5)})
+    return rows
