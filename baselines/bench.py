@@ -88,7 +88,7 @@ def bench_touch(touches: int = 300, seed: int = 0, progress=None) -> list[dict]:
         v = (action.positions[1] - action.positions[0]) / (nsub[0] * m.opt.timestep)
         state = np.empty(mujoco.mj_stateSize(m, state_kind))
         t_raw = 0.0
-        for off, n in zip(starts, nsteps):
+        for off, n in zip(starts, nsteps, strict=True):
             scene.set_object_offset(off)
             toucher.hand.place(d, action.positions[0], action.quat, action.openings[0], v)
             mujoco.mj_forward(m, d)
@@ -135,5 +135,5 @@ def bench_scenes(repeats: int = 20) -> list[dict]:
                      "ms_per_variant": 1e3 * _median_time(variant, repeats)})
     for name in SCENES:
         rows.append({"composer": f"build {name} (Scene.build, incl. settling)",
-                     "ms_per_variant": 1e3 * _median_time(lambda: Scene.build(name), 5)})
+                     "ms_per_variant": 1e3 * _median_time(lambda name=name: Scene.build(name), 5)})
     return rows

@@ -33,7 +33,10 @@ def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
     body = [[format(r.get(k, ""), f) if isinstance(r.get(k), (int, float)) else str(r.get(k, ""))
              for k, _, f in columns] for r in rows]
     widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    line = lambda cells: "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths)) + " |"  # noqa: E731
+
+    def line(cells):
+        return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
+
     return "\n".join([line(head), "|" + "|".join("-" * (w + 2) for w in widths) + "|",
                       *map(line, body)])
 

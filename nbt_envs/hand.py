@@ -21,7 +21,8 @@ SURFACE_NORMALS = np.array([
 ])
 """Outward normal of each sensing surface in the hand frame."""
 
-SURFACE_GEOMS: tuple[str, ...] = ("palm", "finger_left", "finger_right", "finger_left", "finger_right")
+SURFACE_GEOMS: tuple[str, ...] = (
+    "palm", "finger_left", "finger_right", "finger_left", "finger_right")
 """The collision geom that carries each sensing surface."""
 
 TAXEL_PADS: tuple[str, ...] = ("palm", "finger_left", "finger_right")

@@ -178,7 +178,7 @@ class Scene:
         # translate this resting state (the table is flat, so it stays at rest).
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        mujoco.mj_step(m, d, nstep=max(1, int(round(SETTLE_TIME / m.opt.timestep))))
+        mujoco.mj_step(m, d, nstep=max(1, round(SETTLE_TIME / m.opt.timestep)))
         self._rest_qpos = d.qpos[self._qpos_adr:self._qpos_adr + 7].copy()
         mujoco.mj_resetData(m, d)
         self.set_object_offset(np.zeros(3))

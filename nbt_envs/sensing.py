@@ -60,7 +60,7 @@ class SensorNoise:
 
     @property
     def is_noise_free(self) -> bool:
-        return self.alpha == 0.0 and self.beta == 0.0 and self.sigma_p == 0.0 and self.sigma_n == 0.0
+        return not self.has_detector_noise and self.sigma_p == 0.0 and self.sigma_n == 0.0
 
     @property
     def has_detector_noise(self) -> bool:

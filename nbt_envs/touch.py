@@ -37,7 +37,8 @@ def _as_array(name: str, value, shape: tuple) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
+        raise ValueError(
+            f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -80,7 +81,8 @@ class TouchAction:
         op = _as_array("openings", self.openings, (T,))
         lo, hi = OPENING_RANGE
         if np.any(op < lo) or np.any(op > hi):
-            raise ValueError(f"openings must lie in [{lo}, {hi}] m, got min {op.min()} max {op.max()}")
+            raise ValueError(
+                f"openings must lie in [{lo}, {hi}] m, got min {op.min()} max {op.max()}")
         q = _as_array("quat", self.quat, (4,))
         norm = float(np.linalg.norm(q))
         if abs(norm - 1.0) > 1e-6:
@@ -150,7 +152,8 @@ class TouchConfig:
     def __post_init__(self):
         for name in ("force_threshold", "speed", "finger_speed"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            number = isinstance(v, (int, float)) and not isinstance(v, bool)
+            if not number or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
 
 

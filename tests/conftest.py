@@ -4,11 +4,11 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+import mujoco
+import numpy as np
 
-from nbt_envs.hand import orientation_for  # noqa: E402
-from nbt_envs.touch import TouchAction  # noqa: E402
+from nbt_envs.hand import orientation_for
+from nbt_envs.touch import TouchAction
 
 
 def surface_distance(model, data, geom, point):

@@ -9,7 +9,15 @@ import pytest
 
 import nbt_envs
 from nbt_envs.hand import Hand
-from nbt_envs.scenes import RADIUS_RANGE, SCENES, Scene, build_model, load_model, scene_path, xml_dir
+from nbt_envs.scenes import (
+    RADIUS_RANGE,
+    SCENES,
+    Scene,
+    build_model,
+    load_model,
+    scene_path,
+    xml_dir,
+)
 
 
 def test_xml_ships_inside_the_package():
@@ -40,8 +48,8 @@ def test_scene_steps_one_second_warning_free_under_random_hand_motion(name):
     hand.place(d, start, [1, 0, 0, 0], 0.05)
     mujoco.mj_forward(m, d)
     toward = scene.nominal_position - start
-    steps = int(round(1.0 / m.opt.timestep))
-    for i in range(0, steps, 25):
+    steps = round(1.0 / m.opt.timestep)
+    for _ in range(0, steps, 25):
         v = rng.normal(0.0, 0.1, 3) + 0.5 * toward
         hand.command(d, v, rng.normal(0.0, 0.05))
         mujoco.mj_step(m, d, 25)
@@ -57,7 +65,7 @@ def _array_fields(model):
             continue
         try:
             value = getattr(model, name)
-        except Exception:  # noqa: BLE001 - some attributes are not readable
+        except Exception:
             continue
         if isinstance(value, np.ndarray):
             out[name] = value
@@ -106,7 +114,7 @@ def test_radius_range_is_enforced():
 
 def test_mug_and_cup_differ_only_by_the_handle():
     mug, cup = build_model("mug"), build_model("cup")
-    names = lambda m: [m.geom(i).name for i in range(m.ngeom)]  # noqa: E731
+    names = lambda m: [m.geom(i).name for i in range(m.ngeom)]
     extra = sorted(set(names(mug)) - set(names(cup)))
     assert extra == ["handle_grip", "handle_lower", "handle_upper"]
     assert set(names(cup)) <= set(names(mug))

@@ -2,7 +2,6 @@
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 from conftest import poke, surface_distance
@@ -30,18 +29,18 @@ def touched_names(scene, reading):
 
 # (scene, action factory, expected surfaces, expected geoms, expected stop index or None)
 def _cases():
-    door_top = lambda: poke("top", "tip_left", [-0.06, -0.055, 1.01], [0, 0, -1])  # noqa: E731
-    door_front = lambda: poke("front", "tip_left", [-0.07, -0.065, 1.0], [0, 1, 0])  # noqa: E731
-    door_slab = lambda: poke("slab", "tip_left", [-0.4, 0.0, 0.9], [0, 1, 0])  # noqa: E731
-    mug_rim = lambda: poke("rim", "palm", [0.0, 0.0, TABLE + 0.095], [0, 0, -1], opening=0.12)  # noqa: E731
-    mug_side = lambda: poke("side", "tip_left", [-0.04, 0.0, 0.8], [1, 0, 0], roll="level")  # noqa: E731
-    mug_handle = lambda: poke("handle", "tip_left", [0.0, 0.071, 0.8], [0, -1, 0], roll="level")  # noqa: E731
-    sd_top = lambda: poke("top", "tip_left", [0.0, 0.0, TABLE + 2 * R_SD], [0, 0, -1], roll=math.pi / 2)  # noqa: E731
+    door_top = lambda: poke("top", "tip_left", [-0.06, -0.055, 1.01], [0, 0, -1])
+    door_front = lambda: poke("front", "tip_left", [-0.07, -0.065, 1.0], [0, 1, 0])
+    door_slab = lambda: poke("slab", "tip_left", [-0.4, 0.0, 0.9], [0, 1, 0])
+    mug_rim = lambda: poke("rim", "palm", [0.0, 0.0, TABLE + 0.095], [0, 0, -1], opening=0.12)
+    mug_side = lambda: poke("side", "tip_left", [-0.04, 0.0, 0.8], [1, 0, 0], roll="level")
+    mug_handle = lambda: poke("handle", "tip_left", [0.0, 0.071, 0.8], [0, -1, 0], roll="level")
+    sd_top = lambda: poke("top", "tip_left", [0.0, 0.0, TABLE + 2 * R_SD], [0, 0, -1], roll=math.pi / 2)
     q_y = orientation_for("palm", [0, 0, -1], math.pi / 2)  # fingers slide along world y
-    sd_pinch = lambda: TouchAction.line(  # noqa: E731
+    sd_pinch = lambda: TouchAction.line(
         "pinch", "pinch", "finger_left", [0, 0, TABLE + 0.085], [0, 0, TABLE + 0.085], q_y, 0.12,
         opening_end=0.0)
-    sd_cage = lambda: TouchAction.line(  # noqa: E731
+    sd_cage = lambda: TouchAction.line(
         "cage", "cage", "tip_left", [0, 0, TABLE + 0.2], [0, 0, TABLE + 0.05], q_y, 0.12)
     frac = 0.1 / 0.13
     return [
