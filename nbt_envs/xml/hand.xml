@@ -15,7 +15,8 @@
   (the position target moves continuously inside MuJoCo, no Python per step)
   plus a velocity feed-forward actuator (zero tracking lag at constant speed).
   Both are force-limited, so a blocked hand pushes with at most 0.5 N per axis
-  and a blocked finger with at most 0.3 N, whenever the guarded move notices.
+  and a blocked finger with at most 0.3 N, however late the guarded move stops
+  (plus the brief impact of the moving mass at touching speed).
   The moving mass is small (50 g: the effective mass of a compliant wrist), so
   that impacts at touching speed do not displace light objects. Gravity is
   compensated (gravcomp): the wrist force/torque sensor reads interaction only.
