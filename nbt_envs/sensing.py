@@ -92,3 +92,34 @@ class SensorNoise:
         if contact:
             return 1.0 - self.beta if reading else self.beta
         return self.alpha if reading else 1.0 - self.alpha
+
+
+def _log(p: float) -> float:
+    return math.log(p) if p > 0.0 else -math.inf
+
+
+def contact_log_likelihood(first_contact: np.ndarray, stop_index: int, stopped: bool, T: int,
+                           alpha: float, beta: float) -> np.ndarray:
+    """Log-likelihood of a guarded move's detector readings, per hypothesis (Eqs. 2, 9).
+
+    ``first_contact[c]`` is the first step at which hypothesis ``c`` puts the hand in
+    contact (``T`` or more: never). The detector read 0 at every step before
+    ``stop_index`` and 1 at ``stop_index`` (``stopped``), or 0 at all ``T`` steps
+    (not ``stopped``). Contact persists from the first contact on (the hand is
+    blocked there). Vectorised over any array shape; -inf where impossible.
+    """
+    k = np.asarray(first_contact)
+    if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < 2:
+        raise ValueError(f"T (number of steps) must be an integer >= 2, got {T!r}")
+    if isinstance(stop_index, bool) or not isinstance(stop_index, (int, np.integer)) \
+            or not 0 <= stop_index < T:
+        raise ValueError(f"stop_index must be an integer in [0, {T - 1}], got {stop_index!r}")
+    alpha, beta = _check_rate("alpha", alpha), _check_rate("beta", beta)
+    silent = int(stop_index) if stopped else T       # steps that read 0: 0 .. silent - 1
+    free = np.minimum(silent, k)                      # ... of which before first contact
+    missed = silent - free                            # ... and in contact (false negatives)
+    with np.errstate(invalid="ignore"):
+        out = free * _log(1.0 - alpha) + np.where(missed > 0, missed * _log(beta), 0.0)
+    if stopped:
+        out = out + np.where(stop_index < k, _log(alpha), _log(1.0 - beta))
+    return out

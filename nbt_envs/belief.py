@@ -1,0 +1,105 @@
+"""Histogram-filter belief over a position grid times a discrete model (paper Eqs. 1-2, 16-18).
+
+The joint belief bel(x, m) lives on a regular grid of positions (the offsets of
+the object from its nominal pose) times ``n_models`` discrete models (radius bins
+or classes). It is stored as log-weights, so long sequences of unlikely readings
+never underflow to an all-zero or NaN belief.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class Belief:
+    """bel(x, m) on ``axes`` (three increasing 1-D coordinate arrays, m) x ``n_models``.
+
+    ``log_prior`` (optional, shape ``(n_models, nx, ny, nz)``) defaults to uniform.
+    """
+
+    def __init__(self, axes, n_models: int = 1, log_prior=None):
+        if len(axes) != 3:
+            raise ValueError(f"axes must be three 1-D coordinate arrays, got {len(axes)}")
+        self.axes = []
+        for i, a in enumerate(axes):
+            a = np.array(a, dtype=float)
+            if a.ndim != 1 or a.size < 1 or not np.all(np.isfinite(a)) or np.any(np.diff(a) <= 0):
+                raise ValueError(f"axes[{i}] must be a finite, strictly increasing 1-D array")
+            a.setflags(write=False)
+            self.axes.append(a)
+        integer = isinstance(n_models, (int, np.integer)) and not isinstance(n_models, bool)
+        if not integer or n_models < 1:
+            raise ValueError(f"n_models must be an integer >= 1, got {n_models!r}")
+        self.shape = (int(n_models), *(a.size for a in self.axes))
+        if log_prior is None:
+            self.log = np.zeros(self.shape)
+        else:
+            lp = np.array(log_prior, dtype=float)
+            if lp.shape != self.shape:
+                raise ValueError(f"log_prior must have shape {self.shape}, got {lp.shape}")
+            if np.any(np.isnan(lp)) or np.any(lp == np.inf):
+                raise ValueError("log_prior must not contain NaN or +inf")
+            self.log = lp
+        self._normalize()
+        grids = np.meshgrid(*self.axes, indexing="ij")
+        self.points = np.stack([g.ravel() for g in grids], axis=1)   # (cells, 3)
+
+    @property
+    def n_cells(self) -> int:
+        """Number of joint cells (models x positions)."""
+        return int(np.prod(self.shape))
+
+    def _normalize(self) -> None:
+        top = np.max(self.log)
+        if not np.isfinite(top):
+            raise ValueError("the belief has no mass left: the readings are impossible under "
+                             "the measurement model (alpha or beta of 0 with contradicting data)")
+        self.log -= top
+        self.log -= np.log(np.exp(self.log).sum())
+
+    def update(self, log_likelihood) -> None:
+        """Eq. 2: multiply by a likelihood (given as logs, shape :attr:`shape`), renormalise."""
+        ll = np.asarray(log_likelihood, dtype=float)
+        if ll.shape != self.shape:
+            raise ValueError(f"log_likelihood must have shape {self.shape}, got {ll.shape}")
+        if np.any(np.isnan(ll)) or np.any(ll == np.inf):
+            raise ValueError("log_likelihood must not contain NaN or +inf")
+        new = self.log + ll
+        if not np.isfinite(np.max(new)):
+            raise ValueError("the belief has no mass left: the readings are impossible under "
+                             "the measurement model (alpha or beta of 0 with contradicting data)")
+        self.log = new
+        self._normalize()
+
+    def probabilities(self) -> np.ndarray:
+        """bel(x, m) as probabilities, shape :attr:`shape`, summing to 1."""
+        return np.exp(self.log)
+
+    def entropy_bits(self) -> float:
+        """Entropy of the joint belief (bits)."""
+        p = self.probabilities()
+        nz = p > 0
+        return float(-(p[nz] * self.log[nz]).sum() / np.log(2.0))
+
+    def model_probabilities(self) -> np.ndarray:
+        """Eqs. 16-18: p(m), the marginal over positions."""
+        return self.probabilities().reshape(self.shape[0], -1).sum(axis=1)
+
+    def position_marginal(self) -> np.ndarray:
+        """bel(x), summed over models, shape (nx, ny, nz)."""
+        return self.probabilities().sum(axis=0)
+
+    def mean(self) -> np.ndarray:
+        """Posterior mean position (m)."""
+        return self.position_marginal().ravel() @ self.points
+
+    def covariance(self) -> np.ndarray:
+        """Posterior position covariance (m^2), 3 x 3."""
+        w = self.position_marginal().ravel()
+        d = self.points - w @ self.points
+        return (d * w[:, None]).T @ d
+
+    def map(self) -> tuple[int, np.ndarray]:
+        """The most probable joint cell: (model index, position)."""
+        idx = np.unravel_index(int(np.argmax(self.log)), self.shape)
+        return int(idx[0]), np.array([self.axes[i][idx[i + 1]] for i in range(3)])
