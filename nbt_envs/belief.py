@@ -49,11 +49,16 @@ class Belief:
         """Number of joint cells (models x positions)."""
         return int(np.prod(self.shape))
 
-    def _normalize(self) -> None:
-        top = np.max(self.log)
+    @staticmethod
+    def _check_mass(log: np.ndarray) -> float:
+        top = float(np.max(log))
         if not np.isfinite(top):
             raise ValueError("the belief has no mass left: the readings are impossible under "
                              "the measurement model (alpha or beta of 0 with contradicting data)")
+        return top
+
+    def _normalize(self) -> None:
+        top = self._check_mass(self.log)
         self.log -= top
         self.log -= np.log(np.exp(self.log).sum())
 
@@ -65,9 +70,7 @@ class Belief:
         if np.any(np.isnan(ll)) or np.any(ll == np.inf):
             raise ValueError("log_likelihood must not contain NaN or +inf")
         new = self.log + ll
-        if not np.isfinite(np.max(new)):
-            raise ValueError("the belief has no mass left: the readings are impossible under "
-                             "the measurement model (alpha or beta of 0 with contradicting data)")
+        self._check_mass(new)   # before assigning: an impossible reading leaves bel unchanged
         self.log = new
         self._normalize()
 
