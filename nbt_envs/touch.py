@@ -294,11 +294,25 @@ class Toucher:
                 d.act[hand.act_adr[3:]] = 0.5 * op[k]
                 hand.command(d, vel[k], orate[k])
             n = nsub[k]
-            step(m, d, n)
-            steps += n
             k += 1
-            contact = max(sd[t0:t1].tolist()) > thr
+            # The force is monitored at every physics step, so a brief impact (a
+            # hand grazing an edge bounces off it) is not missed between samples.
+            # The detector's noisy reading is drawn once per sample of tau: a
+            # contact seen during segment k is detected with probability 1 - beta
+            # and the move stops right there; a miss lets the segment run out.
+            contact = False
+            done = 0
+            while done < n:
+                step(m, d)
+                done += 1
+                if max(sd[t0:t1].tolist()) > thr:
+                    contact = True
+                    break
             fired = contact if u is None else noise.detect(contact, u[k])
+            if contact and not fired and done < n:
+                step(m, d, n - done)
+                done = n
+            steps += done
         return self._read(action, noise, rng, k, fired, steps, blocked)
 
     def _penetrating(self) -> bool:

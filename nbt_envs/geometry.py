@@ -1,0 +1,416 @@
+"""The belief's own geometric model of the object and the hand (paper Eq. 7, Eqs. 10-11).
+
+Inference never reads the ``MjData`` of the simulation it estimates. It reads
+the geometry of the same MJCF once, from its own compiled copy of the scene:
+the collision primitives of the object (and of the table it rests on, which
+moves with it), at the nominal pose, and the hand's three rigid parts (palm and
+two fingers, boxes in the palm frame). From that it answers two questions for
+every hypothesis (a grid cell: the object displaced by ``x``):
+
+* **First contact** (Eq. 7, the collision indicator C(x, tau) along an action):
+  the first step ``k(x)`` at which the hand, moving along the action, touches
+  the object. Each hand part is a box translating along one of its own axes
+  (a poke or a cage moves the whole hand along the palm normal; a pinch moves
+  each finger along the hand's x axis), so a part first meets the object with
+  its leading face. For a face sweeping along ``a`` the first contact
+  displacement is
+
+      s*(x) = x . a - front + min over the face's footprint of t_in(q - x_perp)
+
+  where ``t_in(q)`` is where the line through ``q`` (in the plane normal to
+  ``a``) enters the object at its nominal pose. ``t_in`` is computed in closed
+  form (ray against box, cylinder, capsule, sphere, half-space) on a fine lattice
+  of that plane, and the minimum over the rectangular footprint is a separable
+  minimum filter, so the cost is one pass over the lattice per action, shared by
+  every cell; each cell then reads one lattice value. The only discretisation is
+  the lattice pitch (default 0.5 mm) in the plane of the face.
+* **Surface distance and normal** (Eqs. 10-11): the distance of a measured
+  contact point to the object's surface under hypothesis x, and the outward
+  normal there, from the primitives' signed distance functions.
+
+The leading faces of the hand in those motions are all sensing surfaces (palm
+face, fingertips, finger inner faces in a pinch), so a predicted first contact
+is a contact the detector can see.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy import ndimage
+
+from nbt_envs.touch import TouchAction
+
+G = mujoco.mjtGeom
+_SUPPORTED = (G.mjGEOM_PLANE, G.mjGEOM_SPHERE, G.mjGEOM_CAPSULE, G.mjGEOM_CYLINDER, G.mjGEOM_BOX)
+_EPS = 1e-12
+
+PARTS: tuple[str, ...] = ("palm", "finger_left", "finger_right")
+"""The hand's rigid parts (collision geoms of the same names in ``xml/hand.xml``)."""
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """One collision geom of the object model at the nominal pose (world frame)."""
+
+    name: str
+    kind: int
+    pos: np.ndarray
+    rot: np.ndarray     # (3, 3): columns are the geom's axes in the world
+    size: np.ndarray
+
+    @property
+    def bound(self) -> float:
+        """Radius of a sphere about ``pos`` containing the primitive (inf for a plane)."""
+        s = self.size
+        if self.kind == G.mjGEOM_PLANE:
+            return np.inf
+        if self.kind == G.mjGEOM_SPHERE:
+            return float(s[0])
+        if self.kind == G.mjGEOM_CAPSULE:
+            return float(s[0] + s[1])
+        if self.kind == G.mjGEOM_CYLINDER:
+            return float(np.hypot(s[0], s[1]))
+        return float(np.linalg.norm(s[:3]))
+
+
+def _collides(model: mujoco.MjModel, g: int) -> bool:
+    return bool(model.geom_contype[g] or model.geom_conaffinity[g])
+
+
+def object_primitives(model: mujoco.MjModel, data: mujoco.MjData,
+                      bodies=("object", "table")) -> list[Primitive]:
+    """Collision primitives of the named bodies (those present) at the pose in ``data``.
+
+    ``data`` must be the model's own copy (after ``mj_forward``), never the data of
+    a simulation being estimated.
+    """
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in bodies]
+    ids = [i for i in ids if i >= 0]
+    if not ids:
+        raise ValueError(f"the model has none of the bodies {bodies}")
+    prims = []
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] not in ids or not _collides(model, g):
+            continue
+        kind = int(model.geom_type[g])
+        if kind not in _SUPPORTED:
+            raise ValueError(f"geom {model.geom(g).name!r}: type {kind} is not supported "
+                             "by the belief's geometry (plane, sphere, capsule, cylinder, box)")
+        prims.append(Primitive(model.geom(g).name, kind, data.geom_xpos[g].copy(),
+                               data.geom_xmat[g].reshape(3, 3).copy(),
+                               model.geom_size[g].copy()))
+    return prims
+
+
+# --- rays: the interval of t where the line o + t a lies inside a primitive -------------
+
+def _slab(p, d, h):
+    """Interval of t with |p + t d| <= h (arrays over points; d scalar)."""
+    if abs(d) > _EPS:
+        t1 = (-h - p) / d
+        t2 = (h - p) / d
+        return np.minimum(t1, t2), np.maximum(t1, t2)
+    inside = np.abs(p) <= h
+    return np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf)
+
+
+def _disc(px, py, dx, dy, r):
+    """Interval of t with |(px, py) + t (dx, dy)| <= r."""
+    A = dx * dx + dy * dy
+    C = px * px + py * py - r * r
+    if A > _EPS:
+        B = 2.0 * (px * dx + py * dy)
+        disc = B * B - 4.0 * A * C
+        ok = disc >= 0
+        sq = np.sqrt(np.where(ok, disc, 0.0))
+        lo = np.where(ok, (-B - sq) / (2 * A), np.inf)
+        hi = np.where(ok, (-B + sq) / (2 * A), -np.inf)
+        return lo, hi
+    inside = C <= 0
+    return np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf)
+
+
+def _ball(p, d, r):
+    """Interval of t with |p + t d| <= r (d a unit vector)."""
+    B = 2.0 * (p @ d)
+    C = np.einsum("ij,ij->i", p, p) - r * r
+    disc = B * B - 4.0 * C
+    ok = disc >= 0
+    sq = np.sqrt(np.where(ok, disc, 0.0))
+    return np.where(ok, 0.5 * (-B - sq), np.inf), np.where(ok, 0.5 * (-B + sq), -np.inf)
+
+
+def ray_interval(prim: Primitive, origins: np.ndarray, a: np.ndarray):
+    """(t_in, t_out) of the lines ``origins + t a`` through ``prim`` (t_in > t_out: miss)."""
+    p = (origins - prim.pos) @ prim.rot        # local coordinates, (N, 3)
+    d = prim.rot.T @ a
+    s = prim.size
+    k = prim.kind
+    if k == G.mjGEOM_BOX:
+        lo, hi = zip(*(_slab(p[:, i], d[i], s[i]) for i in range(3)), strict=True)
+        return np.maximum.reduce(lo), np.minimum.reduce(hi)
+    if k == G.mjGEOM_CYLINDER:
+        rlo, rhi = _disc(p[:, 0], p[:, 1], d[0], d[1], s[0])
+        zlo, zhi = _slab(p[:, 2], d[2], s[1])
+        return np.maximum(rlo, zlo), np.minimum(rhi, zhi)
+    if k == G.mjGEOM_SPHERE:
+        return _ball(p, d, s[0])
+    if k == G.mjGEOM_CAPSULE:
+        rlo, rhi = _disc(p[:, 0], p[:, 1], d[0], d[1], s[0])
+        zlo, zhi = _slab(p[:, 2], d[2], s[1])
+        lo, hi = np.maximum(rlo, zlo), np.minimum(rhi, zhi)
+        lo = np.where(lo <= hi, lo, np.inf)
+        hi = np.where(lo <= hi, hi, -np.inf)
+        for end in (-s[1], s[1]):
+            blo, bhi = _ball(p - np.array([0.0, 0.0, end]), d, s[0])
+            lo, hi = np.minimum(lo, blo), np.maximum(hi, bhi)   # convex: the union is one interval
+        return lo, hi
+    # Plane: MuJoCo's plane collides as the half-space z_local <= 0.
+    dz, pz = d[2], p[:, 2]
+    if dz < -_EPS:
+        return -pz / dz, np.full(len(p), np.inf)
+    if dz > _EPS:
+        return np.full(len(p), -np.inf), -pz / dz
+    inside = pz <= 0
+    return np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf)
+
+
+# --- signed distance ----------------------------------------------------------------
+
+def _sdf_local(kind, p, s):
+    """Signed distance (negative inside) and outward gradient, local frame, (N,), (N, 3)."""
+    if kind == G.mjGEOM_BOX:
+        q = np.abs(p) - s[:3]
+        out = np.maximum(q, 0.0)
+        n_out = np.linalg.norm(out, axis=1)
+        inner = q.max(axis=1)
+        dist = np.where(inner > 0, n_out, inner)
+        grad = np.where((inner > 0)[:, None], out / np.maximum(n_out, _EPS)[:, None], 0.0)
+        face = np.argmax(q, axis=1)
+        inside_grad = np.zeros_like(p)
+        inside_grad[np.arange(len(p)), face] = 1.0
+        grad = np.where((inner > 0)[:, None], grad, inside_grad) * np.where(p < 0, -1.0, 1.0)
+        return dist, grad
+    if kind in (G.mjGEOM_CYLINDER,):
+        rho = np.hypot(p[:, 0], p[:, 1])
+        radial = np.stack([p[:, 0], p[:, 1]], axis=1) / np.maximum(rho, _EPS)[:, None]
+        q = np.stack([rho - s[0], np.abs(p[:, 2]) - s[1]], axis=1)
+        out = np.maximum(q, 0.0)
+        n_out = np.linalg.norm(out, axis=1)
+        inner = q.max(axis=1)
+        dist = np.where(inner > 0, n_out, inner)
+        w = np.where((inner > 0)[:, None], out / np.maximum(n_out, _EPS)[:, None],
+                     np.stack([q[:, 0] >= q[:, 1], q[:, 0] < q[:, 1]], axis=1).astype(float))
+        sz = np.where(p[:, 2] < 0, -1.0, 1.0)
+        grad = np.concatenate([radial * w[:, :1], (w[:, 1] * sz)[:, None]], axis=1)
+        return dist, grad
+    if kind == G.mjGEOM_SPHERE:
+        r = np.linalg.norm(p, axis=1)
+        return r - s[0], p / np.maximum(r, _EPS)[:, None]
+    if kind == G.mjGEOM_CAPSULE:
+        axial = np.clip(p[:, 2], -s[1], s[1])
+        v = p.copy()
+        v[:, 2] -= axial
+        r = np.linalg.norm(v, axis=1)
+        return r - s[0], v / np.maximum(r, _EPS)[:, None]
+    # Plane (half-space z <= 0).
+    grad = np.zeros_like(p)
+    grad[:, 2] = 1.0
+    return p[:, 2].copy(), grad
+
+
+def signed_distance(prims: list[Primitive], points: np.ndarray):
+    """Signed distance (m, negative inside) from world ``points`` (N, 3) to the union of
+    ``prims``, and the outward unit normal of the nearest primitive there, (N,), (N, 3)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    best = np.full(len(pts), np.inf)
+    normal = np.zeros((len(pts), 3))
+    for prim in prims:
+        dist, grad = _sdf_local(prim.kind, (pts - prim.pos) @ prim.rot, prim.size)
+        better = dist < best
+        best = np.where(better, dist, best)
+        normal[better] = grad[better] @ prim.rot.T
+    return best, normal
+
+
+# --- the hand ----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class HandModel:
+    """The hand's rigid parts as boxes in the palm frame, read from the compiled MJCF.
+
+    ``half`` (3 parts, 3): box half-sizes along the hand axes. ``centre(opening)``
+    gives the part centres (palm frame) at a finger opening.
+    """
+
+    half: np.ndarray
+    base: np.ndarray          # (3, 3): part centres at opening 0
+    slide: np.ndarray         # (3, 3): centre displacement per metre of opening
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel) -> "HandModel":
+        def ident(kind, name):
+            i = mujoco.mj_name2id(model, kind, name)
+            if i < 0:
+                raise ValueError(f"the model has no {name!r}: is xml/hand.xml included?")
+            return i
+
+        palm_body = ident(mujoco.mjtObj.mjOBJ_BODY, "palm")
+        half, base, slide = [], [], []
+        for part in PARTS:
+            g = ident(mujoco.mjtObj.mjOBJ_GEOM, part)
+            if model.geom_type[g] != G.mjGEOM_BOX or not np.allclose(model.geom_quat[g],
+                                                                     [1, 0, 0, 0]):
+                raise ValueError(f"hand geom {part!r} must be an axis-aligned box")
+            half.append(model.geom_size[g].copy())
+            body = model.geom_bodyid[g]
+            if body == palm_body:
+                base.append(model.geom_pos[g].copy())
+                slide.append(np.zeros(3))
+                continue
+            if model.body_parentid[body] != palm_body or not np.allclose(model.body_quat[body],
+                                                                         [1, 0, 0, 0]):
+                raise ValueError(f"finger body of {part!r} must be an unrotated child of the palm")
+            j = model.body_jntadr[body]
+            base.append(model.body_pos[body] + model.geom_pos[g])
+            slide.append(0.5 * model.jnt_axis[j])      # each finger moves half the opening
+        return cls(np.array(half), np.array(base), np.array(slide))
+
+    def centres(self, opening: float) -> np.ndarray:
+        """Part centres (palm frame, m) at finger ``opening`` (m)."""
+        return self.base + opening * self.slide
+
+
+# --- first contact -------------------------------------------------------------------
+
+def _leading_axis(vec_hand: np.ndarray, name: str) -> tuple[int, float]:
+    i = int(np.argmax(np.abs(vec_hand)))
+    n = float(np.linalg.norm(vec_hand))
+    if abs(abs(vec_hand[i]) - n) > 1e-9 * max(n, 1.0):
+        raise ValueError(f"action {name!r}: every hand part must move along one of the hand's "
+                         "axes (the palm normal for a poke or cage, the finger axis in a pinch)")
+    return i, float(np.sign(vec_hand[i]))
+
+
+@dataclass(frozen=True)
+class _Sweep:
+    axis: np.ndarray        # world direction of motion (unit)
+    e: np.ndarray           # (2, 3): world axes of the plane normal to it
+    parts: tuple            # part indices moving along axis
+    length: np.ndarray      # distance each part travels over the action (m)
+
+
+def first_contact_steps(prims: list[Primitive], hand: HandModel, action: TouchAction,
+                        offsets: np.ndarray, resolution: float = 5e-4) -> np.ndarray:
+    """First step ``k(x)`` at which ``action`` touches the object displaced by each offset.
+
+    ``offsets`` (N, 3): hypotheses (m) relative to the pose of ``prims``. Returns
+    int16 (N,): 0 if the hand starts in contact, ``action.T`` if it never touches.
+    Each part is a box moving along one of its axes (or not at all: then only a
+    contact at the start counts). The action must keep the hand's orientation
+    (one quat) and change the opening only where the palm stands still.
+    """
+    x = np.asarray(offsets, dtype=float).reshape(-1, 3)
+    if not (isinstance(resolution, (int, float)) and 0 < resolution <= 0.005):
+        raise ValueError(f"resolution must be in (0, 0.005] m, got {resolution!r}")
+    T = action.T
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, action.quat)
+    R = R.reshape(3, 3)
+    start = action.positions[0] + hand.centres(float(action.openings[0])) @ R.T   # (3, 3)
+    end = action.positions[-1] + hand.centres(float(action.openings[-1])) @ R.T
+    # Every part must move on a straight line at a speed proportional to tau.
+    for P, o in ((action.positions, action.openings),):
+        tau = action.tau[:, None]
+        if not (np.allclose(P, P[0] + tau * (P[-1] - P[0]), atol=1e-9)
+                and np.allclose(o, o[0] + tau[:, 0] * (o[-1] - o[0]), atol=1e-9)):
+            raise ValueError(f"action {action.name!r}: the geometry model needs a straight line "
+                             "at constant speed (positions and openings linear in tau)")
+    k = np.full(len(x), T, dtype=np.int64)
+    disp = end - start
+    sweeps: dict[tuple[int, float], list[int]] = {}
+    static = []
+    for j in range(len(PARTS)):
+        if np.linalg.norm(disp[j]) < 1e-9:
+            static.append(j)
+            continue
+        sweeps.setdefault(_leading_axis(R.T @ disp[j], action.name), []).append(j)
+    for (i, sign), parts in sweeps.items():
+        kj = _sweep_steps(prims, hand, R, i, sign, parts, start, disp, x, T, resolution)
+        k = np.minimum(k, kj)
+    for j in static:
+        # A part at rest (the palm during a pinch) touches only if it starts in contact:
+        # probe along the palm normal whether the object enters the box's depth.
+        i = 2
+        s = _leading_displacement(prims, hand, R, i, -1.0, [j], start, x, resolution)[0]
+        depth = 2.0 * hand.half[j, i]
+        k = np.where((s <= 0) & (s >= -depth), 0, k)
+    return k.astype(np.int16)
+
+
+def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution):
+    """Per part in ``parts``: displacement along hand axis ``sign * e_i`` at which its
+    leading face first meets the object displaced by each of ``x``, (len(parts), N)."""
+    a = sign * R[:, i]
+    others = [ax for ax in range(3) if ax != i]
+    e = R[:, others].T                                  # (2, 3)
+    xp = x @ e.T                                        # (N, 2) offsets in the plane
+    xa = x @ a
+    half_plane = hand.half[parts][:, others]           # (p, 2)
+    centre = start[parts] @ e.T                          # (p, 2) footprint centres, x = 0
+    front = start[parts] @ a + hand.half[parts, i]       # (p,)
+    back = start[parts] @ a - hand.half[parts, i]
+    # Lattice of the plane covering every footprint of every hypothesis.
+    lo = (centre[:, None, :] - xp[None]).min(axis=(0, 1)) - half_plane.max(axis=0) - 2 * resolution
+    hi = (centre[:, None, :] - xp[None]).max(axis=(0, 1)) + half_plane.max(axis=0) + 2 * resolution
+    n = np.ceil((hi - lo) / resolution).astype(int) + 1
+    u = lo[0] + resolution * np.arange(n[0])
+    v = lo[1] + resolution * np.arange(n[1])
+    entry = np.full((n[0], n[1]), np.inf)
+    # An interval wholly behind every part's back face for every hypothesis cannot be
+    # reached by the forward motion: drop it.
+    behind = back.min() - xa.max()
+    for prim in prims:
+        c = (prim.pos @ e.T) if np.isfinite(prim.bound) else None
+        if c is not None:
+            r = prim.bound + resolution
+            i0 = np.searchsorted(u, c[0] - r)
+            i1 = np.searchsorted(u, c[0] + r, side="right")
+            j0 = np.searchsorted(v, c[1] - r)
+            j1 = np.searchsorted(v, c[1] + r, side="right")
+            if i0 >= i1 or j0 >= j1:
+                continue
+        else:
+            i0, i1, j0, j1 = 0, n[0], 0, n[1]
+        uu, vv = np.meshgrid(u[i0:i1], v[j0:j1], indexing="ij")
+        origins = uu.reshape(-1, 1) * e[0] + vv.reshape(-1, 1) * e[1]
+        t_in, t_out = ray_interval(prim, origins, a)
+        t_in = np.where((t_in <= t_out) & (t_out >= behind), t_in, np.inf)
+        block = entry[i0:i1, j0:j1]
+        np.minimum(block, t_in.reshape(block.shape), out=block)
+    out = np.empty((len(parts), len(x)))
+    for p in range(len(parts)):
+        r = np.rint(half_plane[p] / resolution).astype(int)
+        reach = ndimage.minimum_filter(entry, size=tuple(2 * r + 1), mode="constant",
+                                       cval=np.inf)
+        q = centre[p][None, :] - xp
+        iu = np.rint((q[:, 0] - lo[0]) / resolution).astype(int)
+        iv = np.rint((q[:, 1] - lo[1]) / resolution).astype(int)
+        out[p] = reach[iu, iv] + xa - front[p]
+    return out
+
+
+def _sweep_steps(prims, hand, R, i, sign, parts, start, disp, x, T, resolution):
+    s = _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution)
+    k = np.full(len(x), T, dtype=np.int64)
+    for p, j in enumerate(parts):
+        length = float(np.linalg.norm(disp[j]))
+        frac = s[p] / length
+        with np.errstate(invalid="ignore"):
+            kj = np.where(frac <= 0, 0,
+                          np.where(frac > 1, T, np.ceil(frac * (T - 1) - 1e-9)))
+        k = np.minimum(k, kj.astype(np.int64))
+    return k

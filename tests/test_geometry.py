@@ -1,0 +1,139 @@
+"""The belief's geometry against MuJoCo: ray entry, signed distance, first contact."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import poke, surface_distance
+
+from nbt_envs.geometry import (
+    HandModel,
+    Primitive,
+    first_contact_steps,
+    object_primitives,
+    ray_interval,
+    signed_distance,
+)
+from nbt_envs.hand import orientation_for
+from nbt_envs.scenes import Scene
+from nbt_envs.touch import TouchAction, Toucher
+
+G = mujoco.mjtGeom
+TABLE = 0.75
+
+
+def _random_rotation(rng):
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    return R.reshape(3, 3)
+
+
+@pytest.mark.parametrize("kind, size", [
+    (G.mjGEOM_BOX, [0.02, 0.01, 0.03]), (G.mjGEOM_CYLINDER, [0.015, 0.03, 0]),
+    (G.mjGEOM_CAPSULE, [0.01, 0.02, 0]), (G.mjGEOM_SPHERE, [0.02, 0, 0])])
+def test_ray_entry_matches_mujoco_ray_geom(kind, size):
+    rng = np.random.default_rng(int(kind))
+    prim = Primitive("p", kind, rng.normal(0, 0.01, 3), _random_rotation(rng), np.array(size, float))
+    hits = 0
+    for _ in range(300):
+        a = rng.normal(size=3)
+        a /= np.linalg.norm(a)
+        # Origins well outside the primitive, aimed near it.
+        o = prim.pos - 0.1 * a + rng.normal(0, 0.012, 3)
+        t_in, t_out = ray_interval(prim, o[None], a)
+        want = mujoco.mju_rayGeom(prim.pos, prim.rot.ravel(), prim.size, o, a, kind)
+        if want < 0:
+            assert t_in[0] > t_out[0] or t_out[0] < 0
+        else:
+            hits += 1
+            assert t_in[0] == pytest.approx(want, abs=1e-9)
+            assert t_out[0] >= t_in[0]
+    assert hits > 50
+
+
+def test_signed_distance_matches_the_closed_form_oracle_and_its_normal_is_the_gradient():
+    scene = Scene.build("mug")
+    m, d = scene.model, scene.data
+    prims = object_primitives(m, d)
+    rng = np.random.default_rng(3)
+    pts = scene.nominal_position + rng.uniform([-0.07, -0.07, -0.01], [0.07, 0.09, 0.11], (400, 3))
+    dist, normal = signed_distance(prims, pts)
+    names = [p.name for p in prims]
+    gids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names]
+    for p, dd in zip(pts, dist, strict=True):
+        oracle = min(surface_distance(m, d, g, p) for g in gids)
+        if dd > 0:   # outside the union: its distance is the nearest surface's
+            assert dd == pytest.approx(oracle, abs=1e-9)
+    # The normal is the gradient of the distance where it is smooth.
+    h = 1e-6
+    outside = np.flatnonzero(dist > 1e-3)[:100]
+    for i in outside:
+        grad = np.array([(signed_distance(prims, pts[i] + h * e)[0][0]
+                          - signed_distance(prims, pts[i] - h * e)[0][0]) / (2 * h)
+                         for e in np.eye(3)])
+        np.testing.assert_allclose(normal[i], grad, atol=1e-4)
+    np.testing.assert_allclose(np.linalg.norm(normal, axis=1), 1.0, atol=1e-9)
+
+
+def _actions():
+    r = 0.014
+    q_y = orientation_for("palm", [0, 0, -1], math.pi / 2)
+    return {
+        "door_handle": [
+            poke("top", "tip_left", [-0.06, -0.055, 1.01], [0, 0, -1], back=0.06, past=0.06),
+            poke("front", "tip_left", [-0.07, -0.065, 1.0], [0, 1, 0], back=0.06, past=0.06),
+            poke("palm_top", "palm", [-0.06, -0.055, 1.01], [0, 0, -1], back=0.06, past=0.06,
+                 opening=0.06, roll="level")],
+        "mug": [
+            poke("rim", "palm", [0.0, 0.0, TABLE + 0.095], [0, 0, -1], opening=0.12, back=0.05,
+                 past=0.05),
+            poke("side", "tip_left", [-0.04, 0.0, 0.8], [1, 0, 0], roll="level", back=0.05,
+                 past=0.05),
+            poke("handle", "tip_left", [0.0, 0.071, 0.8], [0, -1, 0], roll="level", back=0.05,
+                 past=0.05)],
+        "screwdriver": [
+            poke("top", "tip_left", [0.0, 0.0, TABLE + 2 * r], [0, 0, -1], roll=math.pi / 2,
+                 back=0.05, past=0.05),
+            TouchAction.line("pinch", "pinch", "finger_left", [0, 0, TABLE + 0.085],
+                             [0, 0, TABLE + 0.085], q_y, 0.12, opening_end=0.0),
+            TouchAction.line("cage", "cage", "tip_left", [0, 0, TABLE + 0.2],
+                             [0, 0, TABLE + 0.05], q_y, 0.12)],
+    }
+
+
+@pytest.mark.parametrize("name", ["door_handle", "screwdriver", "mug", "cup"])
+def test_predicted_first_contact_is_the_simulated_stop_within_one_step(name):
+    actions = _actions()["mug" if name == "cup" else name]
+    sim, own = Scene.build(name), Scene.build(name)   # the belief builds its own copy
+    prims = object_primitives(own.model, own.data)
+    hand = HandModel.from_model(own.model)
+    toucher = Toucher(sim)
+    rng = np.random.default_rng(7)
+    offsets = rng.uniform(-0.03, 0.03, (60, 3))
+    agree = total = contacts = 0
+    for action in actions:
+        k = first_contact_steps(prims, hand, action, offsets)
+        for off, kk in zip(offsets, k, strict=True):
+            sim.set_object_offset(off)
+            r = toucher.execute(action)
+            ks = r.stop_index if r.stopped else action.T
+            agree += abs(ks - int(kk)) <= 1
+            total += 1
+            contacts += kk < action.T
+    assert agree >= 0.98 * total, f"{agree} of {total}"
+    assert 0.3 * total < contacts   # most hypotheses are touched: the test means something
+
+
+def test_an_action_the_model_cannot_represent_is_refused():
+    own = Scene.build("door_handle")
+    prims = object_primitives(own.model, own.data)
+    hand = HandModel.from_model(own.model)
+    q = orientation_for("palm", [0, 0, -1])
+    diagonal = TouchAction.line("diag", "poke", "palm", [0, -0.1, 1.1], [0.05, -0.05, 1.0], q, 0.1)
+    with pytest.raises(ValueError, match="hand's axes"):
+        first_contact_steps(prims, hand, diagonal, np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="resolution"):
+        first_contact_steps(prims, hand, diagonal, np.zeros((1, 3)), resolution=0.0)
