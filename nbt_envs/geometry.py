@@ -76,6 +76,22 @@ class Primitive:
         return float(np.linalg.norm(s[:3]))
 
 
+def projected_extent(prim: Primitive, axes: np.ndarray) -> np.ndarray:
+    """Half-extent of a (bounded) primitive along each unit vector in ``axes`` (n, 3)."""
+    c = np.abs(np.asarray(axes) @ prim.rot)            # (n, 3): |axis . geom axis i|
+    s = prim.size
+    if prim.kind == G.mjGEOM_BOX:
+        return c @ s[:3]
+    if prim.kind == G.mjGEOM_SPHERE:
+        return np.full(len(c), s[0])
+    side = np.sqrt(np.maximum(0.0, 1.0 - c[:, 2] ** 2))
+    if prim.kind == G.mjGEOM_CYLINDER:
+        return c[:, 2] * s[1] + side * s[0]
+    if prim.kind == G.mjGEOM_CAPSULE:
+        return c[:, 2] * s[1] + s[0]
+    return np.full(len(c), np.inf)
+
+
 def _collides(model: mujoco.MjModel, g: int) -> bool:
     return bool(model.geom_contype[g] or model.geom_conaffinity[g])
 
@@ -309,6 +325,25 @@ def first_contact_steps(prims: list[Primitive], hand: HandModel, action: TouchAc
 
     ``offsets`` (N, 3): hypotheses (m) relative to the pose of ``prims``. Returns
     int16 (N,): 0 if the hand starts in contact, ``action.T`` if it never touches.
+    See :func:`first_contact_travel` for the continuous version.
+    """
+    return steps_from_travel(first_contact_travel(prims, hand, action, offsets, resolution),
+                             action.T)
+
+
+def steps_from_travel(u: np.ndarray, T: int) -> np.ndarray:
+    """The step index of a continuous first-contact position ``u`` (in steps)."""
+    with np.errstate(invalid="ignore"):
+        k = np.where(u <= 0, 0, np.where(u > T - 1, T, np.ceil(np.minimum(u, T) - 1e-9)))
+    return k.astype(np.int16)
+
+
+def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchAction,
+                         offsets: np.ndarray, resolution: float = 5e-4) -> np.ndarray:
+    """Where along ``action`` (in steps, continuous: step k is reached at k) the hand
+    first touches the object displaced by each offset: <= 0 if it starts in contact,
+    ``inf`` if it never does. float64 (N,).
+
     Each part is a box moving along one of its axes (or not at all: then only a
     contact at the start counts). The action must keep the hand's orientation
     (one quat) and change the opening only where the palm stands still.
@@ -323,13 +358,13 @@ def first_contact_steps(prims: list[Primitive], hand: HandModel, action: TouchAc
     start = action.positions[0] + hand.centres(float(action.openings[0])) @ R.T   # (3, 3)
     end = action.positions[-1] + hand.centres(float(action.openings[-1])) @ R.T
     # Every part must move on a straight line at a speed proportional to tau.
-    for P, o in ((action.positions, action.openings),):
-        tau = action.tau[:, None]
-        if not (np.allclose(P, P[0] + tau * (P[-1] - P[0]), atol=1e-9)
-                and np.allclose(o, o[0] + tau[:, 0] * (o[-1] - o[0]), atol=1e-9)):
-            raise ValueError(f"action {action.name!r}: the geometry model needs a straight line "
-                             "at constant speed (positions and openings linear in tau)")
-    k = np.full(len(x), T, dtype=np.int64)
+    P, o = action.positions, action.openings
+    tau = action.tau[:, None]
+    if not (np.allclose(P, P[0] + tau * (P[-1] - P[0]), atol=1e-9)
+            and np.allclose(o, o[0] + tau[:, 0] * (o[-1] - o[0]), atol=1e-9)):
+        raise ValueError(f"action {action.name!r}: the geometry model needs a straight line "
+                         "at constant speed (positions and openings linear in tau)")
+    u = np.full(len(x), np.inf)
     disp = end - start
     sweeps: dict[tuple[int, float], list[int]] = {}
     static = []
@@ -339,16 +374,38 @@ def first_contact_steps(prims: list[Primitive], hand: HandModel, action: TouchAc
             continue
         sweeps.setdefault(_leading_axis(R.T @ disp[j], action.name), []).append(j)
     for (i, sign), parts in sweeps.items():
-        kj = _sweep_steps(prims, hand, R, i, sign, parts, start, disp, x, T, resolution)
-        k = np.minimum(k, kj)
+        s = _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution)
+        for p, j in enumerate(parts):
+            u = np.minimum(u, s[p] / float(np.linalg.norm(disp[j])) * (T - 1))
     for j in static:
         # A part at rest (the palm during a pinch) touches only if it starts in contact:
         # probe along the palm normal whether the object enters the box's depth.
-        i = 2
-        s = _leading_displacement(prims, hand, R, i, -1.0, [j], start, x, resolution)[0]
-        depth = 2.0 * hand.half[j, i]
-        k = np.where((s <= 0) & (s >= -depth), 0, k)
-    return k.astype(np.int16)
+        s = _leading_displacement(prims, hand, R, 2, -1.0, [j], start, x, resolution)[0]
+        depth = 2.0 * hand.half[j, 2]
+        u = np.where((s <= 0) & (s >= -depth), np.minimum(u, 0.0), u)
+    return u
+
+
+def leading_clearance(prims: list[Primitive], hand: HandModel, action: TouchAction,
+                      offsets: np.ndarray, resolution: float = 1e-3) -> float:
+    """The smallest displacement (m) at which a moving hand part of ``action`` meets the
+    object over ``offsets``: negative if the start pose already overlaps it for some."""
+    x = np.asarray(offsets, dtype=float).reshape(-1, 3)
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, action.quat)
+    R = R.reshape(3, 3)
+    start = action.positions[0] + hand.centres(float(action.openings[0])) @ R.T
+    end = action.positions[-1] + hand.centres(float(action.openings[-1])) @ R.T
+    disp = end - start
+    best = np.inf
+    sweeps: dict[tuple[int, float], list[int]] = {}
+    for j in range(len(PARTS)):
+        if np.linalg.norm(disp[j]) >= 1e-9:
+            sweeps.setdefault(_leading_axis(R.T @ disp[j], action.name), []).append(j)
+    for (i, sign), parts in sweeps.items():
+        s = _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution)
+        best = min(best, float(s.min()))
+    return best
 
 
 def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution):
@@ -374,13 +431,13 @@ def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution):
     # reached by the forward motion: drop it.
     behind = back.min() - xa.max()
     for prim in prims:
-        c = (prim.pos @ e.T) if np.isfinite(prim.bound) else None
-        if c is not None:
-            r = prim.bound + resolution
-            i0 = np.searchsorted(u, c[0] - r)
-            i1 = np.searchsorted(u, c[0] + r, side="right")
-            j0 = np.searchsorted(v, c[1] - r)
-            j1 = np.searchsorted(v, c[1] + r, side="right")
+        if prim.kind != G.mjGEOM_PLANE:
+            c = prim.pos @ e.T
+            r = projected_extent(prim, e) + resolution
+            i0 = np.searchsorted(u, c[0] - r[0])
+            i1 = np.searchsorted(u, c[0] + r[0], side="right")
+            j0 = np.searchsorted(v, c[1] - r[1])
+            j1 = np.searchsorted(v, c[1] + r[1], side="right")
             if i0 >= i1 or j0 >= j1:
                 continue
         else:
@@ -401,16 +458,3 @@ def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution):
         iv = np.rint((q[:, 1] - lo[1]) / resolution).astype(int)
         out[p] = reach[iu, iv] + xa - front[p]
     return out
-
-
-def _sweep_steps(prims, hand, R, i, sign, parts, start, disp, x, T, resolution):
-    s = _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution)
-    k = np.full(len(x), T, dtype=np.int64)
-    for p, j in enumerate(parts):
-        length = float(np.linalg.norm(disp[j]))
-        frac = s[p] / length
-        with np.errstate(invalid="ignore"):
-            kj = np.where(frac <= 0, 0,
-                          np.where(frac > 1, T, np.ceil(frac * (T - 1) - 1e-9)))
-        k = np.minimum(k, kj.astype(np.int64))
-    return k

@@ -123,3 +123,54 @@ def contact_log_likelihood(first_contact: np.ndarray, stop_index: int, stopped: 
     if stopped:
         out = out + np.where(stop_index < k, _log(alpha), _log(1.0 - beta))
     return out
+
+
+def cell_contact_log_likelihood(travel: np.ndarray, spread: float, stop_index: int,
+                                stopped: bool, T: int, alpha: float, beta: float,
+                                extra=None) -> np.ndarray:
+    """Eq. 9 integrated over a grid cell: log sum_k P(k | cell) p(readings | k).
+
+    ``travel[c]`` is the continuous first-contact position (in steps) at cell ``c``'s
+    centre; within the cell it is taken uniform over ``travel +/- spread`` steps (a
+    point at ``v`` has first-contact step 0 if ``v <= 0``, ``T`` (never) if
+    ``v > T - 1``, else ``ceil(v)``). ``spread = 0`` gives :func:`contact_log_likelihood`
+    at the centre. ``extra(k)`` (optional) adds a per-step log term (the tactile part).
+    """
+    u = np.asarray(travel, dtype=float)
+    if not (np.isfinite(spread) and spread >= 0):
+        raise ValueError(f"spread must be a finite number >= 0, got {spread!r}")
+
+    def step_of(v):
+        with np.errstate(invalid="ignore"):
+            return np.where(v <= 0, 0, np.where(v > T - 1, T, np.ceil(np.minimum(v, T) - 1e-9)))
+
+    def term(k):
+        ll = contact_log_likelihood(k, stop_index, stopped, T, alpha, beta)
+        return ll if extra is None else ll + extra(k)
+
+    if spread == 0:
+        return term(step_of(u).astype(np.int64))
+    lo, hi = u - spread, u + spread
+    k_lo = step_of(lo).astype(np.int64)
+    k_hi = step_of(hi).astype(np.int64)
+    span = int(np.max(k_hi - k_lo)) if u.size else 0
+    terms, weights = [], []
+    for off in range(span + 1):
+        k = np.minimum(k_lo + off, T)
+        # Bin of step k: (-inf, 0] for 0, (k - 1, k] for 1..T-1, (T - 1, inf) for T.
+        b_lo = np.where(k == 0, -np.inf, k - 1.0)
+        b_hi = np.where(k == 0, 0.0, np.where(k == T, np.inf, k.astype(float)))
+        with np.errstate(invalid="ignore"):
+            w = (np.minimum(hi, b_hi) - np.maximum(lo, b_lo)) / (2 * spread)
+        w = np.where(np.isfinite(u), np.clip(w, 0.0, 1.0), (off == 0) * 1.0)
+        w = np.where(k_lo + off <= k_hi, w, 0.0)
+        terms.append(term(k))
+        weights.append(w)
+    t = np.stack(terms)
+    w = np.stack(weights)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lw = np.where(w > 0, np.log(w) + t, -np.inf)
+    top = lw.max(axis=0)
+    safe = np.where(np.isfinite(top), top, 0.0)
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isfinite(top), safe + np.log(np.exp(lw - safe).sum(axis=0)), -np.inf)

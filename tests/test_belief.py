@@ -130,3 +130,22 @@ def test_bad_likelihood_arguments_raise():
         b.update(np.zeros(3))
     with pytest.raises(ValueError, match="must not contain NaN"):
         b.update(np.full(b.shape, np.nan))
+
+
+@pytest.mark.parametrize("spread", [0.0, 0.3, 0.8, 1.7])
+def test_cell_likelihood_is_the_average_of_the_point_likelihood_over_the_cell(spread):
+    # Oracle: average the point likelihood over many points spread uniformly in the cell.
+    from nbt_envs.sensing import cell_contact_log_likelihood
+    T, alpha, beta = 10, 0.03, 0.1
+    rng = np.random.default_rng(5)
+    u = np.concatenate([rng.uniform(-2, T + 1, 40), [np.inf]])
+    v = np.linspace(-1, 1, 20001)
+    for stop in (0, 3, T - 1):
+        for stopped in (True, False):
+            got = np.exp(cell_contact_log_likelihood(u, spread, stop, stopped, T, alpha, beta))
+            for ui, g in zip(u, got, strict=True):
+                pts = ui + spread * v
+                k = np.where(pts <= 0, 0, np.where(pts > T - 1, T, np.ceil(pts - 1e-9)))
+                want = np.mean(np.exp(contact_log_likelihood(k.astype(int), stop, stopped, T,
+                                                             alpha, beta)))
+                assert g == pytest.approx(want, rel=2e-3, abs=1e-12)

@@ -1,0 +1,91 @@
+"""nbt_envs/DoorHandle-v0: localize a door handle in (x, y, z) by touch."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nbt_envs.actions import poke
+from nbt_envs.envs.base import TaskSpec, TouchEnv
+
+HALF_WIDTH = (0.04, 0.04, 0.04)
+
+
+def paper_actions(origin, half):
+    """Fig. 12: touch the side (front) of the lever, then its top at two places."""
+    o = np.asarray(origin)
+    return [
+        poke("side", "tips", o + [-0.07, -0.065, 0.0], [0, 1, 0], half),
+        poke("top_near", "tips", o + [-0.03, -0.055, 0.01], [0, 0, -1], half),
+        poke("top_far", "tips", o + [-0.10, -0.055, 0.01], [0, 0, -1], half),
+    ]
+
+
+class DoorHandleEnv(TouchEnv):
+    """Localize a door handle by touch.
+
+    ## Description
+    A lever door handle (rose, neck and a 120 mm lever) on a fixed door slab; the
+    robot stands at -y. The handle's position (x, y, z) relative to its nominal
+    pose is unknown: the hand must find it by touching (paper Sections III, V-B).
+
+    ## Action Space
+    ``Discrete(K)``: execute candidate ``k`` of ``env.unwrapped.candidates`` (a
+    guarded move that stops at the first detected contact). ``action_set="paper"``
+    gives the paper's 3 actions: 0 touches the side (front) of the lever, 1 and 2
+    its top near the rose and near its end. ``"generated"`` gives the full set
+    (Section III-C). ``env.unwrapped.action_masks()`` (also ``info["action_mask"]``)
+    marks candidates whose start pose would collide for more than 1% of the belief;
+    stepping a masked one is a documented no-op (``info["action_valid"]`` False,
+    reward 0, the step counts towards ``max_touches``).
+
+    ## Observation Space
+    | key | shape | meaning |
+    |---|---|---|
+    | contact | (5,) int8 | detector flag per surface (palm, finger_left/right, tip_left/right) |
+    | force | (5,) float32 | touch sensor reading per surface (N) |
+    | tactile | (5, 6) float32 | contact position (m) and normal, hand frame; 0 if no contact |
+    | taxels | (3, 16) float32 | 4x4 touch_grid images of the palm and finger pads (row-major) |
+    | travel | (1,) float32 | tau in [0, 1] at which the action stopped |
+    | hand_pose | (7,) float32 | palm position (m) and quaternion (w, x, y, z) at the stop |
+
+    Readings carry the sensor noise (``alpha``, ``beta``, ``sigma_p``, ``sigma_n``).
+
+    ## Rewards
+    The information gain of the env's belief from the touch (KL divergence of
+    posterior from prior, bits) minus ``gamma`` times the hand's path length (m).
+
+    ## Starting State
+    The true offset is drawn from the prior (a cell by its mass, uniform within
+    the cell); the default prior is uniform over +/-40 mm per axis on a 2.5 mm grid
+    (33^3 = 35,937 cells). ``reset(options={"prior": ..., "true_state": ...})``:
+    ``prior`` is ``{"kind": "uniform", "half_width": (3,), "centre": (3,)}``,
+    ``{"kind": "gaussian", "mean": (3,), "std": (3,)}`` or
+    ``{"kind": "array", "probabilities": (1, nx, ny, nz)}``; ``true_state`` is
+    ``{"position": (3,)}`` (offset, m). A prior that excludes the true state is an error.
+
+    ## Episode End
+    Terminated when the position uncertainty sqrt(trace(cov)) falls below
+    ``threshold``; truncated after ``max_touches`` steps.
+
+    ## Arguments
+    * ``alpha`` (0.005), ``beta`` (0.02): false-positive / false-negative rate of the
+      contact detector per step, in [0, 1).
+    * ``sigma_p`` (0.001 m), ``sigma_n`` (0.05): contact position / normal noise, >= 0.
+    * ``grid_spacing`` (0.0025 m, in [0.001, 0.02]): belief grid pitch.
+    * ``max_touches`` (10, in [1, 1000]); ``gamma`` (0, >= 0): action-cost weight.
+    * ``action_set`` ("generated" or "paper"); ``render_mode`` (None or "rgb_array").
+    * ``threshold`` (0.003 m, in (0, 0.1]): position uncertainty that ends the episode.
+    * ``model_threshold`` (0.95, in (0, 1]): probability the most likely model must
+      reach (the door has one model).
+
+    The belief uses the same noise, with alpha and beta at least 1e-3 and sigma_p,
+    sigma_n widened by the cell's extent (see :class:`nbt_envs.envs.base.TouchEnv`).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    spec_task = TaskSpec(
+        name="door_handle", scenes=(("door_handle", None),), labels=("door_handle",),
+        half_width=HALF_WIDTH, table=False, approach=(0.0, -1.0, 0.0),
+        paper_actions=paper_actions)

@@ -1,0 +1,71 @@
+"""nbt_envs/Screwdriver-v0: localize a screwdriver and estimate its handle radius."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nbt_envs.actions import cage, pinch, poke
+from nbt_envs.envs.base import TaskSpec, TouchEnv
+
+HALF_WIDTH = (0.03, 0.03, 0.03)
+RADII = tuple(round(0.008 + 0.001 * i, 3) for i in range(13))
+TABLE = 0.75
+
+
+def paper_actions(origin, half):
+    """Fig. 8: touch the handle from above; pinch the handle; cage and touch the table."""
+    o = np.asarray(origin)
+    table = np.array([o[0], o[1], TABLE])
+    return [
+        poke("top", "tips", o + [0.0, 0.0, 0.014], [0, 0, -1], half, roll=np.pi / 2),
+        pinch("pinch", table + [0.0, 0.0, 0.005], [0, 1, 0]),
+        cage("cage", table, [0, 1, 0], half, 0.04 + half[2]),
+    ]
+
+
+class ScrewdriverEnv(TouchEnv):
+    """Localize a screwdriver lying on a table and estimate its handle radius.
+
+    ## Description
+    A screwdriver (handle, shaft, blade) lies along x on a table whose height is
+    uncertain too. The hidden state is the offset (x, y, z) of the screwdriver and
+    table from their nominal pose and the handle radius r, one of 13 bins of
+    8..20 mm (paper Section IV-A). The simulated scene is built per episode with the
+    true radius. Touching the table tells z, the handle's top z + 2r, a pinch y and 2r.
+
+    ## Action Space
+    ``Discrete(K)``, as in ``DoorHandle-v0``. ``action_set="paper"``: 0 touches the
+    handle from above, 1 pinches it (fingers closing along y), 2 cages it and
+    touches the table.
+
+    ## Observation Space
+    As in ``DoorHandle-v0`` (contact, force, tactile, taxels, travel, hand_pose).
+
+    ## Rewards
+    Information gain of the joint belief bel(x, r) (bits) minus ``gamma`` x path length.
+
+    ## Starting State
+    Offset uniform over +/-30 mm per axis (2.5 mm grid, 25^3 cells) and r uniform
+    over the bins; ``options["prior"]`` as in ``DoorHandle-v0`` (an ``array`` prior
+    has shape (13, 25, 25, 25); uniform and gaussian priors take
+    ``model_probabilities``, 13 numbers). ``true_state``: ``{"position": (3,),
+    "model": bin index}``.
+
+    ## Episode End
+    Terminated when sqrt(trace(cov)) < ``threshold`` and one radius bin holds at
+    least ``model_threshold``; truncated after ``max_touches``.
+
+    ## Arguments
+    As ``DoorHandle-v0``: ``alpha``, ``beta``, ``sigma_p``, ``sigma_n``, ``grid_spacing``,
+    ``max_touches``, ``gamma``, ``action_set``, ``render_mode``, ``threshold``,
+    ``model_threshold``. ``info`` adds ``radius_error_mm`` and ``estimate["radius"]``
+    (posterior mean radius, m).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    spec_task = TaskSpec(
+        name="screwdriver", scenes=tuple(("screwdriver", r) for r in RADII),
+        labels=tuple(f"r{round(r * 1000)}mm" for r in RADII), half_width=HALF_WIDTH,
+        table=True, approach=None, paper_actions=paper_actions, radii=RADII)
