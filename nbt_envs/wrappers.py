@@ -1,0 +1,95 @@
+"""Observation wrappers for learned agents.
+
+* :class:`BeliefFeatures`: the env's belief summarised (posterior mean and
+  covariance, entropy, model marginal, touches used), so a learned agent acts on
+  the same belief as NBT.
+* :class:`TouchHistory`: the last ``k`` raw readings and actions, flattened, for
+  agents that act on readings only.
+
+Both give a flat ``Box`` of float32, as Stable-Baselines3 policies expect.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from nbt_envs.envs.base import TouchEnv
+
+
+def _touch_env(env: gym.Env) -> TouchEnv:
+    base = env.unwrapped
+    if not isinstance(base, TouchEnv):
+        raise ValueError(f"env must wrap an nbt_envs task, got {type(base).__name__}")
+    return base
+
+
+class BeliefFeatures(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Observation = [mean / half-width (3), covariance / half-width^2 (6, upper
+    triangle), entropy / log2(cells) (1), model probabilities (M), touches / max (1)]."""
+
+    def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        base = _touch_env(env)
+        self._half = np.array(base.spec_task.half_width)
+        self._iu = np.triu_indices(3)
+        self._hmax = math.log2(base.inference.points.shape[0] * base.n_models)
+        n = 3 + 6 + 1 + base.n_models + 1
+        lo = np.full(n, -1.0, dtype=np.float32)
+        lo[3:] = 0.0
+        lo[3:9][np.array([1, 2, 4])] = -1.0       # off-diagonal covariances
+        hi = np.ones(n, dtype=np.float32)
+        self.observation_space = spaces.Box(lo, hi, (n,), np.float32)
+
+    def observation(self, observation):
+        base = self.env.unwrapped
+        b = base.belief
+        mean = b.mean() / self._half
+        cov = (b.covariance() / np.outer(self._half, self._half))[self._iu]
+        h = b.entropy_bits() / self._hmax
+        out = np.concatenate([mean, cov, [h], b.model_probabilities(),
+                              [base.steps / base.max_touches]])
+        return np.clip(out, self.observation_space.low, self.observation_space.high) \
+            .astype(np.float32)
+
+
+class TouchHistory(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Observation = the last ``k`` (reading, one-hot action) pairs, oldest first, zeros
+    before the first touches. A reading is the env's Dict observation flattened."""
+
+    def __init__(self, env: gym.Env, k: int = 4):
+        gym.utils.RecordConstructorArgs.__init__(self, k=k)
+        gym.ObservationWrapper.__init__(self, env)
+        _touch_env(env)
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 100:
+            raise ValueError(f"k must be an integer in [1, 100], got {k!r}")
+        self.k = int(k)
+        self._inner = env.observation_space
+        self._n_actions = int(env.action_space.n)
+        self._reading = int(spaces.flatdim(self._inner))
+        n = self.k * (self._reading + self._n_actions)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (n,), np.float32)
+        self._history = np.zeros((self.k, self._reading + self._n_actions), dtype=np.float32)
+        self._last_action = None
+
+    def reset(self, **kwargs):
+        self._history[:] = 0.0
+        self._last_action = None
+        return super().reset(**kwargs)
+
+    def step(self, action):
+        self._last_action = int(action)
+        return super().step(action)
+
+    def observation(self, observation):
+        if self._last_action is not None:
+            row = np.zeros(self._reading + self._n_actions, dtype=np.float32)
+            row[:self._reading] = spaces.flatten(self._inner, observation)
+            row[self._reading + self._last_action] = 1.0
+            self._history = np.roll(self._history, -1, axis=0)
+            self._history[-1] = row
+        return self._history.ravel().copy()

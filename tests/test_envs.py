@@ -1,0 +1,214 @@
+"""The Gymnasium tasks: checkers, determinism, copies, vector envs, errors, random agents."""
+
+import copy
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import nbt_envs
+from nbt_envs.wrappers import BeliefFeatures, TouchHistory
+
+IDS = nbt_envs.ENV_IDS
+DOOR = "nbt_envs/DoorHandle-v0"
+
+
+def _same(a, b):
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _same(a[k], b[k])
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=False)
+    else:
+        assert a == b
+
+
+def _random_episode(env, rng, seed, options=None):
+    obs, info = env.reset(seed=seed, options=options)
+    out = [(obs, 0.0, info)]
+    done = False
+    while not done:
+        allowed = np.flatnonzero(info["action_mask"])
+        a = int(rng.choice(allowed)) if len(allowed) else 0
+        obs, r, term, trunc, info = env.step(a)
+        out.append((obs, r, info))
+        done = term or trunc
+    return out
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("action_set", ["paper", "generated"])
+@pytest.mark.parametrize("wrapper", [None, BeliefFeatures, TouchHistory])
+def test_gymnasium_and_sb3_checkers_pass(env_id, action_set, wrapper):
+    sb3_check = pytest.importorskip("stable_baselines3.common.env_checker").check_env
+    env = gym.make(env_id, action_set=action_set, max_touches=3)
+    if wrapper is not None:
+        env = wrapper(env)
+    check_env(env, skip_render_check=True)
+    sb3_check(env, warn=False)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_paper_action_sets_have_three_named_actions(env_id):
+    env = gym.make(env_id, action_set="paper").unwrapped
+    assert env.action_space.n == 3
+    for c in env.candidates:
+        assert c.kind in ("poke", "pinch", "cage") and c.surface in nbt_envs.SURFACES
+        d = c.direction
+        assert d.shape == (3,) and (np.linalg.norm(d) == pytest.approx(1) or c.kind == "pinch")
+
+
+def test_same_seed_is_bit_identical_over_50_episodes():
+    a, b = (gym.make(DOOR, action_set="paper", max_touches=3) for _ in range(2))
+    ra, rb = np.random.default_rng(0), np.random.default_rng(0)
+    for ep in range(50):
+        for (oa, wa, ia), (ob, wb, ib) in zip(_random_episode(a, ra, ep),
+                                              _random_episode(b, rb, ep), strict=True):
+            _same(oa, ob)
+            assert wa == wb
+            _same(ia, ib)
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_env_copies_continue_identically(how):
+    env = gym.make("nbt_envs/MugCup-v0", action_set="paper").unwrapped
+    env.reset(seed=3)
+    env.step(2)
+    twin = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    for a in (1, 0, 2):
+        o1, r1, t1, u1, i1 = env.step(a)
+        o2, r2, t2, u2, i2 = twin.step(a)
+        _same(o1, o2)
+        assert (r1, t1, u1) == (r2, t2, u2)
+        _same(i1, i2)
+        if t1 or u1:
+            break
+
+
+def test_async_vector_env_with_two_workers():
+    vec = gym.make_vec(DOOR, num_envs=2, vectorization_mode="async",
+                       action_set="paper", max_touches=2)
+    try:
+        obs, info = vec.reset(seed=0)
+        assert obs["contact"].shape == (2, 5)
+        for _ in range(3):
+            obs, r, term, trunc, info = vec.step(np.array([0, 1]))
+            assert r.shape == (2,) and np.all(np.isfinite(r))
+    finally:
+        vec.close()
+
+
+def _true_cell_mass(env):
+    inf = env.inference
+    idx = [int(np.argmin(np.abs(a - v))) for a, v in zip(inf.axes, env.true_position,
+                                                          strict=True)]
+    return env.belief.probabilities()[(env.true_model, *idx)]
+
+
+def _nan_free(x):
+    if isinstance(x, dict):
+        return all(_nan_free(v) for v in x.values())
+    if isinstance(x, (np.ndarray, float)):
+        return bool(np.all(np.isfinite(x)))
+    return True
+
+
+def _random_agent(env_id, episodes, action_set):
+    env = gym.make(env_id, action_set=action_set).unwrapped
+    rng = np.random.default_rng(1)
+    for ep in range(episodes):
+        for obs, r, info in _random_episode(env, rng, 1000 + ep):
+            assert _nan_free(obs) and _nan_free(info) and np.isfinite(r)
+            assert env.observation_space.contains(obs)
+            assert _true_cell_mass(env) > 0
+        scene = env._scenes[env.true_model]
+        assert sum(w.number for w in scene.data.warning) == 0
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_random_agent_short(env_id):
+    _random_agent(env_id, 8, "generated")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", IDS)
+def test_random_agent_200_episodes(env_id):
+    _random_agent(env_id, 200, "generated")
+
+
+def test_render_rgb_array_headless():
+    env = gym.make(DOOR, action_set="paper", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(0)
+    img = env.render()
+    assert img.dtype == np.uint8 and img.shape == (360, 480, 3) and img.std() > 0
+    env.close()
+
+
+def test_a_masked_candidate_is_a_flagged_no_op():
+    env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper").unwrapped
+    obs, info = env.reset(seed=0, options={"true_state": {"position": [0, 0, 0.02], "model": 6}})
+    assert not info["action_mask"][1]        # the pinch would start in the high table
+    before = env.belief.log.copy()
+    obs, r, term, trunc, info = env.step(1)
+    assert info["action_valid"] is False and r == 0.0 and info["touches"] == 0
+    np.testing.assert_array_equal(env.belief.log, before)
+
+
+def test_bad_input_gives_clear_errors():
+    env = gym.make(DOOR, action_set="paper").unwrapped
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.step(0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be in \[0, 2\]"):
+        env.step(3)
+    with pytest.raises(ValueError, match="integer candidate index"):
+        env.step(0.5)
+    with pytest.raises(ValueError, match="kind"):
+        env.reset(options={"prior": {"kind": "beta"}})
+    with pytest.raises(ValueError, match="unknown options"):
+        env.reset(options={"priors": {}})
+    with pytest.raises(ValueError, match="excludes the true state"):
+        env.reset(options={"prior": {"kind": "uniform", "half_width": [0.01] * 3},
+                           "true_state": {"position": [0.03, 0, 0]}})
+    with pytest.raises(ValueError, match="outside the grid"):
+        env.reset(options={"true_state": {"position": [0.2, 0, 0]}})
+    with pytest.raises(ValueError, match="shape"):
+        env.reset(options={"prior": {"kind": "array", "probabilities": np.ones((3, 3))}})
+    with pytest.raises(ValueError, match="position"):
+        env.reset(options={"true_state": {"position": [0, 0]}})
+    env.reset(seed=0, options={"true_state": {"position": [0, 0, 0]}})
+    done = False
+    while not done:
+        *_, term, trunc, _ = env.step(0)
+        done = term or trunc
+    with pytest.raises(RuntimeError, match="episode ended"):
+        env.step(0)
+    for kwargs, word in (({"alpha": 1.0}, "alpha"), ({"grid_spacing": 0.5}, "grid_spacing"),
+                         ({"max_touches": 0}, "max_touches"), ({"action_set": "all"}, "action_set"),
+                         ({"gamma": -1}, "gamma"), ({"render_mode": "ansi"}, "render_mode"),
+                         ({"threshold": 0}, "threshold")):
+        with pytest.raises(ValueError, match=word):
+            gym.make(DOOR, **kwargs)
+
+
+def test_priors_set_the_belief():
+    env = gym.make(DOOR, action_set="paper").unwrapped
+    _, info = env.reset(seed=0, options={"prior": {"kind": "gaussian", "mean": [0.01, 0, 0],
+                                                   "std": [0.005, 0.005, 0.005]}})
+    np.testing.assert_allclose(info["estimate"]["mean"], [0.01, 0, 0], atol=1e-3)
+    _, info = env.reset(seed=0, options={"prior": {"kind": "uniform", "half_width": [0.01] * 3}})
+    assert np.all(np.abs(info["true_state"]["position"]) <= 0.01 + 0.00125)
+
+
+def test_tactile_contact_concentrates_the_belief_on_the_truth():
+    # A noise-free front poke: the belief's mass ends up near the true y.
+    env = gym.make(DOOR, action_set="paper").unwrapped
+    env.reset(seed=2, options={"true_state": {"position": [0.004, -0.011, 0.003]}})
+    env.step(0)
+    y = env.belief.position_marginal().sum(axis=(0, 2))
+    y_mean = y @ env.inference.axes[1]
+    assert abs(y_mean - (-0.011)) < 0.002
