@@ -137,3 +137,46 @@ def bench_scenes(repeats: int = 20) -> list[dict]:
         rows.append({"composer": f"build {name} (Scene.build, incl. settling)",
                      "ms_per_variant": 1e3 * _median_time(lambda name=name: Scene.build(name), 5)})
     return rows
+
+
+def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
+    """Per task (default generated candidates, default noise): the one-time precompute
+    (grid, candidates, first contact of every candidate for every cell; cached for every
+    later episode and env of the configuration), and the medians of ``env.step`` and of
+    the belief update alone (likelihood + Bayes update), over ``steps`` random touches."""
+    import gymnasium as gym
+
+    import nbt_envs
+    from nbt_envs.envs import base
+
+    rows = []
+    for env_id in nbt_envs.ENV_IDS:
+        base._CACHE.clear()
+        t = time.perf_counter()
+        env = gym.make(env_id).unwrapped
+        t_pre = time.perf_counter() - t
+        rng = np.random.default_rng(seed)
+        step_t, update_t = [], []
+        _, info = env.reset(seed=seed)
+        while len(step_t) < steps:
+            allowed = np.flatnonzero(info["action_mask"])
+            a = int(rng.choice(allowed))
+            t = time.perf_counter()
+            _, _, term, trunc, info = env.step(a)
+            step_t.append(time.perf_counter() - t)
+            reading = env._last_reading
+            saved = env.belief.log.copy()
+            t = time.perf_counter()
+            env.belief.update(env._log_likelihood(a, reading))
+            update_t.append(time.perf_counter() - t)
+            env.belief.log = saved
+            if progress is not None:
+                progress(1)
+            if term or trunc:
+                _obs, info = env.reset(seed=int(rng.integers(1 << 30)))
+        rows.append({
+            "env": env_id, "cells": int(env.belief.n_cells), "candidates": len(env.candidates),
+            "precompute_s": t_pre, "step_ms": 1e3 * statistics.median(step_t),
+            "update_ms": 1e3 * statistics.median(update_t),
+        })
+    return rows

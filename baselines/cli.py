@@ -1,6 +1,6 @@
 """The ``nbt-bench`` command line.
 
-Subcommands so far: ``bench touch`` and ``bench scenes`` (speed). Bad arguments
+Subcommands so far: ``bench touch``, ``bench scenes`` and ``bench envs`` (speed). Bad arguments
 exit non-zero with a one-line message.
 """
 
@@ -67,6 +67,14 @@ def cmd_bench(args) -> int:
                 ("ms_per_touch", "ms/touch", ".2f"), ("steps_per_touch", "mj_steps/touch", ".0f"),
                 ("us_per_mj_step", "us/mj_step", ".1f"),
                 ("ratio_to_mj_step", "touch/raw mj_step", ".2f"), ("warnings", "warnings", "d")]
+    elif args.what == "envs":
+        bar, tick = _progress(args.touches * 3, "steps")
+        rows = bench.bench_envs(args.touches, args.seed, progress=tick)
+        bar.close()
+        cols = [("env", "env", ""), ("cells", "cells", "d"), ("candidates", "K", "d"),
+                ("precompute_s", "precompute (s, once)", ".2f"), ("step_ms", "step median (ms)",
+                                                                 ".1f"),
+                ("update_ms", "belief update median (ms)", ".1f")]
     else:
         rows = bench.bench_scenes()
         cols = [("composer", "composition", ""), ("ms_per_variant", "ms", ".1f")]
@@ -82,9 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nbt-bench", description="nbt-envs benchmark tools")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     b = sub.add_parser("bench", help="speed benchmarks")
-    b.add_argument("what", choices=["touch", "scenes"],
-                   help="touch: touches/s and overhead over raw mj_step; scenes: build times")
-    b.add_argument("--touches", type=_positive_int, default=300, help="touches per scene")
+    b.add_argument("what", choices=["touch", "scenes", "envs"],
+                   help="touch: touches/s and overhead over raw mj_step; scenes: build times; "
+                        "envs: env.step, belief update and precompute times per task")
+    b.add_argument("--touches", type=_positive_int, default=300,
+                   help="touches per scene (touch) or steps per task (envs, try 60)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--json", help="also write the table as JSON to this path")
     b.set_defaults(func=cmd_bench)

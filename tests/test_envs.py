@@ -92,10 +92,10 @@ def test_async_vector_env_with_two_workers():
     vec = gym.make_vec(DOOR, num_envs=2, vectorization_mode="async",
                        action_set="paper", max_touches=2)
     try:
-        obs, info = vec.reset(seed=0)
+        obs, _info = vec.reset(seed=0)
         assert obs["contact"].shape == (2, 5)
         for _ in range(3):
-            obs, r, term, trunc, info = vec.step(np.array([0, 1]))
+            obs, r, *_ = vec.step(np.array([0, 1]))
             assert r.shape == (2,) and np.all(np.isfinite(r))
     finally:
         vec.close()
@@ -150,10 +150,10 @@ def test_render_rgb_array_headless():
 
 def test_a_masked_candidate_is_a_flagged_no_op():
     env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper").unwrapped
-    obs, info = env.reset(seed=0, options={"true_state": {"position": [0, 0, 0.02], "model": 6}})
+    _obs, info = env.reset(seed=0, options={"true_state": {"position": [0, 0, 0.02], "model": 6}})
     assert not info["action_mask"][1]        # the pinch would start in the high table
     before = env.belief.log.copy()
-    obs, r, term, trunc, info = env.step(1)
+    _, r, _, _, info = env.step(1)
     assert info["action_valid"] is False and r == 0.0 and info["touches"] == 0
     np.testing.assert_array_equal(env.belief.log, before)
 
