@@ -153,21 +153,25 @@ def poke(name: str, surface: str, target, direction, half_width, roll: float = 0
                             palm_at_target + reach * d, q, opening, T)
 
 
+def _palm_down(axis, tips_at) -> tuple[np.ndarray, np.ndarray]:
+    """Palm facing down, fingers sliding along horizontal ``axis`` (world): the hand
+    orientation and the palm position that puts the fingertips' midpoint at ``tips_at``."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    r = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(r, np.array([0.0, 0.0, 1.0]), float(np.arctan2(a[1], a[0])))
+    q = np.zeros(4)
+    mujoco.mju_mulQuat(q, r, orientation_for("palm", [0.0, 0.0, -1.0], 0.0))
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    return q, np.asarray(tips_at, dtype=float) - R.reshape(3, 3) @ _TIPS
+
+
 def pinch(name: str, centre, axis, T: int = T_STEPS) -> TouchAction:
     """Fingers close from fully open to shut along horizontal ``axis`` (world), palm down,
     the fingertips' midpoint at ``centre``; the palm stands still."""
-    a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    roll = np.arctan2(a[1], a[0])
-    q = orientation_for("palm", [0.0, 0.0, -1.0], 0.0)
-    r = np.zeros(4)
-    mujoco.mju_axisAngle2Quat(r, np.array([0.0, 0.0, 1.0]), roll)
-    out = np.zeros(4)
-    mujoco.mju_mulQuat(out, r, q)
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, out)
-    palm = np.asarray(centre, dtype=float) - R.reshape(3, 3) @ _TIPS
-    return TouchAction.line(name, "pinch", "finger_left", palm, palm, out, OPENING_RANGE[1], T,
+    q, palm = _palm_down(axis, centre)
+    return TouchAction.line(name, "pinch", "finger_left", palm, palm, q, OPENING_RANGE[1], T,
                             opening_end=OPENING_RANGE[0])
 
 
@@ -175,22 +179,11 @@ def cage(name: str, centre, axis, half_width, height: float, T: int = T_STEPS) -
     """Palm down, fingers wide open along horizontal ``axis``, descending over ``centre``
     (the table point below the object) from ``height`` (m) above it, fingertips first,
     until a fingertip meets the table (or the object, if it does not fit between)."""
-    a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    roll = np.arctan2(a[1], a[0])
-    q = orientation_for("palm", [0.0, 0.0, -1.0], 0.0)
-    r = np.zeros(4)
-    mujoco.mju_axisAngle2Quat(r, np.array([0.0, 0.0, 1.0]), roll)
-    out = np.zeros(4)
-    mujoco.mju_mulQuat(out, r, q)
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, out)
+    q, palm = _palm_down(axis, centre)
     d = np.array([0.0, 0.0, -1.0])
-    palm = np.asarray(centre, dtype=float) - R.reshape(3, 3) @ _TIPS
     reach = sweep_extent(d, np.asarray(half_width, dtype=float)) + MARGIN
     return TouchAction.line(name, "cage", "tip_left", palm - (height + reach) * d,
-                            palm + reach * d,
-                            out, OPENING_RANGE[1], T)
+                            palm + reach * d, q, OPENING_RANGE[1], T)
 
 
 def backed_off(action: TouchAction, prims, hand: HandModel, offsets,
@@ -209,11 +202,6 @@ def backed_off(action: TouchAction, prims, hand: HandModel, offsets,
     return TouchAction.line(action.name, action.kind, action.surface, start,
                             action.positions[-1], action.quat, float(action.openings[0]),
                             action.T, opening_end=float(action.openings[-1]))
-
-
-def feasible_fraction(k: np.ndarray, weights: np.ndarray) -> float:
-    """Prior mass of the cells where an action does not start in contact (``k > 0``)."""
-    return float(weights[k > 0].sum())
 
 
 def generated(prims: list[Primitive], origin, half_width, table: bool,
@@ -259,13 +247,14 @@ def generated(prims: list[Primitive], origin, half_width, table: bool,
 
 
 def level_roll(surface: str, direction) -> float:
-    """The roll (rad) about ``direction`` that keeps the palm's long side (hand x) horizontal."""
-    label = "palm" if surface == "palm" else "tip_left"
+    """The roll (rad) about ``direction`` that keeps the palm's long side (hand x)
+    horizontal; ``surface`` is a hand surface name or ``"tips"``."""
+    label = "tip_left" if surface == "tips" else surface
     best, roll = np.inf, 0.0
     for r in np.linspace(0.0, np.pi, 181):
         R = np.zeros(9)
         mujoco.mju_quat2Mat(R, orientation_for(label, direction, r))
         tilt = abs(R[6])     # world z component of the hand's x axis
         if tilt < best - 1e-12:
-            best, roll = tilt, float(r)
+            best, roll = tilt, r
     return roll

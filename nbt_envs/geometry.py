@@ -338,6 +338,42 @@ def steps_from_travel(u: np.ndarray, T: int) -> np.ndarray:
     return k.astype(np.int16)
 
 
+@dataclass(frozen=True)
+class PartMotion:
+    """How the hand's parts move along an action: ``R`` the hand orientation (3, 3),
+    ``start`` / ``disp`` the part centres at tau = 0 and their displacement over the
+    action (3 parts, 3), ``sweeps`` {(hand axis, sign): moving parts}, ``static`` the
+    parts at rest."""
+
+    R: np.ndarray
+    start: np.ndarray
+    disp: np.ndarray
+    sweeps: dict
+    static: tuple
+
+    @classmethod
+    def of(cls, hand: HandModel, action: TouchAction) -> "PartMotion":
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, action.quat)
+        R = R.reshape(3, 3)
+        start = action.positions[0] + hand.centres(float(action.openings[0])) @ R.T
+        end = action.positions[-1] + hand.centres(float(action.openings[-1])) @ R.T
+        disp = end - start
+        sweeps: dict[tuple[int, float], list[int]] = {}
+        static = []
+        for j in range(len(PARTS)):
+            if np.linalg.norm(disp[j]) < 1e-9:
+                static.append(j)
+            else:
+                sweeps.setdefault(_leading_axis(R.T @ disp[j], action.name), []).append(j)
+        return cls(R, start, disp, sweeps, tuple(static))
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """Distance (m) each part travels over the action."""
+        return np.linalg.norm(self.disp, axis=1)
+
+
 def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchAction,
                          offsets: np.ndarray, resolution: float = 5e-4) -> np.ndarray:
     """Where along ``action`` (in steps, continuous: step k is reached at k) the hand
@@ -352,11 +388,6 @@ def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchA
     if not (isinstance(resolution, (int, float)) and 0 < resolution <= 0.005):
         raise ValueError(f"resolution must be in (0, 0.005] m, got {resolution!r}")
     T = action.T
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, action.quat)
-    R = R.reshape(3, 3)
-    start = action.positions[0] + hand.centres(float(action.openings[0])) @ R.T   # (3, 3)
-    end = action.positions[-1] + hand.centres(float(action.openings[-1])) @ R.T
     # Every part must move on a straight line at a speed proportional to tau.
     P, o = action.positions, action.openings
     tau = action.tau[:, None]
@@ -364,23 +395,17 @@ def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchA
             and np.allclose(o, o[0] + tau[:, 0] * (o[-1] - o[0]), atol=1e-9)):
         raise ValueError(f"action {action.name!r}: the geometry model needs a straight line "
                          "at constant speed (positions and openings linear in tau)")
+    mo = PartMotion.of(hand, action)
+    lengths = mo.lengths
     u = np.full(len(x), np.inf)
-    disp = end - start
-    sweeps: dict[tuple[int, float], list[int]] = {}
-    static = []
-    for j in range(len(PARTS)):
-        if np.linalg.norm(disp[j]) < 1e-9:
-            static.append(j)
-            continue
-        sweeps.setdefault(_leading_axis(R.T @ disp[j], action.name), []).append(j)
-    for (i, sign), parts in sweeps.items():
-        s = _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution)
+    for (i, sign), parts in mo.sweeps.items():
+        s = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x, resolution)
         for p, j in enumerate(parts):
-            u = np.minimum(u, s[p] / float(np.linalg.norm(disp[j])) * (T - 1))
-    for j in static:
+            u = np.minimum(u, s[p] / float(lengths[j]) * (T - 1))
+    for j in mo.static:
         # A part at rest (the palm during a pinch) touches only if it starts in contact:
         # probe along the palm normal whether the object enters the box's depth.
-        s = _leading_displacement(prims, hand, R, 2, -1.0, [j], start, x, resolution)[0]
+        s = _leading_displacement(prims, hand, mo.R, 2, -1.0, [j], mo.start, x, resolution)[0]
         depth = 2.0 * hand.half[j, 2]
         u = np.where((s <= 0) & (s >= -depth), np.minimum(u, 0.0), u)
     return u
@@ -391,19 +416,10 @@ def leading_clearance(prims: list[Primitive], hand: HandModel, action: TouchActi
     """The smallest displacement (m) at which a moving hand part of ``action`` meets the
     object over ``offsets``: negative if the start pose already overlaps it for some."""
     x = np.asarray(offsets, dtype=float).reshape(-1, 3)
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, action.quat)
-    R = R.reshape(3, 3)
-    start = action.positions[0] + hand.centres(float(action.openings[0])) @ R.T
-    end = action.positions[-1] + hand.centres(float(action.openings[-1])) @ R.T
-    disp = end - start
+    mo = PartMotion.of(hand, action)
     best = np.inf
-    sweeps: dict[tuple[int, float], list[int]] = {}
-    for j in range(len(PARTS)):
-        if np.linalg.norm(disp[j]) >= 1e-9:
-            sweeps.setdefault(_leading_axis(R.T @ disp[j], action.name), []).append(j)
-    for (i, sign), parts in sweeps.items():
-        s = _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution)
+    for (i, sign), parts in mo.sweeps.items():
+        s = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x, resolution)
         best = min(best, float(s.min()))
     return best
 

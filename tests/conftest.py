@@ -7,6 +7,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 import numpy as np
 
+from nbt_envs.actions import level_roll
 from nbt_envs.hand import orientation_for
 from nbt_envs.touch import TouchAction
 
@@ -36,18 +37,6 @@ def surface_distance(model, data, geom, point):
         z = np.clip(local[2], -size[1], size[1])
         return abs(np.linalg.norm(local - np.array([0.0, 0.0, z])) - size[0])
     raise AssertionError(f"no oracle for geom type {t}")
-
-
-def level_roll(surface, direction):
-    """The roll about ``direction`` that keeps the palm's long side (hand x) horizontal."""
-    best, roll = np.inf, 0.0
-    for r in np.linspace(0.0, np.pi, 181):
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, orientation_for(surface, direction, r))
-        tilt = abs(R[6])  # z component of the hand's x axis
-        if tilt < best - 1e-12:
-            best, roll = tilt, r
-    return roll
 
 
 def poke(name, surface, target, direction, back=0.1, past=0.03, roll=0.0, opening=0.0, T=40):

@@ -24,7 +24,13 @@ from gymnasium import spaces
 
 from nbt_envs.actions import backed_off, generated
 from nbt_envs.belief import Belief
-from nbt_envs.geometry import HandModel, first_contact_travel, object_primitives, signed_distance
+from nbt_envs.geometry import (
+    HandModel,
+    PartMotion,
+    first_contact_travel,
+    object_primitives,
+    signed_distance,
+)
 from nbt_envs.hand import SURFACES, TAXEL_PADS, TAXEL_SHAPE
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import SensorNoise, cell_contact_log_likelihood
@@ -108,13 +114,7 @@ def inference_for(spec: TaskSpec, spacing: float, action_set: str) -> Inference:
         usable = (u > 0).mean(axis=(1, 2)) > 0.01
         cands = [a for a, ok in zip(cands, usable, strict=True) if ok]
         u = u[usable]
-    steps = []
-    for a in cands:
-        R = np.empty(9)
-        mujoco.mju_quat2Mat(R, a.quat)
-        c0 = a.positions[0] + hand.centres(float(a.openings[0])) @ R.reshape(3, 3).T
-        c1 = a.positions[-1] + hand.centres(float(a.openings[-1])) @ R.reshape(3, 3).T
-        steps.append(float(np.linalg.norm(c1 - c0, axis=1).max()) / (a.T - 1))
+    steps = [float(PartMotion.of(hand, a).lengths.max()) / (a.T - 1) for a in cands]
     inf = Inference(axes, points, prims, origin, cands, u, np.array(steps))
     inf.blocked = [np.flatnonzero(uu.ravel() <= 0) for uu in u]
     _CACHE[key] = inf
@@ -309,6 +309,7 @@ class TouchEnv(gym.Env):
                                                               log_prior)
         inf = self.inference
         self.belief = Belief(inf.axes, self.n_models, log_prior)
+        self._refresh_mask()
         scene = self._scene(self.true_model)
         mujoco.mj_resetData(scene.model, scene.data)
         scene.set_object_offset(self.true_position)
@@ -336,9 +337,8 @@ class TouchEnv(gym.Env):
         a = int(action)
         if not 0 <= a < len(self.candidates):
             raise ValueError(f"action must be in [0, {len(self.candidates) - 1}], got {a}")
-        mask = self.action_masks()
         self.steps += 1
-        if not mask[a]:
+        if not self._mask[a]:
             # Documented no-op: a masked candidate is not executed (its start pose would
             # collide); the step counts towards max_touches, the belief is unchanged.
             obs = self._observation(self._last_reading)
@@ -350,6 +350,7 @@ class TouchEnv(gym.Env):
         reading = self._touchers[m].execute(cand, self.noise, self.np_random)
         before = self.belief.log.copy()
         self.belief.update(self._log_likelihood(a, reading))
+        self._refresh_mask()
         post = self.belief.probabilities()
         ig = float((post * (self.belief.log - before)).sum() / _LN2)
         ig = max(ig, 0.0)
@@ -367,8 +368,12 @@ class TouchEnv(gym.Env):
         """Bool (K,): candidates whose start pose is in contact for at most 1% of the belief."""
         if self.belief is None:
             return np.ones(len(self.candidates), dtype=bool)
+        return self._mask.copy()
+
+    def _refresh_mask(self) -> None:
+        # Called whenever the belief changes (reset, update, restore).
         p = self.belief.probabilities().ravel()
-        return np.array([p[b].sum() <= MAX_BLOCKED for b in self.inference.blocked])
+        self._mask = np.array([p[b].sum() <= MAX_BLOCKED for b in self.inference.blocked])
 
     # --- inference --------------------------------------------------------------------
     def _log_likelihood(self, a: int, reading) -> np.ndarray:
@@ -530,6 +535,7 @@ class TouchEnv(gym.Env):
         self.true_model = state["true_model"]
         self.true_position = state["true_position"]
         self.belief.log = state["belief"].copy()
+        self._refresh_mask()
         self.touches, self.steps = state["touches"], state["steps"]
         self.path_length, self._done = state["path_length"], state["done"]
         self._last_reading = state["reading"]
