@@ -45,6 +45,18 @@ class Belief:
         self.points = np.stack([g.ravel() for g in grids], axis=1)   # (cells, 3)
 
     @property
+    def log(self) -> np.ndarray:
+        """log bel(x, m), normalised, shape :attr:`shape`. Assign a new array to change
+        it (``b.log = ...`` or ``b.log += ...``); do not write into it in place."""
+        return self._log
+
+    @log.setter
+    def log(self, value) -> None:
+        self._log = value
+        self._p = None          # the cached probabilities belong to the old array
+        self._marg = None
+
+    @property
     def n_cells(self) -> int:
         """Number of joint cells (models x positions)."""
         return int(np.prod(self.shape))
@@ -59,8 +71,12 @@ class Belief:
 
     def _normalize(self) -> None:
         top = self._check_mass(self.log)
-        self.log -= top
-        self.log -= np.log(np.exp(self.log).sum())
+        log = self.log - top
+        p = np.exp(log)
+        total = p.sum()
+        self.log = log - np.log(total)
+        self._p = p / total
+        self._p.setflags(write=False)
 
     def update(self, log_likelihood) -> None:
         """Eq. 2: multiply by a likelihood (given as logs, shape :attr:`shape`), renormalise."""
@@ -76,29 +92,42 @@ class Belief:
 
     def probabilities(self) -> np.ndarray:
         """bel(x, m) as probabilities, shape :attr:`shape`, summing to 1."""
-        return np.exp(self.log)
+        return self._probs().copy()
+
+    def _probs(self) -> np.ndarray:
+        # Cached until the log-weights change; read-only.
+        if self._p is None:
+            self._p = np.exp(self.log)
+            self._p.setflags(write=False)
+        return self._p
 
     def entropy_bits(self) -> float:
         """Entropy of the joint belief (bits)."""
-        p = self.probabilities()
+        p = self._probs()
         nz = p > 0
         return float(-(p[nz] * self.log[nz]).sum() / np.log(2.0))
 
     def model_probabilities(self) -> np.ndarray:
         """Eqs. 16-18: p(m), the marginal over positions."""
-        return self.probabilities().reshape(self.shape[0], -1).sum(axis=1)
+        return self._probs().reshape(self.shape[0], -1).sum(axis=1)
 
     def position_marginal(self) -> np.ndarray:
         """bel(x), summed over models, shape (nx, ny, nz)."""
-        return self.probabilities().sum(axis=0)
+        return self._marginal().copy()
+
+    def _marginal(self) -> np.ndarray:
+        if self._marg is None:
+            self._marg = self._probs().sum(axis=0)
+            self._marg.setflags(write=False)
+        return self._marg
 
     def mean(self) -> np.ndarray:
         """Posterior mean position (m)."""
-        return self.position_marginal().ravel() @ self.points
+        return self._marginal().ravel() @ self.points
 
     def covariance(self) -> np.ndarray:
         """Posterior position covariance (m^2), 3 x 3."""
-        w = self.position_marginal().ravel()
+        w = self._marginal().ravel()
         d = self.points - w @ self.points
         return (d * w[:, None]).T @ d
 

@@ -252,6 +252,60 @@ def signed_distance(prims: list[Primitive], points: np.ndarray):
     return best, normal
 
 
+def near_surface_distance(prims: list[Primitive], point, axes, cutoff: float):
+    """Signed distance and outward normal from ``point - x`` to the union of ``prims``
+    for every offset ``x`` of the grid ``axes`` (shape (nx, ny, nz) and (nx, ny, nz, 3)),
+    exact wherever ``|distance| <= cutoff`` and ``inf`` (normal 0) elsewhere.
+
+    Each primitive is evaluated only on the block of cells where ``point - x`` lies
+    within ``cutoff`` of its bounding box: the cost follows the surface near the point,
+    not the grid.
+    """
+    z = np.asarray(point, dtype=float)
+    shape = tuple(len(a) for a in axes)
+    best = np.full(shape, np.inf)
+    normal = np.zeros((*shape, 3))
+    world = np.eye(3)
+    for prim in prims:
+        # Cell ranges per axis: where point - x is within cutoff of the bounding box (or,
+        # for a half-space, on its inner side up to cutoff out: a point deep inside one
+        # primitive is far from the union's surface).
+        lo_x = z - prim.pos
+        hi_x = z - prim.pos
+        if prim.kind == G.mjGEOM_PLANE:
+            n = prim.rot[:, 2]
+            i = int(np.argmax(np.abs(n)))
+            lo_x, hi_x = np.full(3, -np.inf), np.full(3, np.inf)
+            if abs(abs(n[i]) - 1.0) < 1e-12:
+                c = z[i] - prim.pos[i]
+                if n[i] > 0:
+                    lo_x[i] = c - cutoff
+                else:
+                    hi_x[i] = c + cutoff
+        else:
+            ext = projected_extent(prim, world) + cutoff
+            lo_x, hi_x = lo_x - ext, hi_x + ext
+        lo_hi = [(np.searchsorted(a, lo_x[i]), np.searchsorted(a, hi_x[i], side="right"))
+                 for i, a in enumerate(axes)]
+        if any(lo >= hi for lo, hi in lo_hi):
+            continue
+        block = tuple(slice(lo, hi) for lo, hi in lo_hi)
+        sub = np.meshgrid(*(a[sl] for a, sl in zip(axes, block, strict=True)), indexing="ij")
+        q = z - np.stack([g.ravel() for g in sub], axis=1)
+        d, grad = _sdf_local(prim.kind, (q - prim.pos) @ prim.rot, prim.size)
+        bshape = sub[0].shape
+        d = d.reshape(bshape)
+        cur = best[block]
+        better = d < cur
+        cur[better] = d[better]
+        nb = normal[block]
+        nb[better] = (grad @ prim.rot.T).reshape(*bshape, 3)[better]
+    far = np.abs(best) > cutoff
+    best[far] = np.inf
+    normal[far] = 0.0
+    return best, normal
+
+
 # --- the hand ----------------------------------------------------------------------
 
 @dataclass(frozen=True)

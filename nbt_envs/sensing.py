@@ -127,50 +127,67 @@ def contact_log_likelihood(first_contact: np.ndarray, stop_index: int, stopped: 
 
 def cell_contact_log_likelihood(travel: np.ndarray, spread: float, stop_index: int,
                                 stopped: bool, T: int, alpha: float, beta: float,
-                                extra=None) -> np.ndarray:
+                                tactile=None) -> np.ndarray:
     """Eq. 9 integrated over a grid cell: log sum_k P(k | cell) p(readings | k).
 
     ``travel[c]`` is the continuous first-contact position (in steps) at cell ``c``'s
     centre; within the cell it is taken uniform over ``travel +/- spread`` steps (a
     point at ``v`` has first-contact step 0 if ``v <= 0``, ``T`` (never) if
     ``v > T - 1``, else ``ceil(v)``). ``spread = 0`` gives :func:`contact_log_likelihood`
-    at the centre. ``extra(k)`` (optional) adds a per-step log term (the tactile part).
+    at the centre.
+
+    ``tactile`` (optional) is ``(real, phantom)``: the log density of the tactile
+    reading per cell if its contact is real (first contact at or before the stop),
+    and the log density if the stop was a false positive (scalar); they multiply the
+    terms of the steps ``k <= stop_index`` and ``k > stop_index`` respectively.
+
+    The readings' likelihood depends on the cell only through k, so it is a table
+    over k = 0..T looked up per cell: a few passes over the cells.
     """
     u = np.asarray(travel, dtype=float)
     if not (np.isfinite(spread) and spread >= 0):
         raise ValueError(f"spread must be a finite number >= 0, got {spread!r}")
-
-    def step_of(v):
-        with np.errstate(invalid="ignore"):
-            return np.where(v <= 0, 0, np.where(v > T - 1, T, np.ceil(np.minimum(v, T) - 1e-9)))
-
-    def term(k):
-        ll = contact_log_likelihood(k, stop_index, stopped, T, alpha, beta)
-        return ll if extra is None else ll + extra(k)
+    table = contact_log_likelihood(np.arange(T + 1), stop_index, stopped, T, alpha, beta)
+    scale = float(np.max(table))
+    if not np.isfinite(scale):
+        return np.full(u.shape, -np.inf)
+    e = np.exp(table - scale)                      # p(readings | k) / exp(scale)
+    if tactile is None:
+        e_in, e_out = e, e
+    else:
+        real, phantom = tactile
+        ks = np.arange(T + 1)
+        e_in, e_out = np.where(ks <= stop_index, e, 0.0), np.where(ks > stop_index, e, 0.0)
 
     if spread == 0:
-        return term(step_of(u).astype(np.int64))
-    lo, hi = u - spread, u + spread
-    k_lo = step_of(lo).astype(np.int64)
-    k_hi = step_of(hi).astype(np.int64)
-    span = int(np.max(k_hi - k_lo)) if u.size else 0
-    terms, weights = [], []
-    for off in range(span + 1):
-        k = np.minimum(k_lo + off, T)
-        # Bin of step k: (-inf, 0] for 0, (k - 1, k] for 1..T-1, (T - 1, inf) for T.
-        b_lo = np.where(k == 0, -np.inf, k - 1.0)
-        b_hi = np.where(k == 0, 0.0, np.where(k == T, np.inf, k.astype(float)))
         with np.errstate(invalid="ignore"):
-            w = (np.minimum(hi, b_hi) - np.maximum(lo, b_lo)) / (2 * spread)
-        w = np.where(np.isfinite(u), np.clip(w, 0.0, 1.0), (off == 0) * 1.0)
-        w = np.where(k_lo + off <= k_hi, w, 0.0)
-        terms.append(term(k))
-        weights.append(w)
-    t = np.stack(terms)
-    w = np.stack(weights)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lw = np.where(w > 0, np.log(w) + t, -np.inf)
-    top = lw.max(axis=0)
-    safe = np.where(np.isfinite(top), top, 0.0)
+            k = np.where(u <= 0, 0, np.where(u > T - 1, T, np.ceil(np.minimum(u, T) - 1e-9)))
+        k = k.astype(np.int64)
+        a, b = e_in[k], (e_out[k] if tactile is not None else 0.0)
+    else:
+        # The window average of the step function f(v) = e[k(v)] is a difference of its
+        # antiderivative, which is piecewise linear with knots at the integer steps.
+        a = _window_mean(e_in, u, spread, T)
+        b = _window_mean(e_out, u, spread, T) if tactile is not None else 0.0
+    with np.errstate(divide="ignore"):
+        if tactile is None:
+            return scale + np.log(a)
+        return scale + np.log(a * np.exp(real) + b * np.exp(phantom))
+
+
+def _window_mean(e: np.ndarray, u: np.ndarray, spread: float, T: int) -> np.ndarray:
+    """Mean of f(v) = e[k(v)] over v in [u - spread, u + spread], per element of ``u``
+    (k(v) = 0 for v <= 0, ceil(v) for 0 < v <= T - 1, T beyond; u = +/-inf: e[T] / e[0])."""
+    knots = np.concatenate([[0.0], np.cumsum(e[1:T])])      # G(j) = sum_{i=1..j} e[i]
+    slope = e[1:T]                                            # on (j, j + 1]: e[j + 1]
+
+    def G(v):
+        c = np.clip(v, 0.0, T - 1.0)
+        j = np.minimum(c.astype(np.int64), T - 2)              # knots are the integers
+        inside = knots[j] + (c - j) * slope[j]
+        return inside + np.minimum(v, 0.0) * e[0] + np.maximum(v - (T - 1.0), 0.0) * e[T]
+
     with np.errstate(invalid="ignore"):
-        return np.where(np.isfinite(top), safe + np.log(np.exp(lw - safe).sum(axis=0)), -np.inf)
+        # (rounding can leave a tiny negative where the mean is 0)
+        out = np.maximum((G(u + spread) - G(u - spread)) / (2.0 * spread), 0.0)
+    return np.where(np.isposinf(u), e[T], np.where(np.isneginf(u), e[0], out))

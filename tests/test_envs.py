@@ -202,6 +202,10 @@ def test_priors_set_the_belief():
     np.testing.assert_allclose(info["estimate"]["mean"], [0.01, 0, 0], atol=1e-3)
     _, info = env.reset(seed=0, options={"prior": {"kind": "uniform", "half_width": [0.01] * 3}})
     assert np.all(np.abs(info["true_state"]["position"]) <= 0.01 + 0.00125)
+    # Cells outside the box carry no mass and never make the reward NaN.
+    _, reward, *_, info = env.step(0)
+    assert np.isfinite(reward) and np.isfinite(info["ig_bits"])
+    assert env.belief.probabilities()[:, np.abs(env.inference.axes[0]) > 0.011].sum() == 0
 
 
 def test_tactile_contact_concentrates_the_belief_on_the_truth():

@@ -137,3 +137,29 @@ def test_an_action_the_model_cannot_represent_is_refused():
         first_contact_steps(prims, hand, diagonal, np.zeros((1, 3)))
     with pytest.raises(ValueError, match="resolution"):
         first_contact_steps(prims, hand, diagonal, np.zeros((1, 3)), resolution=0.0)
+
+
+@pytest.mark.parametrize("name", ["door_handle", "mug", "screwdriver"])
+def test_near_surface_distance_equals_the_full_evaluation_within_the_cutoff(name):
+    from nbt_envs.geometry import near_surface_distance
+    scene = Scene.build(name)
+    prims = object_primitives(scene.model, scene.data)
+    axes = [np.linspace(-0.03, 0.03, 13)] * 3
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    rng = np.random.default_rng(11)
+    cutoff = 0.005
+    hits = 0
+    for _ in range(5):
+        # A point near the surface of a random primitive.
+        p = prims[rng.integers(len(prims))]
+        if p.kind == G.mjGEOM_PLANE:
+            p = prims[0]
+        z = p.pos + rng.normal(0, 0.02, 3)
+        d, n = near_surface_distance(prims, z, axes, cutoff)
+        full, full_n = signed_distance(prims, z - grid)
+        near = np.abs(full) <= cutoff
+        np.testing.assert_allclose(d.ravel()[near], full[near], atol=1e-12)
+        np.testing.assert_allclose(n.reshape(-1, 3)[near], full_n[near], atol=1e-12)
+        assert np.all(np.isinf(d.ravel()[~near]))
+        hits += near.sum()
+    assert hits > 20

@@ -14,13 +14,14 @@ configuration and shared by every env of that configuration in the process.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, ClassVar
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
+from scipy import sparse
 
 from nbt_envs.actions import backed_off, generated
 from nbt_envs.belief import Belief
@@ -28,8 +29,8 @@ from nbt_envs.geometry import (
     HandModel,
     PartMotion,
     first_contact_travel,
+    near_surface_distance,
     object_primitives,
-    signed_distance,
 )
 from nbt_envs.hand import SURFACES, TAXEL_PADS, TAXEL_SHAPE
 from nbt_envs.scenes import Scene
@@ -70,7 +71,7 @@ class Inference:
     candidates: list
     travel: np.ndarray            # (K, models, cells) float32: first contact, in steps
     step_length: np.ndarray       # (K,): travel (m) of the leading part per step
-    blocked: list = field(default_factory=list)   # per action: flat joint indices with k == 0
+    blocked: object = None        # sparse (K, joint cells): 1 where the start is in contact
 
 
 _CACHE: dict = {}
@@ -116,7 +117,9 @@ def inference_for(spec: TaskSpec, spacing: float, action_set: str) -> Inference:
         u = u[usable]
     steps = [float(PartMotion.of(hand, a).lengths.max()) / (a.T - 1) for a in cands]
     inf = Inference(axes, points, prims, origin, cands, u, np.array(steps))
-    inf.blocked = [np.flatnonzero(uu.ravel() <= 0) for uu in u]
+    rows, cols = np.nonzero(u.reshape(len(cands), -1) <= 0)
+    inf.blocked = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)),
+                                    shape=(len(cands), u[0].size))
     _CACHE[key] = inf
     return inf
 
@@ -351,8 +354,9 @@ class TouchEnv(gym.Env):
         before = self.belief.log.copy()
         self.belief.update(self._log_likelihood(a, reading))
         self._refresh_mask()
-        post = self.belief.probabilities()
-        ig = float((post * (self.belief.log - before)).sum() / _LN2)
+        post = self.belief._probs()
+        live = post > 0        # cells the prior excludes stay at -inf: no 0 * nan
+        ig = float((post[live] * (self.belief.log[live] - before[live])).sum() / _LN2)
         ig = max(ig, 0.0)
         self.touches += 1
         self.path_length += cand.path_length
@@ -372,8 +376,7 @@ class TouchEnv(gym.Env):
 
     def _refresh_mask(self) -> None:
         # Called whenever the belief changes (reset, update, restore).
-        p = self.belief.probabilities().ravel()
-        self._mask = np.array([p[b].sum() <= MAX_BLOCKED for b in self.inference.blocked])
+        self._mask = self.inference.blocked @ self.belief._probs().ravel() <= MAX_BLOCKED
 
     # --- inference --------------------------------------------------------------------
     def _log_likelihood(self, a: int, reading) -> np.ndarray:
@@ -384,40 +387,34 @@ class TouchEnv(gym.Env):
         # +/- half a cell along the motion (the same variance as a uniform cell), plus
         # 0.5 mm of model slack.
         spread = (0.5 * self.grid_spacing + 5e-4) / inf.step_length[a]
-        extra = None
-        if reading.stopped:
-            tac, floor = self._tactile_log_likelihood(reading)
-            stop = reading.stop_index
-            extra = lambda k: np.where(k <= stop, tac, floor)
+        tactile = self._tactile_log_likelihood(reading) if reading.stopped else None
         ll = cell_contact_log_likelihood(u, spread, reading.stop_index, reading.stopped,
-                                         cand.T, self.model_alpha, self.model_beta, extra)
+                                         cand.T, self.model_alpha, self.model_beta, tactile)
         return ll.reshape(self.belief.shape)
 
     def _tactile_log_likelihood(self, reading):
-        """Eqs. 10-11 for every flagged surface, per cell in contact at the stop; a cell
-        not in contact explains the reading as a false positive, with the density of a
-        reading 3 sigma off (the floor). Cells whose mass is below 1e-22 of the peak get
-        the floor too (they stay negligible either way)."""
+        """Eqs. 10-11 for every flagged surface: ``(real, phantom)`` log densities.
+        ``real`` (models, cells): the reading's density if the cell's contact is real,
+        floored at the density of a reading 3 sigma off in both position and normal;
+        ``phantom``: that floor, the density given to a false positive. A cell whose
+        surface lies farther than sqrt(18) sigma_p from the contact point is at the
+        floor whatever the normal, so only cells near the surface are evaluated."""
         sp, sn = self.model_sigma_p, self.model_sigma_n
         norm = -math.log(math.sqrt(2 * math.pi) * sp) - math.log(math.sqrt(2 * math.pi) * sn)
         floor1 = norm - 0.5 * 9 - 0.5 * 9
+        cutoff = math.sqrt(18.0) * sp
         flagged = np.flatnonzero(reading.contact)
-        shape = (self.n_models, len(self.inference.points))
-        out = np.zeros(shape)
-        log = self.belief.log.reshape(shape)
-        live = log > log.max() - 50.0
-        pts = self.inference.points
+        axes = self.inference.axes
+        out = np.zeros((self.n_models, *(len(a) for a in axes)))
         for s in flagged:
             z = reading.to_world(reading.position[s])
             n = reading.direction_to_world(reading.normal[s])
             for m, prims in enumerate(self.inference.prims):
-                cells = np.flatnonzero(live[m])
-                d, nrm = signed_distance(prims, z - pts[cells])
-                ll = norm - 0.5 * (d / sp) ** 2 - 0.5 * ((nrm - n) ** 2).sum(axis=1) / sn ** 2
-                row = np.full(shape[1], floor1)
-                row[cells] = np.maximum(ll, floor1)
-                out[m] += row
-        return out, floor1 * len(flagged)
+                d, nrm = near_surface_distance(prims, z, axes, cutoff)
+                with np.errstate(invalid="ignore"):
+                    ll = norm - 0.5 * (d / sp) ** 2 - 0.5 * ((nrm - n) ** 2).sum(axis=-1) / sn ** 2
+                out[m] += np.where(np.isfinite(d), np.maximum(ll, floor1), floor1)
+        return out.reshape(self.n_models, -1), floor1 * len(flagged)
 
     def _resolved(self) -> bool:
         cov = self.belief.covariance()
