@@ -165,11 +165,11 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
             _, _, term, trunc, info = env.step(a)
             step_t.append(time.perf_counter() - t)
             reading = env._last_reading
-            saved = env.belief.log.copy()
+            saved = env.belief.log, env.belief._probs()
             t = time.perf_counter()
-            env.belief.update(env._log_likelihood(a, reading))
+            env._update_belief(a, reading)
             update_t.append(time.perf_counter() - t)
-            env.belief.log = saved
+            env.belief._assign(*saved)      # as it was after the step
             if progress is not None:
                 progress(1)
             if term or trunc:

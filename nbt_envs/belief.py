@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from nbt_envs._kernels import bayes_update
+
 
 class Belief:
     """bel(x, m) on ``axes`` (three increasing 1-D coordinate arrays, m) x ``n_models``.
@@ -83,12 +85,25 @@ class Belief:
         ll = np.asarray(log_likelihood, dtype=float)
         if ll.shape != self.shape:
             raise ValueError(f"log_likelihood must have shape {self.shape}, got {ll.shape}")
-        if np.any(np.isnan(ll)) or np.any(ll == np.inf):
+        new = np.empty(self.n_cells)
+        p = np.empty(self.n_cells)
+        code = bayes_update(np.ascontiguousarray(self.log).ravel(),
+                            np.ascontiguousarray(ll).ravel(), new, p)
+        if code == 2:
             raise ValueError("log_likelihood must not contain NaN or +inf")
-        new = self.log + ll
-        self._check_mass(new)   # before assigning: an impossible reading leaves bel unchanged
-        self.log = new
-        self._normalize()
+        if code == 1:
+            # An impossible reading leaves bel unchanged.
+            self._check_mass(np.full(1, -np.inf))
+        self.log = new.reshape(self.shape)
+        p.setflags(write=False)
+        self._p = p.reshape(self.shape)
+
+    def _assign(self, log: np.ndarray, p: np.ndarray) -> None:
+        # A normalised update computed elsewhere (the env's fused kernel): p = exp(log).
+        self.log = log.reshape(self.shape)
+        p = p.reshape(self.shape)
+        p.setflags(write=False)
+        self._p = p
 
     def probabilities(self) -> np.ndarray:
         """bel(x, m) as probabilities, shape :attr:`shape`, summing to 1."""

@@ -41,6 +41,7 @@ import mujoco
 import numpy as np
 from scipy import ndimage
 
+from nbt_envs._kernels import near_block
 from nbt_envs.touch import TouchAction
 
 G = mujoco.mjtGeom
@@ -252,24 +253,14 @@ def signed_distance(prims: list[Primitive], points: np.ndarray):
     return best, normal
 
 
-def near_surface_distance(prims: list[Primitive], point, axes, cutoff: float):
-    """Signed distance and outward normal from ``point - x`` to the union of ``prims``
-    for every offset ``x`` of the grid ``axes`` (shape (nx, ny, nz) and (nx, ny, nz, 3)),
-    exact wherever ``|distance| <= cutoff`` and ``inf`` (normal 0) elsewhere.
-
-    Each primitive is evaluated only on the block of cells where ``point - x`` lies
-    within ``cutoff`` of its bounding box: the cost follows the surface near the point,
-    not the grid.
-    """
+def near_blocks(prims: list[Primitive], point, axes, cutoff: float):
+    """Per primitive, the block of grid cells (index ranges ``lo``, ``hi`` per axis)
+    where ``point - x`` lies within ``cutoff`` of its bounding box (for a half-space:
+    on its inner side, up to ``cutoff`` out: a point deep inside one primitive is far
+    from the union's surface). Yields ``(prim, lo, hi)`` for the non-empty blocks."""
     z = np.asarray(point, dtype=float)
-    shape = tuple(len(a) for a in axes)
-    best = np.full(shape, np.inf)
-    normal = np.zeros((*shape, 3))
     world = np.eye(3)
     for prim in prims:
-        # Cell ranges per axis: where point - x is within cutoff of the bounding box (or,
-        # for a half-space, on its inner side up to cutoff out: a point deep inside one
-        # primitive is far from the union's surface).
         lo_x = z - prim.pos
         hi_x = z - prim.pos
         if prim.kind == G.mjGEOM_PLANE:
@@ -285,11 +276,28 @@ def near_surface_distance(prims: list[Primitive], point, axes, cutoff: float):
         else:
             ext = projected_extent(prim, world) + cutoff
             lo_x, hi_x = lo_x - ext, hi_x + ext
-        lo_hi = [(np.searchsorted(a, lo_x[i]), np.searchsorted(a, hi_x[i], side="right"))
-                 for i, a in enumerate(axes)]
-        if any(lo >= hi for lo, hi in lo_hi):
-            continue
-        block = tuple(slice(lo, hi) for lo, hi in lo_hi)
+        lo = np.array([np.searchsorted(a, lo_x[i]) for i, a in enumerate(axes)])
+        hi = np.array([np.searchsorted(a, hi_x[i], side="right") for i, a in enumerate(axes)])
+        if np.all(lo < hi):
+            yield prim, lo, hi
+
+
+def near_surface_distance(prims: list[Primitive], point, axes, cutoff: float):
+    """Signed distance and outward normal from ``point - x`` to the union of ``prims``
+    for every offset ``x`` of the grid ``axes`` (shape (nx, ny, nz) and (nx, ny, nz, 3)),
+    exact wherever ``|distance| <= cutoff`` and ``inf`` (normal 0) elsewhere.
+
+    Each primitive is evaluated only on its :func:`near_blocks` block: the cost follows
+    the surface near the point, not the grid. :func:`near_surface_distance_fast` is the
+    compiled version; this one (numpy, over :func:`signed_distance`'s closed forms) is
+    its reference.
+    """
+    z = np.asarray(point, dtype=float)
+    shape = tuple(len(a) for a in axes)
+    best = np.full(shape, np.inf)
+    normal = np.zeros((*shape, 3))
+    for prim, lo, hi in near_blocks(prims, z, axes, cutoff):
+        block = tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
         sub = np.meshgrid(*(a[sl] for a, sl in zip(axes, block, strict=True)), indexing="ij")
         q = z - np.stack([g.ravel() for g in sub], axis=1)
         d, grad = _sdf_local(prim.kind, (q - prim.pos) @ prim.rot, prim.size)
@@ -303,6 +311,56 @@ def near_surface_distance(prims: list[Primitive], point, axes, cutoff: float):
     far = np.abs(best) > cutoff
     best[far] = np.inf
     normal[far] = 0.0
+    return best, normal
+
+
+_KERNEL_KIND = {G.mjGEOM_BOX: 0, G.mjGEOM_CYLINDER: 1, G.mjGEOM_CAPSULE: 2,
+                G.mjGEOM_SPHERE: 3, G.mjGEOM_PLANE: 4}
+
+
+@dataclass(frozen=True)
+class PackedPrimitives:
+    """The primitives of several models as flat arrays for the compiled kernels."""
+
+    kinds: np.ndarray
+    pos: np.ndarray
+    rot: np.ndarray
+    size: np.ndarray
+    ext: np.ndarray           # half-extents of the world-aligned bounding box (0 for planes)
+    plane_axis: np.ndarray    # +/-(1 + axis) of an axis-aligned half-space normal, else 0
+    owner: np.ndarray         # model index of each primitive
+
+    @classmethod
+    def of(cls, models: list[list[Primitive]]) -> "PackedPrimitives":
+        rows = [(m, p) for m, prims in enumerate(models) for p in prims]
+        plane_axis, ext = [], []
+        for _, p in rows:
+            if p.kind == G.mjGEOM_PLANE:
+                nrm = p.rot[:, 2]
+                i = int(np.argmax(np.abs(nrm)))
+                aligned = abs(abs(nrm[i]) - 1.0) < 1e-12
+                plane_axis.append(int(np.sign(nrm[i])) * (i + 1) if aligned else 0)
+                ext.append(np.zeros(3))
+            else:
+                plane_axis.append(0)
+                ext.append(projected_extent(p, np.eye(3)))
+        return cls(np.array([_KERNEL_KIND[p.kind] for _, p in rows], dtype=np.int64),
+                   np.array([p.pos for _, p in rows]), np.array([p.rot for _, p in rows]),
+                   np.array([p.size for _, p in rows]), np.array(ext),
+                   np.array(plane_axis, dtype=np.int64),
+                   np.array([m for m, _ in rows], dtype=np.int64))
+
+
+def near_surface_distance_fast(prims: list[Primitive], point, axes, cutoff: float):
+    """:func:`near_surface_distance` with compiled loops (same results), except that
+    cells beyond the cutoff may hold their (finite) distance instead of ``inf``."""
+    z = np.asarray(point, dtype=float)
+    shape = tuple(len(a) for a in axes)
+    best = np.full(shape, np.inf)
+    normal = np.zeros((*shape, 3))
+    for prim, lo, hi in near_blocks(prims, z, axes, cutoff):
+        near_block(_KERNEL_KIND[prim.kind], prim.pos, np.ascontiguousarray(prim.rot),
+                   prim.size, z, axes[0], axes[1], axes[2], lo, hi, best, normal)
     return best, normal
 
 

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nbt_envs._kernels import window_log_likelihood
+
 
 def _check_rate(name: str, value) -> float:
     try:
@@ -164,30 +166,19 @@ def cell_contact_log_likelihood(travel: np.ndarray, spread: float, stop_index: i
             k = np.where(u <= 0, 0, np.where(u > T - 1, T, np.ceil(np.minimum(u, T) - 1e-9)))
         k = k.astype(np.int64)
         a, b = e_in[k], (e_out[k] if tactile is not None else 0.0)
+        with np.errstate(divide="ignore"):
+            if tactile is None:
+                return scale + np.log(a)
+            return scale + np.log(a * np.exp(real) + b * np.exp(phantom))
+    # The window mean of the step function f(v) = e[k(v)] is a difference of its
+    # antiderivative, piecewise linear with knots at the integer steps: one compiled
+    # pass over the cells.
+    flat = np.ascontiguousarray(u, dtype=float).ravel()
+    out = np.empty(flat.shape)
+    if tactile is None:
+        window_log_likelihood(flat, float(spread), e_in, e_out, scale, flat, 0.0, False, out)
     else:
-        # The window average of the step function f(v) = e[k(v)] is a difference of its
-        # antiderivative, which is piecewise linear with knots at the integer steps.
-        a = _window_mean(e_in, u, spread, T)
-        b = _window_mean(e_out, u, spread, T) if tactile is not None else 0.0
-    with np.errstate(divide="ignore"):
-        if tactile is None:
-            return scale + np.log(a)
-        return scale + np.log(a * np.exp(real) + b * np.exp(phantom))
-
-
-def _window_mean(e: np.ndarray, u: np.ndarray, spread: float, T: int) -> np.ndarray:
-    """Mean of f(v) = e[k(v)] over v in [u - spread, u + spread], per element of ``u``
-    (k(v) = 0 for v <= 0, ceil(v) for 0 < v <= T - 1, T beyond; u = +/-inf: e[T] / e[0])."""
-    knots = np.concatenate([[0.0], np.cumsum(e[1:T])])      # G(j) = sum_{i=1..j} e[i]
-    slope = e[1:T]                                            # on (j, j + 1]: e[j + 1]
-
-    def G(v):
-        c = np.clip(v, 0.0, T - 1.0)
-        j = np.minimum(c.astype(np.int64), T - 2)              # knots are the integers
-        inside = knots[j] + (c - j) * slope[j]
-        return inside + np.minimum(v, 0.0) * e[0] + np.maximum(v - (T - 1.0), 0.0) * e[T]
-
-    with np.errstate(invalid="ignore"):
-        # (rounding can leave a tiny negative where the mean is 0)
-        out = np.maximum((G(u + spread) - G(u - spread)) / (2.0 * spread), 0.0)
-    return np.where(np.isposinf(u), e[T], np.where(np.isneginf(u), e[0], out))
+        r = np.ascontiguousarray(np.broadcast_to(real, u.shape), dtype=float).ravel()
+        window_log_likelihood(flat, float(spread), e_in, e_out, scale, r, float(phantom),
+                              True, out)
+    return out.reshape(u.shape)

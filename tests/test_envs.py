@@ -216,3 +216,24 @@ def test_tactile_contact_concentrates_the_belief_on_the_truth():
     y = env.belief.position_marginal().sum(axis=(0, 2))
     y_mean = y @ env.inference.axes[1]
     assert abs(y_mean - (-0.011)) < 0.002
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id):
+    # The env's compiled one-pass update against belief.update(log-likelihood): numpy
+    # contact and tactile terms, log-space Bayes.
+    from nbt_envs.belief import Belief
+    env = gym.make(env_id, action_set="paper").unwrapped
+    env.reset(seed=4)
+    for a in (0, 2, 1, 0):
+        if not env.action_masks()[a]:
+            continue
+        ref = Belief(env.inference.axes, env.n_models, env.belief.log.copy())
+        *_, term, trunc, _ = env.step(a)
+        ref.update(env._log_likelihood(a, env._last_reading))
+        p, q = env.belief.probabilities(), ref.probabilities()
+        np.testing.assert_allclose(p, q, rtol=1e-9, atol=1e-12 * p.max())
+        live = q > 1e-200
+        np.testing.assert_allclose(env.belief.log[live], ref.log[live], atol=1e-9)
+        if term or trunc:
+            break

@@ -141,7 +141,7 @@ def test_an_action_the_model_cannot_represent_is_refused():
 
 @pytest.mark.parametrize("name", ["door_handle", "mug", "screwdriver"])
 def test_near_surface_distance_equals_the_full_evaluation_within_the_cutoff(name):
-    from nbt_envs.geometry import near_surface_distance
+    from nbt_envs.geometry import near_surface_distance, near_surface_distance_fast
     scene = Scene.build(name)
     prims = object_primitives(scene.model, scene.data)
     axes = [np.linspace(-0.03, 0.03, 13)] * 3
@@ -156,10 +156,13 @@ def test_near_surface_distance_equals_the_full_evaluation_within_the_cutoff(name
             p = prims[0]
         z = p.pos + rng.normal(0, 0.02, 3)
         d, n = near_surface_distance(prims, z, axes, cutoff)
+        fast, fast_n = near_surface_distance_fast(prims, z, axes, cutoff)
         full, full_n = signed_distance(prims, z - grid)
         near = np.abs(full) <= cutoff
-        np.testing.assert_allclose(d.ravel()[near], full[near], atol=1e-12)
-        np.testing.assert_allclose(n.reshape(-1, 3)[near], full_n[near], atol=1e-12)
+        for dd, nn in ((d, n), (fast, fast_n)):
+            np.testing.assert_allclose(dd.ravel()[near], full[near], atol=1e-12)
+            np.testing.assert_allclose(nn.reshape(-1, 3)[near], full_n[near], atol=1e-12)
         assert np.all(np.isinf(d.ravel()[~near]))
+        assert np.all(np.abs(fast.ravel()[~near]) > cutoff)
         hits += near.sum()
     assert hits > 20

@@ -23,18 +23,20 @@ import numpy as np
 from gymnasium import spaces
 from scipy import sparse
 
+from nbt_envs._kernels import tactile_accumulate, tactile_factor_all, touch_update
 from nbt_envs.actions import backed_off, generated
 from nbt_envs.belief import Belief
 from nbt_envs.geometry import (
     HandModel,
+    PackedPrimitives,
     PartMotion,
     first_contact_travel,
-    near_surface_distance,
+    near_surface_distance_fast,
     object_primitives,
 )
 from nbt_envs.hand import SURFACES, TAXEL_PADS, TAXEL_SHAPE
 from nbt_envs.scenes import Scene
-from nbt_envs.sensing import SensorNoise, cell_contact_log_likelihood
+from nbt_envs.sensing import SensorNoise, cell_contact_log_likelihood, contact_log_likelihood
 from nbt_envs.touch import TouchAction, Toucher
 
 ACTION_SETS = ("generated", "paper")
@@ -72,6 +74,7 @@ class Inference:
     travel: np.ndarray            # (K, models, cells) float32: first contact, in steps
     step_length: np.ndarray       # (K,): travel (m) of the leading part per step
     blocked: object = None        # sparse (K, joint cells): 1 where the start is in contact
+    packed: object = None         # the primitives of every model, for the compiled kernels
 
 
 _CACHE: dict = {}
@@ -120,6 +123,7 @@ def inference_for(spec: TaskSpec, spacing: float, action_set: str) -> Inference:
     rows, cols = np.nonzero(u.reshape(len(cands), -1) <= 0)
     inf.blocked = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)),
                                     shape=(len(cands), u[0].size))
+    inf.packed = PackedPrimitives.of(prims)
     _CACHE[key] = inf
     return inf
 
@@ -197,6 +201,7 @@ class TouchEnv(gym.Env):
         self._scenes: dict[int, Scene] = {}
         self._touchers: dict[int, Toucher] = {}
         self._renderer = None
+        self._scratch = None
         self.belief: Belief | None = None
         self._done = True
         self._reset_called = False
@@ -352,7 +357,7 @@ class TouchEnv(gym.Env):
         m = self.true_model
         reading = self._touchers[m].execute(cand, self.noise, self.np_random)
         before = self.belief.log.copy()
-        self.belief.update(self._log_likelihood(a, reading))
+        self._update_belief(a, reading)
         self._refresh_mask()
         post = self.belief._probs()
         live = post > 0        # cells the prior excludes stay at -inf: no 0 * nan
@@ -379,14 +384,67 @@ class TouchEnv(gym.Env):
         self._mask = self.inference.blocked @ self.belief._probs().ravel() <= MAX_BLOCKED
 
     # --- inference --------------------------------------------------------------------
+    def _spread(self, a: int) -> float:
+        # A cell stands for all states within it: the first contact varies over it by
+        # +/- half a cell along the motion (the same variance as a uniform cell), plus
+        # 0.5 mm of model slack; in steps of the action.
+        return (0.5 * self.grid_spacing + 5e-4) / float(self.inference.step_length[a])
+
+    def _update_belief(self, a: int, reading) -> None:
+        """Eq. 2 for one touch, fused in one compiled pass (:func:`_kernels.touch_update`);
+        equal to ``belief.update(self._log_likelihood(a, reading))``, its reference."""
+        cand = self.candidates[a]
+        table = contact_log_likelihood(np.arange(cand.T + 1), reading.stop_index,
+                                       reading.stopped, cand.T, self.model_alpha,
+                                       self.model_beta)
+        e = np.exp(table - table.max())
+        n = self.belief.n_cells
+        if reading.stopped:
+            ks = np.arange(cand.T + 1)
+            e_in = np.where(ks <= reading.stop_index, e, 0.0)
+            e_out = np.where(ks > reading.stop_index, e, 0.0)
+            R, P = self._tactile_factor(reading)
+        else:
+            e_in = e_out = e
+            R, P = np.ones(1), 1.0
+        new_log, new_p = np.empty(n), np.empty(n)
+        code = touch_update(self.belief.log.reshape(-1), self.belief._probs().reshape(-1),
+                            self.inference.travel[a].reshape(-1), self._spread(a), e_in, e_out,
+                            R, P, bool(reading.stopped), new_log, new_p)
+        if code == 1:
+            raise ValueError("the belief has no mass left: the readings are impossible under "
+                             "the measurement model")
+        self.belief._assign(new_log, new_p)
+
+    def _tactile_factor(self, reading):
+        """:meth:`_tactile_log_likelihood` in linear form: (exp(real) per joint cell,
+        exp(phantom))."""
+        sp, sn = self.model_sigma_p, self.model_sigma_n
+        norm = -math.log(math.sqrt(2 * math.pi) * sp) - math.log(math.sqrt(2 * math.pi) * sn)
+        floor1 = norm - 0.5 * 9 - 0.5 * 9
+        cutoff = math.sqrt(18.0) * sp
+        inf = self.inference
+        axes = inf.axes
+        out = np.ones(self.n_models * len(inf.points))
+        flagged = np.flatnonzero(reading.contact)
+        if self._scratch is None:
+            shape = (self.n_models, *(len(a) for a in axes))
+            self._scratch = (np.empty(shape), np.empty((*shape, 3)))
+        best, normal = self._scratch
+        pk = inf.packed
+        for s in flagged:
+            z = reading.to_world(reading.position[s])
+            n = reading.direction_to_world(reading.normal[s])
+            tactile_factor_all(pk.kinds, pk.pos, pk.rot, pk.size, pk.ext, pk.plane_axis,
+                               pk.owner, z, n, axes[0], axes[1], axes[2], cutoff, sp, sn, norm,
+                               floor1, best, normal, out)
+        return out, math.exp(floor1 * len(flagged))
+
     def _log_likelihood(self, a: int, reading) -> np.ndarray:
         inf = self.inference
         cand = self.candidates[a]
         u = inf.travel[a].astype(float)                 # (models, cells)
-        # A cell stands for all states within it: the first contact varies over it by
-        # +/- half a cell along the motion (the same variance as a uniform cell), plus
-        # 0.5 mm of model slack.
-        spread = (0.5 * self.grid_spacing + 5e-4) / inf.step_length[a]
+        spread = self._spread(a)
         tactile = self._tactile_log_likelihood(reading) if reading.stopped else None
         ll = cell_contact_log_likelihood(u, spread, reading.stop_index, reading.stopped,
                                          cand.T, self.model_alpha, self.model_beta, tactile)
@@ -410,10 +468,8 @@ class TouchEnv(gym.Env):
             z = reading.to_world(reading.position[s])
             n = reading.direction_to_world(reading.normal[s])
             for m, prims in enumerate(self.inference.prims):
-                d, nrm = near_surface_distance(prims, z, axes, cutoff)
-                with np.errstate(invalid="ignore"):
-                    ll = norm - 0.5 * (d / sp) ** 2 - 0.5 * ((nrm - n) ** 2).sum(axis=-1) / sn ** 2
-                out[m] += np.where(np.isfinite(d), np.maximum(ll, floor1), floor1)
+                d, nrm = near_surface_distance_fast(prims, z, axes, cutoff)
+                tactile_accumulate(d, nrm, n, cutoff, sp, sn, norm, floor1, out[m].reshape(-1))
         return out.reshape(self.n_models, -1), floor1 * len(flagged)
 
     def _resolved(self) -> bool:
@@ -519,6 +575,7 @@ class TouchEnv(gym.Env):
             state.update(
                 rng=self.np_random.bit_generator.state, true_model=self.true_model,
                 true_position=self.true_position, belief=self.belief.log.copy(),
+                probs=np.array(self.belief._probs()),
                 touches=self.touches, steps=self.steps, path_length=self.path_length,
                 done=self._done, reading=self._last_reading, sim=sim)
         return state
@@ -531,7 +588,7 @@ class TouchEnv(gym.Env):
         self.np_random.bit_generator.state = state["rng"]
         self.true_model = state["true_model"]
         self.true_position = state["true_position"]
-        self.belief.log = state["belief"].copy()
+        self.belief._assign(state["belief"].copy(), state["probs"].copy())
         self._refresh_mask()
         self.touches, self.steps = state["touches"], state["steps"]
         self.path_length, self._done = state["path_length"], state["done"]

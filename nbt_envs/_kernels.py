@@ -1,0 +1,311 @@
+"""Compiled (numba) inner loops of the belief update.
+
+Each kernel has a numpy reference in the module that owns the concept (tests compare
+them): :func:`window_log_likelihood` for :func:`nbt_envs.sensing.cell_contact_log_likelihood`,
+:func:`tactile_log_likelihood` for :func:`nbt_envs.geometry.near_surface_distance` plus
+Eqs. 10-11, :func:`bayes_update` for :meth:`nbt_envs.belief.Belief.update`. One pass over
+the cells each, instead of a few dozen numpy passes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_BOX, _CYL, _CAP, _SPH, _PLANE = 0, 1, 2, 3, 4
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _G(v, knots, slope, e0, eT, T):
+    c = min(max(v, 0.0), T - 1.0)
+    j = min(int(c), T - 2)
+    g = knots[j] + (c - j) * slope[j]
+    return g + min(v, 0.0) * e0 + max(v - (T - 1.0), 0.0) * eT
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _mean(e, knots, slope, u, spread, T):
+    if u == np.inf:
+        return e[T]
+    if u == -np.inf:
+        return e[0]
+    m = (_G(u + spread, knots, slope, e[0], e[T], T)
+         - _G(u - spread, knots, slope, e[0], e[T], T)) / (2.0 * spread)
+    return max(m, 0.0)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def window_log_likelihood(u, spread, e_in, e_out, scale, real, phantom, use_tactile, out):
+    """out[c] = scale + log(mean_in(u_c) * exp(real_c) + mean_out(u_c) * exp(phantom)),
+    or scale + log(mean(u_c)) without the tactile term (``e_in`` is then the table)."""
+    T = e_in.shape[0] - 1
+    k_in = np.empty(T)
+    k_out = np.empty(T)
+    k_in[0] = 0.0
+    k_out[0] = 0.0
+    for j in range(1, T):
+        k_in[j] = k_in[j - 1] + e_in[j]
+        k_out[j] = k_out[j - 1] + e_out[j]
+    s_in = e_in[1:T]
+    s_out = e_out[1:T]
+    ep = math.exp(phantom)
+    for c in range(u.shape[0]):
+        a = _mean(e_in, k_in, s_in, u[c], spread, T)
+        if use_tactile:
+            b = _mean(e_out, k_out, s_out, u[c], spread, T)
+            v = a * math.exp(real[c]) + b * ep
+        else:
+            v = a
+        out[c] = scale + math.log(v) if v > 0.0 else -np.inf
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sdf(kind, px, py, pz, s0, s1, s2):
+    """Signed distance and outward gradient (local frame) of one primitive."""
+    if kind == _BOX:
+        qx, qy, qz = abs(px) - s0, abs(py) - s1, abs(pz) - s2
+        ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+        inner = max(qx, max(qy, qz))
+        if inner > 0:
+            n = math.sqrt(ox * ox + oy * oy + oz * oz)
+            gx, gy, gz = ox / max(n, 1e-12), oy / max(n, 1e-12), oz / max(n, 1e-12)
+            d = n
+        else:
+            d = inner
+            gx = gy = gz = 0.0
+            if qx >= qy and qx >= qz:
+                gx = 1.0
+            elif qy >= qz:
+                gy = 1.0
+            else:
+                gz = 1.0
+        return (d, gx if px >= 0 else -gx, gy if py >= 0 else -gy, gz if pz >= 0 else -gz)
+    if kind == _CYL:
+        rho = math.sqrt(px * px + py * py)
+        rx, ry = px / max(rho, 1e-12), py / max(rho, 1e-12)
+        q0, q1 = rho - s0, abs(pz) - s1
+        o0, o1 = max(q0, 0.0), max(q1, 0.0)
+        inner = max(q0, q1)
+        if inner > 0:
+            n = math.sqrt(o0 * o0 + o1 * o1)
+            w0, w1 = o0 / max(n, 1e-12), o1 / max(n, 1e-12)
+            d = n
+        else:
+            d = inner
+            w0, w1 = (1.0, 0.0) if q0 >= q1 else (0.0, 1.0)
+        sz = -1.0 if pz < 0 else 1.0
+        return d, rx * w0, ry * w0, w1 * sz
+    if kind == _SPH:
+        r = math.sqrt(px * px + py * py + pz * pz)
+        r1 = max(r, 1e-12)
+        return r - s0, px / r1, py / r1, pz / r1
+    if kind == _CAP:
+        a = min(max(pz, -s1), s1)
+        vz = pz - a
+        r = math.sqrt(px * px + py * py + vz * vz)
+        r1 = max(r, 1e-12)
+        return r - s0, px / r1, py / r1, vz / r1
+    return pz, 0.0, 0.0, 1.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def near_block(kind, pos, rot, size, z, ax0, ax1, ax2, lo, hi, best, normal):
+    """Update the union's distance ``best`` (nx, ny, nz) and ``normal`` with one
+    primitive on the block of cells lo..hi (exclusive), query points z - x."""
+    for i in range(lo[0], hi[0]):
+        for j in range(lo[1], hi[1]):
+            for k in range(lo[2], hi[2]):
+                wx = z[0] - ax0[i] - pos[0]
+                wy = z[1] - ax1[j] - pos[1]
+                wz = z[2] - ax2[k] - pos[2]
+                px = wx * rot[0, 0] + wy * rot[1, 0] + wz * rot[2, 0]
+                py = wx * rot[0, 1] + wy * rot[1, 1] + wz * rot[2, 1]
+                pz = wx * rot[0, 2] + wy * rot[1, 2] + wz * rot[2, 2]
+                d, gx, gy, gz = _sdf(kind, px, py, pz, size[0], size[1], size[2])
+                if d < best[i, j, k]:
+                    best[i, j, k] = d
+                    normal[i, j, k, 0] = rot[0, 0] * gx + rot[0, 1] * gy + rot[0, 2] * gz
+                    normal[i, j, k, 1] = rot[1, 0] * gx + rot[1, 1] * gy + rot[1, 2] * gz
+                    normal[i, j, k, 2] = rot[2, 0] * gx + rot[2, 1] * gy + rot[2, 2] * gz
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def tactile_accumulate(best, normal, n, cutoff, sp, sn, norm, floor, out):
+    """out += Eqs. 10-11 log density per cell (floored; the floor beyond the cutoff)."""
+    flat_b = best.ravel()
+    flat_n = normal.reshape(-1, 3)
+    for c in range(flat_b.shape[0]):
+        d = flat_b[c]
+        if abs(d) > cutoff:
+            out[c] += floor
+            continue
+        dx = flat_n[c, 0] - n[0]
+        dy = flat_n[c, 1] - n[1]
+        dz = flat_n[c, 2] - n[2]
+        ll = norm - 0.5 * (d / sp) ** 2 - 0.5 * (dx * dx + dy * dy + dz * dz) / (sn * sn)
+        out[c] += max(ll, floor)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def bayes_update(log, ll, new_log, p):
+    """Eq. 2 in log space: new_log = normalised(log + ll), p = exp(new_log).
+    Returns 0, or 1 if no cell has mass left, or 2 if ``ll`` holds NaN or +inf (the
+    outputs are then meaningless)."""
+    top = -np.inf
+    for c in range(log.shape[0]):
+        x = ll[c]
+        if x != x or x == np.inf:
+            return 2
+        v = log[c] + x
+        new_log[c] = v
+        if v > top:
+            top = v
+    if not top > -np.inf:
+        return 1
+    total = 0.0
+    for c in range(log.shape[0]):
+        e = math.exp(new_log[c] - top)
+        p[c] = e
+        total += e
+    lt = math.log(total)
+    inv = 1.0 / total
+    for c in range(log.shape[0]):
+        new_log[c] = new_log[c] - top - lt
+        p[c] *= inv
+    return 0
+
+
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out):
+    """out *= exp(Eqs. 10-11 log density) per cell, floored (the floor beyond the cutoff):
+    the linear form of :func:`tactile_accumulate`."""
+    flat_b = best.ravel()
+    flat_n = normal.reshape(-1, 3)
+    ef = math.exp(floor)
+    for c in range(flat_b.shape[0]):
+        d = flat_b[c]
+        if abs(d) > cutoff:
+            out[c] *= ef
+            continue
+        dx = flat_n[c, 0] - n[0]
+        dy = flat_n[c, 1] - n[1]
+        dz = flat_n[c, 2] - n[2]
+        ll = norm - 0.5 * (d / sp) ** 2 - 0.5 * (dx * dx + dy * dy + dz * dz) / (sn * sn)
+        out[c] *= math.exp(max(ll, floor))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def touch_update(log, p, u, spread, e_in, e_out, R, P, use_tactile, new_log, new_p):
+    """The belief update of one touch in one pass: the cell-integrated contact term
+    (:func:`window_log_likelihood`, linear: v) times the tactile factor ``R`` (or the
+    phantom density ``P``), then Eq. 2: new_p = p v / sum(p v), new_log = log + log v -
+    log sum(p v). Falls back to log space when sum(p v) underflows. Returns 0, or 1 if
+    no cell has mass left (outputs meaningless)."""
+    T = e_in.shape[0] - 1
+    k_in = np.empty(T)
+    k_out = np.empty(T)
+    k_in[0] = 0.0
+    k_out[0] = 0.0
+    for j in range(1, T):
+        k_in[j] = k_in[j - 1] + e_in[j]
+        k_out[j] = k_out[j - 1] + e_out[j]
+    s_in = e_in[1:T]
+    s_out = e_out[1:T]
+    total = 0.0
+    top = -np.inf
+    for c in range(u.shape[0]):
+        uc = float(u[c])
+        if spread > 0:
+            a = _mean(e_in, k_in, s_in, uc, spread, T)
+            b = _mean(e_out, k_out, s_out, uc, spread, T) if use_tactile else 0.0
+        else:
+            if uc <= 0:
+                k = 0
+            elif uc > T - 1:
+                k = T
+            else:
+                k = math.ceil(min(uc, T) - 1e-9)
+            a = e_in[k]
+            b = e_out[k] if use_tactile else 0.0
+        v = a * R[c] + b * P if use_tactile else a
+        if v > 0.0:
+            nl = log[c] + math.log(v)
+        else:
+            nl = -np.inf
+        new_log[c] = nl
+        if nl > top:
+            top = nl
+        q = p[c] * v
+        new_p[c] = q
+        total += q
+    if not top > -np.inf:
+        return 1
+    if total > 0.0 and total < np.inf:
+        lt = math.log(total)
+        inv = 1.0 / total
+        for c in range(u.shape[0]):
+            new_log[c] -= lt
+            new_p[c] *= inv
+        return 0
+    s = 0.0
+    for c in range(u.shape[0]):
+        e = math.exp(new_log[c] - top)
+        new_p[c] = e
+        s += e
+    lt = math.log(s)
+    for c in range(u.shape[0]):
+        new_log[c] = new_log[c] - top - lt
+        new_p[c] /= s
+    return 0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0, ax1, ax2,
+                       cutoff, sp, sn, norm, floor, best, normal, out):
+    """:func:`tactile_factor` for every model at once: the distance from ``z - x`` to each
+    model's union of primitives (``owner[p]``: the model of primitive p), evaluated on
+    each primitive's block of cells (within ``cutoff`` of its world box of half-extents
+    ``ext``; for a half-space, ``plane_axis`` = +/-(1 + axis) of its axis-aligned normal,
+    0 if tilted), then out[m, c] *= exp(density) with the floor beyond the cutoff.
+    ``best`` (M, nx, ny, nz) and ``normal`` (M, nx, ny, nz, 3) are scratch."""
+    best[:] = np.inf
+    axes = (ax0, ax1, ax2)
+    lo = np.empty(3, np.int64)
+    hi = np.empty(3, np.int64)
+    for p in range(kinds.shape[0]):
+        for i in range(3):
+            c = z[i] - pos[p, i]
+            a = axes[i]
+            if kinds[p] == _PLANE:
+                lo_x, hi_x = -np.inf, np.inf
+                if plane_axis[p] == i + 1:
+                    lo_x = c - cutoff
+                elif plane_axis[p] == -(i + 1):
+                    hi_x = c + cutoff
+            else:
+                lo_x, hi_x = c - ext[p, i] - cutoff, c + ext[p, i] + cutoff
+            lo[i] = np.searchsorted(a, lo_x)
+            hi[i] = np.searchsorted(a, hi_x, side="right")
+        m = owner[p]
+        R = rot[p]
+        for i in range(lo[0], hi[0]):
+            for j in range(lo[1], hi[1]):
+                for k in range(lo[2], hi[2]):
+                    wx = z[0] - ax0[i] - pos[p, 0]
+                    wy = z[1] - ax1[j] - pos[p, 1]
+                    wz = z[2] - ax2[k] - pos[p, 2]
+                    px = wx * R[0, 0] + wy * R[1, 0] + wz * R[2, 0]
+                    py = wx * R[0, 1] + wy * R[1, 1] + wz * R[2, 1]
+                    pz = wx * R[0, 2] + wy * R[1, 2] + wz * R[2, 2]
+                    d, gx, gy, gz = _sdf(kinds[p], px, py, pz, size[p, 0], size[p, 1],
+                                         size[p, 2])
+                    if d < best[m, i, j, k]:
+                        best[m, i, j, k] = d
+                        normal[m, i, j, k, 0] = R[0, 0] * gx + R[0, 1] * gy + R[0, 2] * gz
+                        normal[m, i, j, k, 1] = R[1, 0] * gx + R[1, 1] * gy + R[1, 2] * gz
+                        normal[m, i, j, k, 2] = R[2, 0] * gx + R[2, 1] * gy + R[2, 2] * gz
+    tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out)
