@@ -237,3 +237,22 @@ def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id)
         np.testing.assert_allclose(env.belief.log[live], ref.log[live], atol=1e-9)
         if term or trunc:
             break
+
+
+def test_the_precompute_is_kept_on_disk_and_read_back_identically(tmp_path, monkeypatch):
+    from nbt_envs.envs import base
+    monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path))
+    monkeypatch.setattr(base, "_CACHE", {})
+    first = base.inference_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
+    assert len(list(tmp_path.glob("door_handle-*.npz"))) == 1
+    monkeypatch.setattr(base, "_CACHE", {})
+    again = base.inference_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
+    assert again is not first
+    np.testing.assert_array_equal(again.travel, first.travel)
+    for a, b in zip(first.candidates, again.candidates, strict=True):
+        assert (a.name, a.kind, a.surface) == (b.name, b.kind, b.surface)
+        np.testing.assert_array_equal(a.positions, b.positions)
+        np.testing.assert_array_equal(a.openings, b.openings)
+        np.testing.assert_array_equal(a.quat, b.quat)
+    monkeypatch.setenv("NBT_ENVS_CACHE", "off")
+    assert base.cache_dir() is None

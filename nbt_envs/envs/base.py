@@ -13,8 +13,12 @@ configuration and shared by every env of that configuration in the process.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import warnings
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, ClassVar
 
 import gymnasium as gym
@@ -89,18 +93,8 @@ def grid_axes(half_width, spacing: float) -> list:
     return axes
 
 
-def inference_for(spec: TaskSpec, spacing: float, action_set: str) -> Inference:
-    """The (cached) inference model of a task configuration."""
-    key = (spec.name, float(spacing), action_set)
-    if key in _CACHE:
-        return _CACHE[key]
-    axes = grid_axes(spec.half_width, spacing)
-    grids = np.meshgrid(*axes, indexing="ij")
-    points = np.stack([g.ravel() for g in grids], axis=1)
-    scenes = [Scene.build(n, r) for n, r in spec.scenes]     # the belief's own copies
-    prims = [object_primitives(s.model, s.data) for s in scenes]
-    hand = HandModel.from_model(scenes[0].model)
-    origin = scenes[len(scenes) // 2].nominal_position
+def _candidates_and_travel(spec, action_set, prims, hand, origin, points):
+    """The candidates and their first-contact travel per model and cell (the costly part)."""
     half = np.array(spec.half_width)
     c = [np.linspace(-h, h, 5) for h in half]
     coarse = np.stack(np.meshgrid(*c, indexing="ij"), -1).reshape(-1, 3)
@@ -118,6 +112,86 @@ def inference_for(spec: TaskSpec, spacing: float, action_set: str) -> Inference:
         usable = (u > 0).mean(axis=(1, 2)) > 0.01
         cands = [a for a, ok in zip(cands, usable, strict=True) if ok]
         u = u[usable]
+    return cands, u
+
+
+def cache_dir() -> Path | None:
+    """Where the precompute is kept between processes: ``$NBT_ENVS_CACHE`` (``off`` to
+    disable), else ``~/.cache/nbt_envs``."""
+    env = os.environ.get("NBT_ENVS_CACHE")
+    if env == "off":
+        return None
+    return Path(env) if env else Path.home() / ".cache" / "nbt_envs"
+
+
+def _fingerprint(key) -> str:
+    # Everything the precompute depends on: the configuration, the MJCF, the code that
+    # builds candidates and predicts contact, and the versions of what it runs on.
+    h = hashlib.sha256(repr(key).encode())
+    root = Path(__file__).resolve().parent.parent
+    files = sorted(root.glob("xml/**/*.xml")) + [
+        root / n for n in ("geometry.py", "actions.py", "scenes.py", "hand.py", "touch.py")]
+    files += sorted((root / "envs").glob("*.py"))
+    for f in files:
+        h.update(f.read_bytes())
+    h.update(f"{np.__version__} {mujoco.__version__}".encode())
+    return h.hexdigest()[:32]
+
+
+def _disk_load(key):
+    d = cache_dir()
+    if d is None:
+        return None
+    path = d / f"{key[0]}-{_fingerprint(key)}.npz"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            cands = [TouchAction(name=str(n), kind=str(k), surface=str(s), positions=p,
+                                 openings=o, quat=q)
+                     for n, k, s, p, o, q in zip(z["name"], z["kind"], z["surface"],
+                                                 z["positions"], z["openings"], z["quat"],
+                                                 strict=True)]
+            return cands, z["travel"].copy()
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _disk_store(key, cands, u) -> None:
+    d = cache_dir()
+    if d is None:
+        return
+    path = d / f"{key[0]}-{_fingerprint(key)}.npz"
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+        np.savez(tmp, name=np.array([a.name for a in cands]),
+                 kind=np.array([a.kind for a in cands]),
+                 surface=np.array([a.surface for a in cands]),
+                 positions=np.stack([a.positions for a in cands]),
+                 openings=np.stack([a.openings for a in cands]),
+                 quat=np.stack([a.quat for a in cands]), travel=u)
+        os.replace(tmp, path)       # atomic: concurrent workers never read half a file
+    except OSError as err:
+        warnings.warn(f"nbt_envs: could not cache the precompute in {d}: {err}", stacklevel=3)
+
+
+def inference_for(spec: TaskSpec, spacing: float, action_set: str) -> Inference:
+    """The (cached) inference model of a task configuration."""
+    key = (spec.name, float(spacing), action_set)
+    if key in _CACHE:
+        return _CACHE[key]
+    axes = grid_axes(spec.half_width, spacing)
+    grids = np.meshgrid(*axes, indexing="ij")
+    points = np.stack([g.ravel() for g in grids], axis=1)
+    scenes = [Scene.build(n, r) for n, r in spec.scenes]     # the belief's own copies
+    prims = [object_primitives(s.model, s.data) for s in scenes]
+    hand = HandModel.from_model(scenes[0].model)
+    origin = scenes[len(scenes) // 2].nominal_position
+    stored = _disk_load(key)
+    if stored is not None:
+        cands, u = stored
+    else:
+        cands, u = _candidates_and_travel(spec, action_set, prims, hand, origin, points)
+        _disk_store(key, cands, u)
     steps = [float(PartMotion.of(hand, a).lengths.max()) / (a.T - 1) for a in cands]
     inf = Inference(axes, points, prims, origin, cands, u, np.array(steps))
     rows, cols = np.nonzero(u.reshape(len(cands), -1) <= 0)
