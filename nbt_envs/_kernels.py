@@ -199,71 +199,6 @@ def tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def touch_update(log, p, u, spread, e_in, e_out, R, P, use_tactile, new_log, new_p):
-    """The belief update of one touch in one pass: the cell-integrated contact term
-    (:func:`window_log_likelihood`, linear: v) times the tactile factor ``R`` (or the
-    phantom density ``P``), then Eq. 2: new_p = p v / sum(p v), new_log = log + log v -
-    log sum(p v). Falls back to log space when sum(p v) underflows. Returns 0, or 1 if
-    no cell has mass left (outputs meaningless)."""
-    T = e_in.shape[0] - 1
-    k_in = np.empty(T)
-    k_out = np.empty(T)
-    k_in[0] = 0.0
-    k_out[0] = 0.0
-    for j in range(1, T):
-        k_in[j] = k_in[j - 1] + e_in[j]
-        k_out[j] = k_out[j - 1] + e_out[j]
-    s_in = e_in[1:T]
-    s_out = e_out[1:T]
-    total = 0.0
-    top = -np.inf
-    for c in range(u.shape[0]):
-        uc = float(u[c])
-        if spread > 0:
-            a = _mean(e_in, k_in, s_in, uc, spread, T)
-            b = _mean(e_out, k_out, s_out, uc, spread, T) if use_tactile else 0.0
-        else:
-            if uc <= 0:
-                k = 0
-            elif uc > T - 1:
-                k = T
-            else:
-                k = math.ceil(min(uc, T) - 1e-9)
-            a = e_in[k]
-            b = e_out[k] if use_tactile else 0.0
-        v = a * R[c] + b * P if use_tactile else a
-        if v > 0.0:
-            nl = log[c] + math.log(v)
-        else:
-            nl = -np.inf
-        new_log[c] = nl
-        if nl > top:
-            top = nl
-        q = p[c] * v
-        new_p[c] = q
-        total += q
-    if not top > -np.inf:
-        return 1
-    if total > 0.0 and total < np.inf:
-        lt = math.log(total)
-        inv = 1.0 / total
-        for c in range(u.shape[0]):
-            new_log[c] -= lt
-            new_p[c] *= inv
-        return 0
-    s = 0.0
-    for c in range(u.shape[0]):
-        e = math.exp(new_log[c] - top)
-        new_p[c] = e
-        s += e
-    lt = math.log(s)
-    for c in range(u.shape[0]):
-        new_log[c] = new_log[c] - top - lt
-        new_p[c] /= s
-    return 0
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
 def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0, ax1, ax2,
                        cutoff, sp, sn, norm, floor, best, normal, out):
     """:func:`tactile_factor` for every model at once: the distance from ``z - x`` to each
@@ -309,3 +244,45 @@ def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0,
                         normal[m, i, j, k, 1] = R[1, 0] * gx + R[1, 1] * gy + R[1, 2] * gz
                         normal[m, i, j, k, 2] = R[2, 0] * gx + R[2, 1] * gy + R[2, 2] * gz
     tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def touch_update_q(log, p, q, q_lo, A, B, R, P, use_tactile, new_log, new_p):
+    """The belief update of one touch in one pass over quantized travel: the contact
+    term of cell c is the table value A[q_c - q_lo] (the window-averaged likelihood of
+    the readings, see :func:`nbt_envs.sensing.step_weights`), times the tactile factor
+    R[c], plus B[q_c - q_lo] times the phantom density P; then Eq. 2: new_p = p v / sum,
+    new_log = log + log v - log sum (log space if the sum underflows). Returns 0, or 1 if
+    no cell has mass left (outputs meaningless)."""
+    total = 0.0
+    top = -np.inf
+    n = q.shape[0]
+    for c in range(n):
+        i = q[c] - q_lo
+        v = A[i] * R[c] + B[i] * P if use_tactile else A[i]
+        nl = log[c] + math.log(v) if v > 0.0 else -np.inf
+        new_log[c] = nl
+        if nl > top:
+            top = nl
+        w = p[c] * v
+        new_p[c] = w
+        total += w
+    if not top > -np.inf:
+        return 1
+    if total > 0.0 and total < np.inf:
+        lt = math.log(total)
+        inv = 1.0 / total
+        for c in range(n):
+            new_log[c] -= lt
+            new_p[c] *= inv
+        return 0
+    s = 0.0
+    for c in range(n):
+        e = math.exp(new_log[c] - top)
+        new_p[c] = e
+        s += e
+    lt = math.log(s)
+    for c in range(n):
+        new_log[c] = new_log[c] - top - lt
+        new_p[c] /= s
+    return 0

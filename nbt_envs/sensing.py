@@ -182,3 +182,48 @@ def cell_contact_log_likelihood(travel: np.ndarray, spread: float, stop_index: i
         window_log_likelihood(flat, float(spread), e_in, e_out, scale, r, float(phantom),
                               True, out)
     return out.reshape(u.shape)
+
+
+TRAVEL_QUANTUM = 16
+"""First-contact travel is stored in 1/16 of a step (0.1-0.4 mm of hand motion)."""
+MAX_SPREAD = 8.0
+"""Largest within-cell spread (steps) the quantized tables represent exactly."""
+
+
+def travel_range(T: int) -> tuple[int, int]:
+    """Quantized travel range: below it a cell's window lies in step 0, above it in T."""
+    lo = -int((MAX_SPREAD + 1) * TRAVEL_QUANTUM)
+    hi = int((T + MAX_SPREAD) * TRAVEL_QUANTUM)
+    return lo, hi
+
+
+def quantize_travel(travel, T: int) -> np.ndarray:
+    """Continuous first-contact travel (steps; -inf/inf allowed) as int16 quanta, clipped
+    to :func:`travel_range` (exact for every window of spread <= MAX_SPREAD)."""
+    lo, hi = travel_range(T)
+    u = np.asarray(travel, dtype=float)
+    with np.errstate(invalid="ignore"):
+        q = np.rint(np.clip(u, lo / TRAVEL_QUANTUM, hi / TRAVEL_QUANTUM) * TRAVEL_QUANTUM)
+    return q.astype(np.int16)
+
+
+def step_weights(spread: float, T: int) -> np.ndarray:
+    """W[i, k] = P(first-contact step k | cell whose quantized travel is lo + i): the
+    overlap of the window [u - spread, u + spread] with step k's bin ((-inf, 0] for 0,
+    (k - 1, k] for 1..T-1, (T - 1, inf) for T), over the window's width. Rows sum to 1."""
+    if not (np.isfinite(spread) and 0 <= spread <= MAX_SPREAD):
+        raise ValueError(f"spread must be in [0, {MAX_SPREAD}] steps, got {spread!r}")
+    lo, hi = travel_range(T)
+    u = np.arange(lo, hi + 1) / TRAVEL_QUANTUM
+    k = np.arange(T + 1)
+    b_lo = np.where(k == 0, -np.inf, k - 1.0)
+    b_hi = np.where(k == 0, 0.0, np.where(k == T, np.inf, k.astype(float)))
+    if spread == 0:
+        with np.errstate(invalid="ignore"):
+            kk = np.where(u <= 0, 0, np.where(u > T - 1, T, np.ceil(u - 1e-9))).astype(int)
+        W = np.zeros((len(u), T + 1))
+        W[np.arange(len(u)), kk] = 1.0
+        return W
+    w_lo, w_hi = u[:, None] - spread, u[:, None] + spread
+    W = np.clip(np.minimum(w_hi, b_hi) - np.maximum(w_lo, b_lo), 0.0, None) / (2 * spread)
+    return W

@@ -27,7 +27,7 @@ import numpy as np
 from gymnasium import spaces
 from scipy import sparse
 
-from nbt_envs._kernels import tactile_accumulate, tactile_factor_all, touch_update
+from nbt_envs._kernels import tactile_accumulate, tactile_factor_all, touch_update_q
 from nbt_envs.actions import backed_off, generated
 from nbt_envs.belief import Belief
 from nbt_envs.geometry import (
@@ -40,7 +40,15 @@ from nbt_envs.geometry import (
 )
 from nbt_envs.hand import SURFACES, TAXEL_PADS, TAXEL_SHAPE
 from nbt_envs.scenes import Scene
-from nbt_envs.sensing import SensorNoise, cell_contact_log_likelihood, contact_log_likelihood
+from nbt_envs.sensing import (
+    TRAVEL_QUANTUM,
+    SensorNoise,
+    cell_contact_log_likelihood,
+    contact_log_likelihood,
+    quantize_travel,
+    step_weights,
+    travel_range,
+)
 from nbt_envs.touch import TouchAction, Toucher
 
 ACTION_SETS = ("generated", "paper")
@@ -75,10 +83,11 @@ class Inference:
     prims: list                   # per model
     origin: np.ndarray            # nominal object origin (world)
     candidates: list
-    travel: np.ndarray            # (K, models, cells) float32: first contact, in steps
+    travel: np.ndarray            # (K, models, cells) int16: first contact, in step quanta
     step_length: np.ndarray       # (K,): travel (m) of the leading part per step
     blocked: object = None        # sparse (K, joint cells): 1 where the start is in contact
     packed: object = None         # the primitives of every model, for the compiled kernels
+    weights: dict = None          # per candidate: step_weights table (filled on demand)
 
 
 _CACHE: dict = {}
@@ -105,8 +114,8 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, points):
         base = prims[len(prims) // 2] if spec.radii is not None else prims[0]
         cands = generated(base, origin, half, spec.table, approach=spec.approach)
         cands = [backed_off(a, prims[widest], hand, coarse) for a in cands]
-    u = np.stack([np.stack([first_contact_travel(p, hand, a, points) for p in prims])
-                  for a in cands]).astype(np.float32)
+    u = np.stack([np.stack([quantize_travel(first_contact_travel(p, hand, a, points), a.T)
+                            for p in prims]) for a in cands])
     if action_set == "generated":
         # Candidates that start in contact for (nearly) the whole prior are never usable.
         usable = (u > 0).mean(axis=(1, 2)) > 0.01
@@ -130,7 +139,8 @@ def _fingerprint(key) -> str:
     h = hashlib.sha256(repr(key).encode())
     root = Path(__file__).resolve().parent.parent
     files = sorted(root.glob("xml/**/*.xml")) + [
-        root / n for n in ("geometry.py", "actions.py", "scenes.py", "hand.py", "touch.py")]
+        root / n for n in ("geometry.py", "actions.py", "scenes.py", "hand.py", "touch.py",
+                          "sensing.py")]
     files += sorted((root / "envs").glob("*.py"))
     for f in files:
         h.update(f.read_bytes())
@@ -198,6 +208,7 @@ def inference_for(spec: TaskSpec, spacing: float, action_set: str) -> Inference:
     inf.blocked = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)),
                                     shape=(len(cands), u[0].size))
     inf.packed = PackedPrimitives.of(prims)
+    inf.weights = {}
     _CACHE[key] = inf
     return inf
 
@@ -464,27 +475,37 @@ class TouchEnv(gym.Env):
         # 0.5 mm of model slack; in steps of the action.
         return (0.5 * self.grid_spacing + 5e-4) / float(self.inference.step_length[a])
 
+    def step_weights(self, a: int) -> np.ndarray:
+        """P(first-contact step k | cell) per quantized travel of candidate ``a``
+        (:func:`nbt_envs.sensing.step_weights` at the candidate's within-cell spread)."""
+        w = self.inference.weights.get(a)
+        if w is None:
+            w = step_weights(self._spread(a), self.candidates[a].T)
+            w.setflags(write=False)
+            self.inference.weights[a] = w
+        return w
+
     def _update_belief(self, a: int, reading) -> None:
-        """Eq. 2 for one touch, fused in one compiled pass (:func:`_kernels.touch_update`);
+        """Eq. 2 for one touch in one compiled pass (:func:`_kernels.touch_update_q`);
         equal to ``belief.update(self._log_likelihood(a, reading))``, its reference."""
         cand = self.candidates[a]
         table = contact_log_likelihood(np.arange(cand.T + 1), reading.stop_index,
                                        reading.stopped, cand.T, self.model_alpha,
                                        self.model_beta)
         e = np.exp(table - table.max())
-        n = self.belief.n_cells
+        W = self.step_weights(a)
         if reading.stopped:
             ks = np.arange(cand.T + 1)
-            e_in = np.where(ks <= reading.stop_index, e, 0.0)
-            e_out = np.where(ks > reading.stop_index, e, 0.0)
+            A = W @ np.where(ks <= reading.stop_index, e, 0.0)
+            B = W @ np.where(ks > reading.stop_index, e, 0.0)
             R, P = self._tactile_factor(reading)
         else:
-            e_in = e_out = e
-            R, P = np.ones(1), 1.0
+            A, B, R, P = W @ e, np.zeros(1), np.ones(1), 0.0
+        n = self.belief.n_cells
         new_log, new_p = np.empty(n), np.empty(n)
-        code = touch_update(self.belief.log.reshape(-1), self.belief._probs().reshape(-1),
-                            self.inference.travel[a].reshape(-1), self._spread(a), e_in, e_out,
-                            R, P, bool(reading.stopped), new_log, new_p)
+        code = touch_update_q(self.belief.log.reshape(-1), self.belief._probs().reshape(-1),
+                              self.inference.travel[a].reshape(-1), travel_range(cand.T)[0],
+                              A, B, R, P, bool(reading.stopped), new_log, new_p)
         if code == 1:
             raise ValueError("the belief has no mass left: the readings are impossible under "
                              "the measurement model")
@@ -517,7 +538,7 @@ class TouchEnv(gym.Env):
     def _log_likelihood(self, a: int, reading) -> np.ndarray:
         inf = self.inference
         cand = self.candidates[a]
-        u = inf.travel[a].astype(float)                 # (models, cells)
+        u = inf.travel[a] / TRAVEL_QUANTUM               # (models, cells), in steps
         spread = self._spread(a)
         tactile = self._tactile_log_likelihood(reading) if reading.stopped else None
         ll = cell_contact_log_likelihood(u, spread, reading.stop_index, reading.stopped,
