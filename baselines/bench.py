@@ -141,9 +141,13 @@ def bench_scenes(repeats: int = 20) -> list[dict]:
 
 def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
     """Per task (default generated candidates, default noise): the one-time precompute
-    (grid, candidates, first contact of every candidate for every cell; cached for every
-    later episode and env of the configuration), and the medians of ``env.step`` and of
-    the belief update alone (likelihood + Bayes update), over ``steps`` random touches."""
+    (grid, candidates, first contact of every candidate for every cell) cold and read
+    back from the disk cache (both in a temporary cache directory), and the medians of
+    ``env.step`` and of the belief update alone (likelihood + Bayes update), over
+    ``steps`` random touches."""
+    import os
+    import tempfile
+
     import gymnasium as gym
 
     import nbt_envs
@@ -151,10 +155,21 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
 
     rows = []
     for env_id in nbt_envs.ENV_IDS:
-        base._CACHE.clear()
-        t = time.perf_counter()
-        env = gym.make(env_id).unwrapped
-        t_pre = time.perf_counter() - t
+        saved_env = os.environ.get("NBT_ENVS_CACHE")
+        with tempfile.TemporaryDirectory() as tmp:
+            os.environ["NBT_ENVS_CACHE"] = tmp       # cold: nothing cached yet
+            base._CACHE.clear()
+            t = time.perf_counter()
+            gym.make(env_id)
+            t_pre = time.perf_counter() - t
+            base._CACHE.clear()                      # warm: read back from disk
+            t = time.perf_counter()
+            env = gym.make(env_id).unwrapped
+            t_disk = time.perf_counter() - t
+        if saved_env is None:
+            os.environ.pop("NBT_ENVS_CACHE", None)
+        else:
+            os.environ["NBT_ENVS_CACHE"] = saved_env
         rng = np.random.default_rng(seed)
         step_t, update_t = [], []
         _, info = env.reset(seed=seed)
@@ -176,7 +191,7 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
                 _obs, info = env.reset(seed=int(rng.integers(1 << 30)))
         rows.append({
             "env": env_id, "cells": int(env.belief.n_cells), "candidates": len(env.candidates),
-            "precompute_s": t_pre, "step_ms": 1e3 * statistics.median(step_t),
+            "precompute_s": t_pre, "from_disk_s": t_disk, "step_ms": 1e3 * statistics.median(step_t),
             "update_ms": 1e3 * statistics.median(update_t),
         })
     return rows
