@@ -191,7 +191,8 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
                 _obs, info = env.reset(seed=int(rng.integers(1 << 30)))
         rows.append({
             "env": env_id, "cells": int(env.belief.n_cells), "candidates": len(env.candidates),
-            "precompute_s": t_pre, "from_disk_s": t_disk, "step_ms": 1e3 * statistics.median(step_t),
+            "precompute_s": t_pre, "from_disk_s": t_disk,
+            "step_ms": 1e3 * statistics.median(step_t),
             "update_ms": 1e3 * statistics.median(update_t),
         })
     return rows

@@ -73,7 +73,8 @@ def cmd_bench(args) -> int:
         bar.close()
         cols = [("env", "env", ""), ("cells", "cells", "d"), ("candidates", "K", "d"),
                 ("precompute_s", "precompute cold (s)", ".2f"),
-                ("from_disk_s", "from disk cache (s)", ".2f"), ("step_ms", "step median (ms)", ".1f"),
+                ("from_disk_s", "from disk cache (s)", ".2f"),
+                ("step_ms", "step median (ms)", ".1f"),
                 ("update_ms", "belief update median (ms)", ".1f")]
     else:
         rows = bench.bench_scenes()
