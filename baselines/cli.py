@@ -1,7 +1,8 @@
 """The ``nbt-bench`` command line.
 
-Subcommands so far: ``bench touch``, ``bench scenes`` and ``bench envs`` (speed). Bad arguments
-exit non-zero with a one-line message.
+Subcommands so far: ``run`` (one agent, one task, N episodes, metrics), ``bench touch``,
+``bench scenes`` and ``bench envs`` (speed). Bad arguments exit non-zero with a one-line
+message.
 """
 
 from __future__ import annotations
@@ -87,6 +88,63 @@ def cmd_bench(args) -> int:
     return 0
 
 
+AGENTS = ("nbt", "random")
+TASKS = ("DoorHandle-v0", "Screwdriver-v0", "MugCup-v0")
+
+
+def _env_id(text: str) -> str:
+    name = text.split("/", 1)[1] if text.startswith("nbt_envs/") else text
+    if name not in TASKS:
+        raise argparse.ArgumentTypeError(f"unknown env {text!r}: choose from {', '.join(TASKS)}")
+    return f"nbt_envs/{name}"
+
+
+def make_agent(name: str, env, seed: int):
+    """An agent of the shared interface by name."""
+    if name == "nbt":
+        from baselines.nbt import NBTAgent
+        return NBTAgent(env, seed=seed)
+    if name == "random":
+        from baselines.simple import RandomAgent
+        return RandomAgent(env, seed=seed)
+    raise ValueError(f"unknown agent {name!r}: choose from {', '.join(AGENTS)}")
+
+
+def cmd_run(args) -> int:
+    import csv
+
+    import gymnasium as gym
+    from tqdm import tqdm
+
+    import nbt_envs  # noqa: F401  (registers the ids)
+    from nbt_envs.metrics import run_episode, summarize
+
+    kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
+    env = gym.make(args.env, action_set=args.action_set, **kwargs)
+    agent = make_agent(args.agent, env, args.seed)
+    episodes = []
+    for i in tqdm(range(args.episodes), desc=f"{args.agent} on {args.env}", unit="episode",
+                  leave=False):
+        episodes.append(run_episode(env, agent, args.seed + i, args.env, args.agent))
+    summary = summarize(episodes, args.seed)
+    print(_table(summary, [("metric", "metric", ""), ("mean", "mean", ".3f"),
+                           ("median", "median", ".3f"), ("ci95_low", "95% CI low", ".3f"),
+                           ("ci95_high", "95% CI high", ".3f"), ("n", "n", "d")]))
+    out = Path(args.out or f"results/run-{args.env.split('/')[1]}-{args.agent}")
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [e.row() for e in episodes]
+    with open(out / "episodes.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    (out / "summary.json").write_text(json.dumps({
+        "env": args.env, "agent": args.agent, "episodes": args.episodes, "seed": args.seed,
+        "action_set": args.action_set, "machine": _machine(), "summary": summary,
+        "per_episode": [vars(e) for e in episodes]}, indent=2))
+    print(f"wrote {out / 'episodes.csv'} and {out / 'summary.json'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nbt-bench", description="nbt-envs benchmark tools")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -99,6 +157,15 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--json", help="also write the table as JSON to this path")
     b.set_defaults(func=cmd_bench)
+    r = sub.add_parser("run", help="run one agent on one task for N episodes")
+    r.add_argument("--env", type=_env_id, required=True, help=f"one of {', '.join(TASKS)}")
+    r.add_argument("--agent", choices=AGENTS, default="nbt")
+    r.add_argument("--episodes", type=_positive_int, default=50)
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--action-set", choices=["generated", "paper"], default="generated")
+    r.add_argument("--max-touches", type=_positive_int, default=None)
+    r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
+    r.set_defaults(func=cmd_run)
     return parser
 
 

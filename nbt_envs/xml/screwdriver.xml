@@ -7,6 +7,9 @@
   the handle axis, at the centre of the handle. Hidden state: the position of
   the table-contact point below that origin, with the table (its height is
   uncertain too), and r.
+  The handle's contacts have rolling friction (condim 6, 6 mm): a real grip is
+  fluted or hexagonal and does not roll away like a smooth cylinder. Without it a
+  sideways touch set the handle rolling by centimetres over an episode.
 -->
 <mujoco model="nbt_screwdriver">
   <include file="common/materials.xml"/>
@@ -17,7 +20,7 @@
     <body name="object" pos="0 0 0.764">
       <freejoint name="object_free"/>
       <geom name="handle" type="cylinder" fromto="-0.05 0 0 0.05 0 0" size="0.014"
-            material="plastic_red" density="1200" friction="1 0.005 0.0001"/>
+            material="plastic_red" density="1200" friction="1 0.005 0.006" condim="6"/>
       <geom name="shaft" type="cylinder" fromto="0.05 0 0 0.16 0 0" size="0.003"
             material="metal" density="7800" friction="0.6 0.005 0.0001"/>
       <geom name="tip" type="box" size="0.006 0.0035 0.0009" pos="0.166 0 0"

@@ -1,0 +1,48 @@
+"""The Next Best Touch agent (paper Eq. 12): a* = argmax_a IG(a) - gamma C(a)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nbt_envs.envs.base import TouchEnv
+from nbt_envs.information import InformationGain
+
+
+class NBTAgent:
+    """Greedy information-gain agent over the env's candidates and belief.
+
+    ``gamma`` (>= 0; default: the env's ``gamma``) weighs the action cost (hand path
+    length, m) against the information gain (bits). Masked candidates are never chosen;
+    ties go to the lowest index. The stopping rule (uncertainty below the threshold) is
+    the env's termination. ``seed`` is accepted for the common agent interface; the
+    choice is deterministic.
+    """
+
+    def __init__(self, env, seed: int | None = None, gamma: float | None = None):
+        base = env.unwrapped
+        if not isinstance(base, TouchEnv):
+            raise ValueError(f"env must be an nbt_envs task, got {type(base).__name__}")
+        if gamma is not None and not (isinstance(gamma, (int, float))
+                                      and not isinstance(gamma, bool) and gamma >= 0
+                                      and np.isfinite(gamma)):
+            raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
+        self.env = base
+        self.gamma = base.gamma if gamma is None else float(gamma)
+        self.seed = seed
+        self._ig = InformationGain(base)      # the outcome tables, once per env
+        self._scores = np.zeros(len(base.candidates))
+
+    def reset(self) -> None:
+        """Start of an episode (the agent keeps no state of its own between touches)."""
+
+    def scores(self) -> np.ndarray:
+        """Expected information gain (bits) of every candidate at the last decision."""
+        return self._scores.copy()
+
+    def act(self, obs=None, info=None) -> int:
+        self._scores = self._ig.scores()
+        mask = self.env.action_masks()
+        value = np.where(mask, self._scores - self.gamma * self.env.costs, -np.inf)
+        if not mask.any():
+            return 0          # nothing is feasible: any step is a flagged no-op
+        return int(np.argmax(value))
