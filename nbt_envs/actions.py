@@ -7,8 +7,10 @@ caps, and 8 radial normals of each round side), one candidate per distinct
 normal is aligned with the direction by the minimum rotation
 (:func:`nbt_envs.hand.orientation_for`), at a few rolls about it: the palm (fingers
 open wide, so the object can pass between them) or the fingertips (fingers
-closed). The motion starts and ends a margin beyond the prior's extent along the
-direction, so every hypothesis of the prior box is swept. Pinch and cage
+closed). Near a table, horizontal faces are also approached 45 degrees from above
+(a horizontal approach to a low face puts the palm into the table). The motion starts
+and ends a margin beyond the prior's extent along the direction, so every hypothesis of
+the prior box is swept. Pinch and cage
 actions come from the object's principal horizontal axes. Collision pruning
 happens against the belief (:mod:`nbt_envs.envs`): a candidate whose start pose
 penetrates the object for more than a small part of the prior is masked.
@@ -228,10 +230,17 @@ def generated(prims: list[Primitive], origin, half_width, table: bool,
             chosen.append(f)
     out = []
     for f in chosen:
-        for s in surfaces:
-            for r in rolls:
-                out.append(poke(f"poke_{f.name}_{s}_r{round(np.degrees(r))}", s, f.point,
-                                -f.normal, half, r))
+        directions = [("", -f.normal)]
+        if table and abs(f.normal[2]) < 0.3:
+            # A horizontal approach near the table puts the palm (150 mm long) into it:
+            # also approach the face 45 degrees from above.
+            tilt = -f.normal - np.array([0.0, 0.0, 1.0])
+            directions.append(("_tilt", tilt / np.linalg.norm(tilt)))
+        for suffix, d in directions:
+            for s in surfaces:
+                for r in rolls:
+                    out.append(poke(f"poke_{f.name}{suffix}_{s}_r{round(np.degrees(r))}", s,
+                                    f.point, d, half, r))
     if table:
         body = [p for p in prims if p.kind != G.mjGEOM_PLANE]
         table_z = min(p.pos[2] for p in prims if p.kind == G.mjGEOM_PLANE)

@@ -9,6 +9,8 @@ import numpy as np
 
 SUCCESS_ERROR_MM = 5.0
 """Success needs the final position error of the posterior mean at most this."""
+RADIUS_TOLERANCE_MM = 1.0
+"""... and, on the screwdriver, the posterior mean radius within this of the truth."""
 
 
 @dataclass
@@ -59,9 +61,9 @@ def run_episode(env, agent, seed: int, env_name: str = "", agent_name: str = "",
         path += info["cost"]
     model_ok = info["estimate"]["model"] == info["true_state"]["label"]
     radius_err = info.get("radius_error_mm")
-    radius_ok = radius_err is None or radius_err <= 1.0
-    success = bool(terminated and info["error_mm"] <= SUCCESS_ERROR_MM and model_ok
-                   and radius_ok)
+    # Class tasks need the class; the radius task needs the radius within 1 mm.
+    identified = model_ok if radius_err is None else radius_err <= RADIUS_TOLERANCE_MM
+    success = bool(terminated and info["error_mm"] <= SUCCESS_ERROR_MM and identified)
     return EpisodeMetrics(
         env=env_name, agent=agent_name, seed=int(seed), touches=int(info["touches"]),
         steps=len(gains), terminated=bool(terminated), success=success,

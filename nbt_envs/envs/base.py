@@ -72,6 +72,7 @@ class TaskSpec:
     approach: tuple | None        # side the robot works from (None: any)
     paper_actions: Callable       # (nominal origin, half widths) -> list[TouchAction]
     radii: tuple | None = None    # radius of each model (screwdriver)
+    model_tolerance: int = 0      # neighbouring models that count as the same estimate
 
 
 @dataclass
@@ -567,11 +568,20 @@ class TouchEnv(gym.Env):
                 tactile_accumulate(d, nrm, n, cutoff, sp, sn, norm, floor1, out[m].reshape(-1))
         return out.reshape(self.n_models, -1), floor1 * len(flagged)
 
+    def model_confidence(self) -> float:
+        """Probability of the most likely model, with its ``model_tolerance`` neighbours
+        on either side (the screwdriver: the radius within 1 mm)."""
+        pm = self.belief.model_probabilities()
+        tol = self.spec_task.model_tolerance
+        if tol == 0:
+            return float(pm.max())
+        window = np.convolve(pm, np.ones(2 * tol + 1), mode="same")
+        return float(window[int(np.argmax(pm))])
+
     def _resolved(self) -> bool:
         cov = self.belief.covariance()
         std = math.sqrt(max(float(np.trace(cov)), 0.0))
-        return std <= self.threshold and self.belief.model_probabilities().max() \
-            >= self.model_threshold
+        return std <= self.threshold and self.model_confidence() >= self.model_threshold
 
     # --- observation and info -------------------------------------------------------
     def _observation(self, r) -> dict:

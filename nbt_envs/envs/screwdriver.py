@@ -52,8 +52,9 @@ class ScrewdriverEnv(TouchEnv):
     "model": bin index}``.
 
     ## Episode End
-    Terminated when sqrt(trace(cov)) < ``threshold`` and one radius bin holds at
-    least ``model_threshold``; truncated after ``max_touches``.
+    Terminated when sqrt(trace(cov)) < ``threshold`` and the most likely radius bin and
+    its two neighbours (the radius within 1 mm) hold at least ``model_threshold``;
+    truncated after ``max_touches``.
 
     ## Arguments
     As ``DoorHandle-v0``: ``alpha``, ``beta``, ``sigma_p``, ``sigma_n``, ``grid_spacing``,
@@ -68,4 +69,4 @@ class ScrewdriverEnv(TouchEnv):
     spec_task = TaskSpec(
         name="screwdriver", scenes=tuple(("screwdriver", r) for r in RADII),
         labels=tuple(f"r{round(r * 1000)}mm" for r in RADII), half_width=HALF_WIDTH,
-        table=True, approach=None, paper_actions=paper_actions, radii=RADII)
+        table=True, approach=None, paper_actions=paper_actions, radii=RADII, model_tolerance=1)
