@@ -24,6 +24,9 @@ def test_bench_touch_prints_a_table_and_writes_json(tmp_path, capsys):
     (["bench", "kettle"], "invalid choice: 'kettle'"),
     (["bench", "touch", "--touches", "-3"], "must be a positive integer, got '-3'"),
     (["fly"], "invalid choice: 'fly'"),
+    (["run", "--env", "Kettle-v0"], "unknown env 'Kettle-v0'"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "genius"], "invalid choice: 'genius'"),
+    (["run", "--env", "DoorHandle-v0", "--episodes", "-2"], "must be a positive integer"),
 ])
 def test_bad_arguments_exit_nonzero_with_one_line(argv, needle):
     proc = subprocess.run([sys.executable, "-m", "baselines.cli", *argv], capture_output=True,
@@ -32,3 +35,22 @@ def test_bad_arguments_exit_nonzero_with_one_line(argv, needle):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_run_writes_per_episode_rows_and_a_summary(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--env", "DoorHandle-v0", "--agent", "nbt", "--episodes", "2",
+                 "--action-set", "paper", "--seed", "3", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "touches" in text and "95% CI low" in text
+    import csv
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    assert len(rows) == 2 and [r["seed"] for r in rows] == ["3", "4"]
+    for col in ("touches", "success", "error_mm", "model_correct", "path_length_m",
+                "decision_ms_mean", "entropy_bits_final", "ig_bits_mean"):
+        assert col in rows[0]
+    summary = json.loads((out / "summary.json").read_text())
+    metrics = {r["metric"]: r for r in summary["summary"]}
+    assert metrics["touches"]["n"] == 2
+    assert metrics["touches"]["ci95_low"] <= metrics["touches"]["mean"] <= \
+        metrics["touches"]["ci95_high"]

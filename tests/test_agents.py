@@ -1,0 +1,50 @@
+"""Agents: the NBT choice is Eq. 12 over the exact IG; every agent runs every task."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import nbt_envs
+from baselines.nbt import NBTAgent
+from baselines.simple import RandomAgent
+from nbt_envs.information import reference_information_gain
+from nbt_envs.metrics import run_episode
+
+
+@pytest.mark.parametrize("env_id", nbt_envs.ENV_IDS)
+@pytest.mark.parametrize("Agent", [NBTAgent, RandomAgent])
+def test_each_agent_runs_an_episode_on_each_task(env_id, Agent):
+    env = gym.make(env_id, action_set="paper", max_touches=4)
+    m = run_episode(env, Agent(env, seed=0), seed=5)
+    assert 1 <= m.steps <= 4 and len(m.entropy_bits) == m.steps + 1
+    assert np.all(np.isfinite(m.ig_bits)) and m.error_mm >= 0
+
+
+def test_nbt_picks_the_best_unmasked_value_and_reports_the_scores():
+    env = gym.make("nbt_envs/DoorHandle-v0", grid_spacing=0.01, gamma=2.0).unwrapped
+    env.reset(seed=1)
+    agent = NBTAgent(env)
+    a = agent.act()
+    s = agent.scores()
+    assert s.shape == (len(env.candidates),) and np.all(s >= 0)
+    value = np.where(env.action_masks(), s - 2.0 * env.costs, -np.inf)
+    assert a == int(np.argmax(value))
+    for k in (a, int(np.argmin(np.where(env.action_masks(), s, np.inf)))):
+        assert s[k] == pytest.approx(reference_information_gain(env, k), rel=1e-9, abs=1e-12)
+
+
+def test_nbt_localizes_the_door_handle_within_the_budget():
+    env = gym.make("nbt_envs/DoorHandle-v0")
+    agent = NBTAgent(env)
+    results = [run_episode(env, agent, seed) for seed in range(5)]
+    assert all(r.terminated for r in results)
+    assert np.median([r.touches for r in results]) <= 4
+    assert all(r.error_mm <= 5.0 for r in results)
+
+
+def test_bad_agent_arguments():
+    env = gym.make("nbt_envs/DoorHandle-v0", action_set="paper")
+    with pytest.raises(ValueError, match="gamma"):
+        NBTAgent(env, gamma=-1.0)
+    with pytest.raises(ValueError, match="nbt_envs task"):
+        NBTAgent(gym.make("CartPole-v1"))
