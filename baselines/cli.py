@@ -1,6 +1,7 @@
 """The ``nbt-bench`` command line.
 
-Subcommands so far: ``run`` (one agent, one task, N episodes, metrics), ``bench touch``,
+Subcommands so far: ``run`` (one agent, one task, N episodes, metrics), ``figures`` (the
+papers' results), ``bench touch``,
 ``bench scenes`` and ``bench envs`` (speed). Bad arguments exit non-zero with a one-line
 message.
 """
@@ -145,6 +146,37 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_figures(args) -> int:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise ValueError("figures need matplotlib: pip install \".[plots]\"") from None
+    from tqdm import tqdm
+
+    from baselines.figures import make_figures
+
+    with tqdm(total=3, desc="figures", unit="figure", leave=False) as bar:
+        res = make_figures(args.out, progress=bar.update)
+    mug, sd, door = res["mug_cup"], res["screwdriver"], res["door"]
+    print(f"mug/cup (+/-{mug['prior_half_width_mm']:.0f} mm prior): IG bits "
+          + ", ".join(f"{n} {v:.2f}" for n, v in zip(mug["actions"], mug["localized"]["ig_bits"],
+                                                      strict=True))
+          + "; class IG " + ", ".join(f"{v:.3f}" for v in mug["localized"]["class_ig_bits"]))
+    print("screwdriver: IG bits " + ", ".join(
+        f"{n} {v:.2f}" for n, v in zip(sd["actions"], sd["ig_bits"], strict=True))
+        + f"; radius {sd['radius_mm']:.1f} mm (true {sd['true_radius_mm']:.0f}); "
+        + "trace(cov) mm^2 " + " -> ".join(f"{v:.1f}" for v in sd["trace_cov_mm2"]))
+    for name, row in door["priors"].items():
+        print(f"door, prior {name}: best paper action {row['paper']['best']}, "
+              f"best generated {row['generated']['best']}")
+    ep = door["episode"]
+    print(f"door episode: {ep['touches']} touches, terminated {ep['terminated']}, error "
+          f"{ep['error_mm']:.1f} mm, trace(cov) mm^2 "
+          + " -> ".join(f"{v:.1f}" for v in ep["trace_cov_mm2"]))
+    print(f"wrote {', '.join(res['files'])} into {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nbt-bench", description="nbt-envs benchmark tools")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -166,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--max-touches", type=_positive_int, default=None)
     r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
     r.set_defaults(func=cmd_run)
+    f = sub.add_parser("figures", help="reproduce the papers' results (PNGs + figures.json)")
+    f.add_argument("--out", default="results/figures", help="output folder")
+    f.set_defaults(func=cmd_figures)
     return parser
 
 

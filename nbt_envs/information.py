@@ -187,6 +187,22 @@ class InformationGain:
             terms = np.where(P > 0, h[:, None] * P * np.log(P / p_o[None, :]), 0.0)
         return terms.sum(axis=0) / _LN2
 
+    def model_information_gain(self, a: int) -> float:
+        """Expected information (bits) the outcome of candidate ``a`` carries about the
+        model alone (class or radius): I(M; O) = H(O) - sum_m P(m) H(O | m), with
+        P(o | m) = sum_x bel(x | m) P(o | x, m)."""
+        base = self.env
+        p = base.belief._probs().reshape(base.n_models, -1)
+        travel = base.inference.travel[a]
+        P = base.step_weights(a) @ self.M
+        pm = p.sum(axis=1)
+        p_o_m = np.stack([np.bincount(travel[m].astype(np.int64) - self.q_lo, weights=p[m],
+                                      minlength=self.n_bins) @ P for m in range(base.n_models)])
+        p_o = p_o_m.sum(axis=0)
+        cond = sum(float(pm[m]) * float(_entropy_rows(p_o_m[m] / pm[m]))
+                   for m in range(base.n_models) if pm[m] > 0)
+        return max(float(_entropy_rows(p_o)) - cond, 0.0) / _LN2
+
     def null_model_probabilities(self, a: int) -> np.ndarray:
         """P(model | the detector stayed silent at steps 0..j) along candidate ``a``, for
         j = 0..T-1: shape (T, models) (thesis Fig. 4.20, paper Fig. 11)."""

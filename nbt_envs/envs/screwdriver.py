@@ -18,7 +18,7 @@ def paper_actions(origin, half):
     table = np.array([o[0], o[1], TABLE])
     return [
         poke("top", "tips", o + [0.0, 0.0, 0.014], [0, 0, -1], half, roll=np.pi / 2),
-        pinch("pinch", table + [0.0, 0.0, 0.005], [0, 1, 0]),
+        pinch("pinch", table + [0.0, 0.0, 0.010], [0, 1, 0]),
         cage("cage", table, [0, 1, 0], half, 0.04 + half[2]),
     ]
 
