@@ -196,3 +196,31 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
             "update_ms": 1e3 * statistics.median(update_t),
         })
     return rows
+
+
+def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
+    """Decision latency of NBT per task: scoring all K candidates (exact IG) on the
+    default belief after the per-episode precompute, median over ``repeats``; and, in the
+    same process, one numpy pass (sum) over a float64 array of cells x K, the
+    memory-bound limit, with the ratio of the two."""
+    import gymnasium as gym
+
+    import nbt_envs
+    from nbt_envs.information import InformationGain
+
+    rows = []
+    for env_id in nbt_envs.ENV_IDS:
+        env = gym.make(env_id).unwrapped
+        env.reset(seed=seed)
+        ig = InformationGain(env)
+        ig.scores()                                   # warm-up (compiled code loaded)
+        score_ms = 1e3 * _median_time(ig.scores, repeats)
+        block = np.random.default_rng(seed).random((len(env.candidates), env.belief.n_cells))
+        block.sum()
+        sum_ms = 1e3 * _median_time(block.sum, repeats)
+        rows.append({"env": env_id, "cells": int(env.belief.n_cells),
+                     "candidates": len(env.candidates), "score_ms": score_ms,
+                     "sum_pass_ms": sum_ms, "ratio": score_ms / sum_ms})
+        if progress is not None:
+            progress(1)
+    return rows

@@ -78,6 +78,14 @@ def cmd_bench(args) -> int:
                 ("from_disk_s", "from disk cache (s)", ".2f"),
                 ("step_ms", "step median (ms)", ".1f"),
                 ("update_ms", "belief update median (ms)", ".1f")]
+    elif args.what == "decide":
+        bar, tick = _progress(3, "tasks")
+        rows = bench.bench_decide(seed=args.seed, progress=tick)
+        bar.close()
+        cols = [("env", "env", ""), ("cells", "cells", "d"), ("candidates", "K", "d"),
+                ("score_ms", "score all K, median (ms)", ".2f"),
+                ("sum_pass_ms", "numpy sum over cells x K (ms)", ".2f"),
+                ("ratio", "ratio", ".2f")]
     else:
         rows = bench.bench_scenes()
         cols = [("composer", "composition", ""), ("ms_per_variant", "ms", ".1f")]
@@ -181,9 +189,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nbt-bench", description="nbt-envs benchmark tools")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     b = sub.add_parser("bench", help="speed benchmarks")
-    b.add_argument("what", choices=["touch", "scenes", "envs"],
+    b.add_argument("what", choices=["touch", "scenes", "envs", "decide"],
                    help="touch: touches/s and overhead over raw mj_step; scenes: build times; "
-                        "envs: env.step, belief update and precompute times per task")
+                        "envs: env.step, belief update and precompute times per task; "
+                        "decide: NBT's scoring of all candidates")
     b.add_argument("--touches", type=_positive_int, default=300,
                    help="touches per scene (touch) or steps per task (envs, try 60)")
     b.add_argument("--seed", type=int, default=0)
