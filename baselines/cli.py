@@ -14,6 +14,8 @@ import platform
 import sys
 from pathlib import Path
 
+import numpy as np
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage dump
@@ -97,7 +99,7 @@ def cmd_bench(args) -> int:
     return 0
 
 
-AGENTS = ("nbt", "random")
+AGENTS = ("nbt", "random", "scripted", "ppo", "dqn", "maskable_ppo", "recurrent_ppo")
 TASKS = ("DoorHandle-v0", "Screwdriver-v0", "MugCup-v0")
 
 
@@ -108,15 +110,39 @@ def _env_id(text: str) -> str:
     return f"nbt_envs/{name}"
 
 
-def make_agent(name: str, env, seed: int):
-    """An agent of the shared interface by name."""
+def make_agent(name: str, env, seed: int, model: str | None = None):
+    """An agent of the shared interface by name (learned ones from ``model``)."""
     if name == "nbt":
         from baselines.nbt import NBTAgent
         return NBTAgent(env, seed=seed)
     if name == "random":
         from baselines.simple import RandomAgent
         return RandomAgent(env, seed=seed)
+    if name == "scripted":
+        from baselines.simple import ScriptedAgent
+        return ScriptedAgent(env, seed=seed)
+    from baselines.rl import ALGOS, RLAgent
+    if name in ALGOS:
+        if model is None:
+            raise ValueError(f"agent {name!r} needs --model PATH (a zip from nbt-bench train)")
+        return RLAgent(env, name, model, seed=seed)
     raise ValueError(f"unknown agent {name!r}: choose from {', '.join(AGENTS)}")
+
+
+def cmd_train(args) -> int:
+    from baselines.rl import train
+
+    out = args.out or f"results/train-{args.algo}-{args.env.split('/')[1]}"
+    res = train(args.algo, args.env, args.steps, args.seed, out, action_set=args.action_set)
+    curve = res["curve"]
+    if curve:
+        tail = curve[-max(1, len(curve) // 10):]
+        print(f"{args.algo} on {args.env}: {len(curve)} episodes in {args.steps} steps; last "
+              f"10%: reward {np.mean([c['reward'] for c in tail]):.2f}, touches "
+              f"{np.mean([c['touches'] for c in tail]):.2f}")
+    print("wrote " + ", ".join(res["files"]))
+    print("a model zip is code (pickle): load only files you trust")
+    return 0
 
 
 def cmd_run(args) -> int:
@@ -130,7 +156,7 @@ def cmd_run(args) -> int:
 
     kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
     env = gym.make(args.env, action_set=args.action_set, **kwargs)
-    agent = make_agent(args.agent, env, args.seed)
+    agent = make_agent(args.agent, env, args.seed, args.model)
     episodes = []
     for i in tqdm(range(args.episodes), desc=f"{args.agent} on {args.env}", unit="episode",
                   leave=False):
@@ -206,7 +232,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--action-set", choices=["generated", "paper"], default="generated")
     r.add_argument("--max-touches", type=_positive_int, default=None)
     r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
+    r.add_argument("--model", help="model zip of a learned agent (trusted files only)")
     r.set_defaults(func=cmd_run)
+    t = sub.add_parser("train", help="train an SB3 comparator")
+    t.add_argument("--algo", choices=["ppo", "dqn", "maskable_ppo", "recurrent_ppo"],
+                   required=True)
+    t.add_argument("--env", type=_env_id, required=True, help=f"one of {', '.join(TASKS)}")
+    t.add_argument("--steps", type=_positive_int, default=50_000)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--action-set", choices=["generated", "paper"], default="generated")
+    t.add_argument("--out", help="output folder (default results/train-<algo>-<env>)")
+    t.set_defaults(func=cmd_train)
     f = sub.add_parser("figures", help="reproduce the papers' results (PNGs + figures.json)")
     f.add_argument("--out", default="results/figures", help="output folder")
     f.set_defaults(func=cmd_figures)

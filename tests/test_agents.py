@@ -6,13 +6,13 @@ import pytest
 
 import nbt_envs
 from baselines.nbt import NBTAgent
-from baselines.simple import RandomAgent
+from baselines.simple import RandomAgent, ScriptedAgent
 from nbt_envs.information import reference_information_gain
 from nbt_envs.metrics import run_episode
 
 
 @pytest.mark.parametrize("env_id", nbt_envs.ENV_IDS)
-@pytest.mark.parametrize("Agent", [NBTAgent, RandomAgent])
+@pytest.mark.parametrize("Agent", [NBTAgent, RandomAgent, ScriptedAgent])
 def test_each_agent_runs_an_episode_on_each_task(env_id, Agent):
     env = gym.make(env_id, action_set="paper", max_touches=4)
     m = run_episode(env, Agent(env, seed=0), seed=5)
@@ -48,3 +48,35 @@ def test_bad_agent_arguments():
         NBTAgent(env, gamma=-1.0)
     with pytest.raises(ValueError, match="nbt_envs task"):
         NBTAgent(gym.make("CartPole-v1"))
+
+
+def test_scripted_agent_follows_its_probe_sequence():
+    from baselines.simple import SCRIPTS
+    env = gym.make("nbt_envs/DoorHandle-v0").unwrapped
+    env.reset(seed=0)
+    agent = ScriptedAgent(env)
+    for want in SCRIPTS["door_handle"]:
+        a = agent.act()
+        w = np.asarray(want, float) / np.linalg.norm(want)
+        allowed = np.flatnonzero(env.action_masks())
+        best = max(env.candidates[i].direction @ w for i in allowed)
+        assert env.candidates[a].direction @ w == pytest.approx(best)
+    agent.reset()
+    assert agent.touch == 0
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn", "maskable_ppo", "recurrent_ppo"])
+def test_a_short_training_saves_a_model_that_loads_and_evaluates(algo, tmp_path):
+    pytest.importorskip("sb3_contrib")
+    from baselines.rl import RLAgent, train
+    res = train(algo, "nbt_envs/DoorHandle-v0", 200, 0, tmp_path, progress=False,
+                action_set="paper", max_touches=3)
+    assert (tmp_path / "model.zip").is_file() and (tmp_path / "learning_curve.csv").is_file()
+    assert res["curve"] and all(c["touches"] <= 3 for c in res["curve"])
+    env = gym.make("nbt_envs/DoorHandle-v0", action_set="paper", max_touches=3)
+    agent = RLAgent(env, algo, tmp_path / "model.zip")
+    m = run_episode(env, agent, seed=0)
+    assert 1 <= m.steps <= 3
+    with pytest.raises(ValueError, match="another task"):
+        RLAgent(gym.make("nbt_envs/MugCup-v0", action_set="generated"), algo,
+                tmp_path / "model.zip")

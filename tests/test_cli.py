@@ -27,6 +27,10 @@ def test_bench_touch_prints_a_table_and_writes_json(tmp_path, capsys):
     (["run", "--env", "Kettle-v0"], "unknown env 'Kettle-v0'"),
     (["run", "--env", "DoorHandle-v0", "--agent", "genius"], "invalid choice: 'genius'"),
     (["run", "--env", "DoorHandle-v0", "--episodes", "-2"], "must be a positive integer"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "ppo", "--model", "/no/such.zip"],
+     "does not exist"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "ppo"], "needs --model"),
+    (["train", "--algo", "a2c", "--env", "DoorHandle-v0"], "invalid choice: 'a2c'"),
 ])
 def test_bad_arguments_exit_nonzero_with_one_line(argv, needle):
     proc = subprocess.run([sys.executable, "-m", "baselines.cli", *argv], capture_output=True,

@@ -1,0 +1,197 @@
+"""Learned comparators (Stable-Baselines3 / sb3-contrib) on the touch tasks.
+
+* ``ppo``, ``dqn``: on :class:`~nbt_envs.wrappers.BeliefFeatures` (the same belief NBT
+  uses, summarised);
+* ``maskable_ppo``: the same, with ``action_masks()`` (sb3-contrib's MaskablePPO);
+* ``recurrent_ppo``: on the raw readings (the latest reading and action,
+  :class:`~nbt_envs.wrappers.TouchHistory` with ``k=1``), an LSTM policy keeping the history.
+
+A saved model zip is code (pickle): load only files you trust.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import nbt_envs  # noqa: F401  (registers the ids)
+from nbt_envs.envs.base import TouchEnv
+from nbt_envs.wrappers import BeliefFeatures, TouchHistory
+
+ALGOS = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
+
+
+def _require():
+    try:
+        import sb3_contrib  # noqa: F401
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        raise ValueError('learned agents need the rl extra: pip install torch==2.13.0 && '
+                         'pip install ".[rl]"') from None
+
+
+def _algo_class(algo: str):
+    _require()
+    import sb3_contrib
+    import stable_baselines3 as sb3
+    classes = {"ppo": sb3.PPO, "dqn": sb3.DQN, "maskable_ppo": sb3_contrib.MaskablePPO,
+               "recurrent_ppo": sb3_contrib.RecurrentPPO}
+    if algo not in classes:
+        raise ValueError(f"unknown algo {algo!r}: choose from {', '.join(ALGOS)}")
+    return classes[algo]
+
+
+def features(algo: str, env: gym.Env) -> gym.Env:
+    """The observation wrapper the algorithm learns on."""
+    if algo == "recurrent_ppo":
+        return TouchHistory(env, k=1)
+    return BeliefFeatures(env)
+
+
+def make_env(algo: str, env_id: str, **env_kwargs) -> gym.Env:
+    """The training env of ``algo``: the task, its feature wrapper, SB3's Monitor, and for
+    MaskablePPO the action masker."""
+    _require()
+    from stable_baselines3.common.monitor import Monitor
+    env = Monitor(features(algo, gym.make(env_id, **env_kwargs)))
+    if algo == "maskable_ppo":
+        from sb3_contrib.common.wrappers import ActionMasker
+        env = ActionMasker(env, lambda e: e.unwrapped.action_masks())
+    return env
+
+
+def _hyper(algo: str, steps: int) -> dict:
+    # Small, documented defaults sized for the tasks' short episodes (<= 10 touches).
+    if algo == "dqn":
+        return {"learning_starts": min(500, max(steps // 10, 1)), "buffer_size": 50_000,
+                "exploration_fraction": 0.3, "target_update_interval": 500,
+                "train_freq": 4, "batch_size": 64}
+    n_steps = 256 if steps >= 2048 else max(32, steps // 4)
+    return {"n_steps": n_steps, "batch_size": min(64, n_steps), "ent_coef": 0.01}
+
+
+def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
+          progress: bool = True, **env_kwargs) -> dict:
+    """Train ``algo`` on ``env_id`` for ``steps`` env steps, seeded; write ``model.zip``,
+    ``learning_curve.csv`` (per episode: steps so far, reward, touches) and
+    ``learning_curve.png`` (with matplotlib) into ``out``. Returns the paths and curve."""
+    cls = _algo_class(algo)
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = make_env(algo, env_id, **env_kwargs)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    curve: list[dict] = []
+
+    class Curve(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.bar = None
+
+        def _on_training_start(self):
+            if progress:
+                from tqdm import tqdm
+                self.bar = tqdm(total=steps, desc=f"train {algo}", unit="step", leave=False)
+
+        def _on_step(self):
+            if self.bar is not None:
+                self.bar.update(1)
+            for info in self.locals.get("infos", []):
+                ep = info.get("episode")
+                if ep is not None:
+                    curve.append({"timesteps": int(self.num_timesteps), "reward": float(ep["r"]),
+                                  "touches": int(info.get("touches", ep["l"]))})
+            return True
+
+        def _on_training_end(self):
+            if self.bar is not None:
+                self.bar.close()
+
+    policy = "MlpLstmPolicy" if algo == "recurrent_ppo" else "MlpPolicy"
+    model = cls(policy, env, seed=seed, verbose=0, device="cpu", **_hyper(algo, steps))
+    model.learn(total_timesteps=steps, callback=Curve())
+    model_path = out / "model.zip"
+    model.save(model_path)
+    with open(out / "learning_curve.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["timesteps", "reward", "touches"])
+        w.writeheader()
+        w.writerows(curve)
+    files = [str(model_path), str(out / "learning_curve.csv")]
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        if curve:
+            t = np.array([c["timesteps"] for c in curve])
+            fig, ax = plt.subplots(1, 2, figsize=(8, 3))
+            for a, key in zip(ax, ("reward", "touches"), strict=True):
+                v = np.array([c[key] for c in curve], dtype=float)
+                a.plot(t, v, ".", alpha=0.3)
+                n = max(1, len(v) // 20)
+                a.plot(t[n - 1:], np.convolve(v, np.ones(n) / n, mode="valid"), "-")
+                a.set_xlabel("steps")
+                a.set_ylabel(key)
+            fig.suptitle(f"{algo} on {env_id}")
+            fig.tight_layout()
+            fig.savefig(out / "learning_curve.png", dpi=100)
+            plt.close(fig)
+            files.append(str(out / "learning_curve.png"))
+    except ImportError:
+        pass
+    return {"files": files, "curve": curve}
+
+
+class RLAgent:
+    """A trained comparator of the shared agent interface: ``act(obs, info) -> int``.
+
+    ``model`` is a path to a zip saved by :func:`train` (loaded with SB3's loader: a model
+    zip is code, load only trusted files).
+    """
+
+    def __init__(self, env, algo: str, model, seed: int | None = None):
+        base = env.unwrapped
+        if not isinstance(base, TouchEnv):
+            raise ValueError(f"env must be an nbt_envs task, got {type(base).__name__}")
+        cls = _algo_class(algo)
+        path = Path(model)
+        if not path.is_file():
+            raise ValueError(f"model file {str(path)!r} does not exist")
+        self.algo = algo
+        self.env = base
+        self.model = cls.load(path, device="cpu")
+        self.wrapper = features(algo, base)
+        if self.model.observation_space.shape != self.wrapper.observation_space.shape \
+                or self.model.action_space.n != base.action_space.n:
+            raise ValueError(f"model {str(path)!r} was trained on another task or action set "
+                             f"(observation {self.model.observation_space.shape}, "
+                             f"{self.model.action_space.n} actions)")
+        self.reset()
+
+    def reset(self) -> None:
+        self._state = None
+        self._start = np.ones((1,), dtype=bool)
+        if isinstance(self.wrapper, TouchHistory):
+            self.wrapper._history[:] = 0.0
+            self.wrapper._last_action = None
+        self._last = None
+
+    def act(self, obs, info=None) -> int:
+        if isinstance(self.wrapper, TouchHistory):
+            self.wrapper._last_action = self._last
+        feats = self.wrapper.observation(obs)
+        kwargs = {"deterministic": True}
+        if self.algo == "maskable_ppo":
+            kwargs["action_masks"] = self.env.action_masks()
+        if self.algo == "recurrent_ppo":
+            action, self._state = self.model.predict(feats, state=self._state,
+                                                     episode_start=self._start, **kwargs)
+            self._start = np.zeros((1,), dtype=bool)
+        else:
+            action, _ = self.model.predict(feats, **kwargs)
+        self._last = int(action)
+        return self._last
