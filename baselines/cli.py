@@ -211,6 +211,25 @@ def cmd_figures(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from tqdm import tqdm
+
+    from baselines import compare as cmp
+
+    episodes = args.episodes if args.episodes is not None else (3 if args.quick else 30)
+    max_touches = args.max_touches if args.max_touches is not None else \
+        (5 if args.quick else None)
+    total = episodes * len(cmp.TASKS) * (len(cmp.SIMPLE) + len(cmp.LEARNED))
+    with tqdm(total=total, desc="compare", unit="episode", leave=False) as bar:
+        res = cmp.compare(episodes, args.seed, args.out, train=args.train,
+                          train_steps=args.train_steps, max_touches=max_touches,
+                          progress=bar.update, log=lambda m: tqdm.write(m))
+    print(cmp.table(res["summary"]))
+    print(f"machine: {_machine()}")
+    print(f"wrote {', '.join(res['files'])} into {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nbt-bench", description="nbt-envs benchmark tools")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -243,6 +262,18 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--action-set", choices=["generated", "paper"], default="generated")
     t.add_argument("--out", help="output folder (default results/train-<algo>-<env>)")
     t.set_defaults(func=cmd_train)
+    c = sub.add_parser("compare", help="every agent on every task (the main job)")
+    c.add_argument("--episodes", type=_positive_int, default=None,
+                   help="seeds per agent and task (default 30; 3 with --quick)")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--quick", action="store_true",
+                   help="smoke version: 3 episodes of at most 5 touches")
+    c.add_argument("--max-touches", type=_positive_int, default=None)
+    c.add_argument("--train", action="store_true",
+                   help="retrain the learned comparators (into baselines/models) first")
+    c.add_argument("--train-steps", type=_positive_int, default=20_000)
+    c.add_argument("--out", default="results", help="output folder (default results)")
+    c.set_defaults(func=cmd_compare)
     f = sub.add_parser("figures", help="reproduce the papers' results (PNGs + figures.json)")
     f.add_argument("--out", default="results/figures", help="output folder")
     f.set_defaults(func=cmd_figures)

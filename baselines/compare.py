@@ -1,0 +1,176 @@
+"""``nbt-bench compare``: every agent on every task, the benchmark's main job.
+
+Agents: NBT, random, scripted, and the learned comparators from the models shipped in
+``baselines/models/<algo>-<task>/model.zip`` (``--train`` retrains them first). Writes
+``summary.csv``, ``summary.json``, ``episodes.csv`` and three plots into the output
+folder, and prints the table with 95% bootstrap intervals of the mean.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import nbt_envs  # noqa: F401  (registers the ids)
+from nbt_envs.metrics import run_episode, summarize
+
+TASKS = ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0", "nbt_envs/MugCup-v0")
+SIMPLE = ("nbt", "random", "scripted")
+LEARNED = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
+MODELS = Path(__file__).resolve().parent / "models"
+TRAIN_STEPS = 20_000
+"""Steps each shipped comparator was trained for (``nbt-bench train ... --steps 20000``)."""
+SUMMARY_COLUMNS = ("task", "agent", "metric", "mean", "median", "ci95_low", "ci95_high", "n")
+
+
+def model_path(algo: str, env_id: str, root: Path = MODELS) -> Path:
+    """Where the shipped model of ``algo`` on ``env_id`` lives."""
+    return root / f"{algo}-{env_id.split('/')[1]}" / "model.zip"
+
+
+def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
+            train_steps: int = TRAIN_STEPS, max_touches: int | None = None,
+            models: Path = MODELS, progress=None, log=print) -> dict:
+    """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...)."""
+    from baselines.cli import make_agent
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if train:
+        from baselines.rl import train as train_one
+        for env_id in TASKS:
+            for algo in LEARNED:
+                path = model_path(algo, env_id, models)
+                train_one(algo, env_id, train_steps, seed, path.parent, progress=False)
+                if progress is not None:
+                    progress(0)
+    kwargs = {} if max_touches is None else {"max_touches": max_touches}
+    episodes_all, summary, skipped = [], [], []
+    for env_id in TASKS:
+        env = gym.make(env_id, **kwargs)
+        for name in (*SIMPLE, *LEARNED):
+            model = None
+            if name in LEARNED:
+                model = model_path(name, env_id, models)
+                if not model.is_file():
+                    skipped.append(f"{name} on {env_id}: no model at {model}")
+                    if progress is not None:
+                        progress(episodes)
+                    continue
+            agent = make_agent(name, env, seed, None if model is None else str(model))
+            eps = []
+            for i in range(episodes):
+                eps.append(run_episode(env, agent, seed + i, env_id, name))
+                if progress is not None:
+                    progress(1)
+            episodes_all.extend(eps)
+            for row in summarize(eps, seed):
+                summary.append({"task": env_id.split("/")[1], "agent": name, **row})
+    for s in skipped:
+        log(f"skipped {s} (train it with nbt-bench train or compare --train)")
+    with open(out / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(SUMMARY_COLUMNS))
+        w.writeheader()
+        w.writerows(summary)
+    rows = [e.row() for e in episodes_all]
+    with open(out / "episodes.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    (out / "summary.json").write_text(json.dumps({
+        "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
+        "summary": summary, "entropy_bits": [
+            {"task": e.env, "agent": e.agent, "seed": e.seed, "entropy_bits": e.entropy_bits}
+            for e in episodes_all]}, indent=1))
+    files = ["summary.csv", "summary.json", "episodes.csv", *_plots(episodes_all, summary, out)]
+    return {"summary": summary, "files": files, "skipped": skipped}
+
+
+def table(summary: list[dict]) -> str:
+    """The terminal table: per task and agent, touches, success, error, class / radius."""
+    by = {}
+    for r in summary:
+        by.setdefault((r["task"], r["agent"]), {})[r["metric"]] = r
+    lines = ["| task | agent | touches median (mean) | success [95% CI] | error mm [95% CI] "
+             "| class correct | radius error mm |", "|---|---|---|---|---|---|---|"]
+
+    def ci(m, scale=1.0, fmt=".2f"):
+        return (f"{scale * m['mean']:{fmt}} [{scale * m['ci95_low']:{fmt}}, "
+                f"{scale * m['ci95_high']:{fmt}}]")
+
+    for (task, agent), m in by.items():
+        rad = f"{m['radius_error_mm']['mean']:.2f}" if "radius_error_mm" in m else "-"
+        cls = f"{100 * m['model_correct']['mean']:.0f}%" if task != "DoorHandle-v0" else "-"
+        lines.append(f"| {task} | {agent} | {m['touches']['median']:.0f} "
+                     f"({m['touches']['mean']:.2f}) | {ci(m['success'], 100, '.0f')}% | "
+                     f"{ci(m['error_mm'])} | {cls} | {rad} |")
+    return "\n".join(lines)
+
+
+def _plots(episodes, summary, out: Path) -> list[str]:
+    try:
+        import matplotlib
+    except ImportError:
+        return []
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(dict.fromkeys(e.env for e in episodes))
+    agents = list(dict.fromkeys(e.agent for e in episodes))
+    files = []
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        data = [[e.touches for e in episodes if e.env == task and e.agent == a] for a in agents]
+        keep = [i for i, d in enumerate(data) if d]
+        ax.boxplot([data[i] for i in keep], tick_labels=[agents[i] for i in keep])
+        ax.set_title(task.split("/")[1])
+        ax.set_ylabel("touches")
+        ax.tick_params(axis="x", rotation=45)
+    fig.tight_layout()
+    fig.savefig(out / "touches.png", dpi=100)
+    plt.close(fig)
+    files.append("touches.png")
+
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        for a in agents:
+            runs = [e.entropy_bits for e in episodes if e.env == task and e.agent == a]
+            if not runs:
+                continue
+            n = max(len(r) for r in runs)
+            arr = np.array([r + [r[-1]] * (n - len(r)) for r in runs])   # ended: stays
+            mean = arr.mean(axis=0)
+            lo, hi = np.percentile(arr, 25, axis=0), np.percentile(arr, 75, axis=0)
+            x = np.arange(n)
+            ax.plot(x, mean, label=a)
+            ax.fill_between(x, lo, hi, alpha=0.15)
+        ax.set_title(task.split("/")[1])
+        ax.set_xlabel("touch")
+        ax.set_ylabel("entropy [bits] (mean, 25-75%)")
+    axes[0][-1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "entropy.png", dpi=100)
+    plt.close(fig)
+    files.append("entropy.png")
+
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        rows = [r for r in summary if r["task"] == task.split("/")[1] and r["metric"] == "success"]
+        names = [r["agent"] for r in rows]
+        mean = np.array([r["mean"] for r in rows])
+        err = np.array([[r["mean"] - r["ci95_low"] for r in rows],
+                        [r["ci95_high"] - r["mean"] for r in rows]])
+        ax.bar(names, mean, yerr=np.nan_to_num(err), capsize=3)
+        ax.set_ylim(0, 1.05)
+        ax.set_title(task.split("/")[1])
+        ax.set_ylabel("success rate (95% CI)")
+        ax.tick_params(axis="x", rotation=45)
+    fig.tight_layout()
+    fig.savefig(out / "success.png", dpi=100)
+    plt.close(fig)
+    files.append("success.png")
+    return files

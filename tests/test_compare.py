@@ -1,0 +1,34 @@
+"""nbt-bench compare: every agent on every task, files with the documented columns."""
+
+import csv
+import json
+
+import pytest
+
+from baselines import compare as cmp
+
+
+def test_compare_writes_the_summary_files_and_plots(tmp_path):
+    pytest.importorskip("matplotlib")
+    pytest.importorskip("sb3_contrib")
+    from baselines.rl import train
+    models = tmp_path / "models"
+    # One learned comparator, trained a few steps, stands for the shipped ones.
+    train("ppo", "nbt_envs/DoorHandle-v0", 64, 0, cmp.model_path("ppo", "nbt_envs/DoorHandle-v0",
+                                                                 models).parent, progress=False)
+    res = cmp.compare(1, 0, tmp_path / "out", max_touches=2, models=models, log=lambda m: None)
+    out = tmp_path / "out"
+    for name in ("summary.csv", "summary.json", "episodes.csv", "touches.png", "entropy.png",
+                 "success.png"):
+        assert (out / name).is_file(), name
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert list(rows[0]) == list(cmp.SUMMARY_COLUMNS)
+    agents = {(r["task"], r["agent"]) for r in rows}
+    for task in ("DoorHandle-v0", "Screwdriver-v0", "MugCup-v0"):
+        for agent in cmp.SIMPLE:
+            assert (task, agent) in agents
+    assert ("DoorHandle-v0", "ppo") in agents
+    assert any("dqn on nbt_envs/DoorHandle-v0" in s for s in res["skipped"])
+    data = json.loads((out / "summary.json").read_text())
+    assert data["summary"] and data["entropy_bits"]
+    assert "| DoorHandle-v0 | nbt |" in cmp.table(res["summary"])
