@@ -155,7 +155,19 @@ def cmd_run(args) -> int:
     from nbt_envs.metrics import run_episode, summarize
 
     kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
+    out = Path(args.out or f"results/run-{args.env.split('/')[1]}-{args.agent}")
+    if args.video:
+        try:
+            import moviepy  # noqa: F401
+        except ImportError:
+            raise ValueError('--video needs moviepy: pip install ".[video]"') from None
+        kwargs["render_mode"] = "rgb_array"
     env = gym.make(args.env, action_set=args.action_set, **kwargs)
+    if args.video:
+        # The first episode as an MP4 (Gymnasium's RecordVideo on the rgb_array render).
+        env = gym.wrappers.RecordVideo(env, str(out / "video"), episode_trigger=lambda i: i == 0,
+                                       name_prefix=f"{args.agent}-{args.env.split('/')[1]}",
+                                       disable_logger=True)
     agent = make_agent(args.agent, env, args.seed, args.model)
     episodes = []
     for i in tqdm(range(args.episodes), desc=f"{args.agent} on {args.env}", unit="episode",
@@ -165,7 +177,7 @@ def cmd_run(args) -> int:
     print(_table(summary, [("metric", "metric", ""), ("mean", "mean", ".3f"),
                            ("median", "median", ".3f"), ("ci95_low", "95% CI low", ".3f"),
                            ("ci95_high", "95% CI high", ".3f"), ("n", "n", "d")]))
-    out = Path(args.out or f"results/run-{args.env.split('/')[1]}-{args.agent}")
+    env.close()
     out.mkdir(parents=True, exist_ok=True)
     rows = [e.row() for e in episodes]
     with open(out / "episodes.csv", "w", newline="") as f:
@@ -252,6 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--max-touches", type=_positive_int, default=None)
     r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
     r.add_argument("--model", help="model zip of a learned agent (trusted files only)")
+    r.add_argument("--video", action="store_true",
+                   help="record the first episode as an MP4 into <out>/video (needs moviepy)")
     r.set_defaults(func=cmd_run)
     t = sub.add_parser("train", help="train an SB3 comparator")
     t.add_argument("--algo", choices=["ppo", "dqn", "maskable_ppo", "recurrent_ppo"],
@@ -281,6 +295,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import os
+    os.environ.setdefault("MUJOCO_GL", "egl")       # headless rendering (before mujoco loads)
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

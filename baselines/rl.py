@@ -79,7 +79,11 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
     ``learning_curve.csv`` (per episode: steps so far, reward, touches) and
     ``learning_curve.png`` (with matplotlib) into ``out``. Returns the paths and curve."""
     cls = _algo_class(algo)
+    import torch
     from stable_baselines3.common.callbacks import BaseCallback
+
+    # One thread: the policies are small, and training runs side by side on few cores.
+    torch.set_num_threads(1)
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
