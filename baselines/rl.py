@@ -6,6 +6,10 @@
 * ``recurrent_ppo``: on the raw readings (the latest reading and action,
   :class:`~nbt_envs.wrappers.TouchHistory` with ``k=1``), an LSTM policy keeping the history.
 
+They train on :class:`~nbt_envs.wrappers.EntropyReward` (entropy reduction minus 0.5 bit
+per touch): the env's KL reward does not telescope, and a first PPO run learned to
+stretch episodes to the touch limit to collect it.
+
 A saved model zip is code (pickle): load only files you trust.
 """
 
@@ -19,7 +23,7 @@ import numpy as np
 
 import nbt_envs  # noqa: F401  (registers the ids)
 from nbt_envs.envs.base import TouchEnv
-from nbt_envs.wrappers import BeliefFeatures, TouchHistory
+from nbt_envs.wrappers import BeliefFeatures, EntropyReward, TouchHistory
 
 ALGOS = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
 
@@ -51,12 +55,17 @@ def features(algo: str, env: gym.Env) -> gym.Env:
     return BeliefFeatures(env)
 
 
+TOUCH_COST = 0.5
+"""Bits charged per touch in the training reward (:class:`EntropyReward`)."""
+
+
 def make_env(algo: str, env_id: str, **env_kwargs) -> gym.Env:
-    """The training env of ``algo``: the task, its feature wrapper, SB3's Monitor, and for
-    MaskablePPO the action masker."""
+    """The training env of ``algo``: the task, the training reward (entropy reduction
+    minus a touch cost, :class:`~nbt_envs.wrappers.EntropyReward`), its feature wrapper,
+    SB3's Monitor, and for MaskablePPO the action masker."""
     _require()
     from stable_baselines3.common.monitor import Monitor
-    env = Monitor(features(algo, gym.make(env_id, **env_kwargs)))
+    env = Monitor(features(algo, EntropyReward(gym.make(env_id, **env_kwargs), TOUCH_COST)))
     if algo == "maskable_ppo":
         from sb3_contrib.common.wrappers import ActionMasker
         env = ActionMasker(env, lambda e: e.unwrapped.action_masks())

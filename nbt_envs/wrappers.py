@@ -93,3 +93,35 @@ class TouchHistory(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             self._history = np.roll(self._history, -1, axis=0)
             self._history[-1] = row
         return self._history.ravel().copy()
+
+
+class EntropyReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Reward = entropy reduction of the belief (bits) - ``touch_cost`` per step.
+
+    The env's own reward, the KL divergence of each posterior from its prior, does not
+    telescope: a belief that swings back and forth earns it again and again, so a
+    learner can profit from long episodes. The entropy reduction sums to H(prior) -
+    H(final) over an episode, so only ending sure (and early, with the touch cost) pays.
+    Used to train the learned comparators; the evaluation metrics are the same for all.
+    """
+
+    def __init__(self, env: gym.Env, touch_cost: float = 0.5):
+        gym.utils.RecordConstructorArgs.__init__(self, touch_cost=touch_cost)
+        gym.Wrapper.__init__(self, env)
+        _touch_env(env)
+        ok = isinstance(touch_cost, (int, float)) and not isinstance(touch_cost, bool)
+        if not (ok and math.isfinite(touch_cost) and touch_cost >= 0):
+            raise ValueError(f"touch_cost must be a finite number >= 0, got {touch_cost!r}")
+        self.touch_cost = float(touch_cost)
+        self._entropy = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._entropy = info["entropy_bits"]
+        return obs, info
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = self.env.step(action)
+        reward = self._entropy - info["entropy_bits"] - self.touch_cost
+        self._entropy = info["entropy_bits"]
+        return obs, float(reward), terminated, truncated, info

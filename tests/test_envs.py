@@ -256,3 +256,19 @@ def test_the_precompute_is_kept_on_disk_and_read_back_identically(tmp_path, monk
         np.testing.assert_array_equal(a.quat, b.quat)
     monkeypatch.setenv("NBT_ENVS_CACHE", "off")
     assert base.cache_dir() is None
+
+
+def test_entropy_reward_telescopes_to_the_entropy_reduction():
+    from nbt_envs.wrappers import EntropyReward
+    env = EntropyReward(gym.make(DOOR, action_set="paper", max_touches=4), touch_cost=0.5)
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    h0, total, steps, done = info["entropy_bits"], 0.0, 0, False
+    while not done:
+        obs, r, term, trunc, info = env.step(steps % 3)
+        total += r
+        steps += 1
+        done = term or trunc
+    assert total == pytest.approx(h0 - info["entropy_bits"] - 0.5 * steps, abs=1e-9)
+    with pytest.raises(ValueError, match="touch_cost"):
+        EntropyReward(gym.make(DOOR, action_set="paper"), touch_cost=-1)
