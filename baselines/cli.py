@@ -140,6 +140,13 @@ def cmd_train(args) -> int:
         print(f"{args.algo} on {args.env}: {len(curve)} episodes in {args.steps} steps; last "
               f"10%: reward {np.mean([c['reward'] for c in tail]):.2f}, touches "
               f"{np.mean([c['touches'] for c in tail]):.2f}")
+    p = res["record"]["plateau"]
+    if p is not None:
+        verdict = ("flat" if p["flat"] else "still improving" if p["still_improving"]
+                   else "undecided: the interval is too wide")
+        print(f"learning curve: last 20% of steps vs the 20% before: reward "
+              f"{p['difference']:+.3f} bits [{p['ci95_low']:+.3f}, {p['ci95_high']:+.3f}] "
+              f"({verdict})")
     print("wrote " + ", ".join(res["files"]))
     print("a model zip is code (pickle): load only files you trust")
     return 0
@@ -285,7 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--max-touches", type=_positive_int, default=None)
     c.add_argument("--train", action="store_true",
                    help="retrain the learned comparators (into baselines/models) first")
-    c.add_argument("--train-steps", type=_positive_int, default=20_000)
+    c.add_argument("--train-steps", type=_positive_int, default=None,
+                   help="steps per comparator with --train (default: the shipped budgets, "
+                        "100k door and mug, 50k screwdriver)")
     c.add_argument("--out", default="results", help="output folder (default results)")
     c.set_defaults(func=cmd_compare)
     f = sub.add_parser("figures", help="reproduce the papers' results (PNGs + figures.json)")

@@ -22,8 +22,11 @@ TASKS = ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0", "nbt_envs/MugCup-v
 SIMPLE = ("nbt", "random", "scripted")
 LEARNED = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
 MODELS = Path(__file__).resolve().parent / "models"
-TRAIN_STEPS = 20_000
-"""Steps each shipped comparator was trained for (``nbt-bench train ... --steps 20000``)."""
+TRAIN_STEPS = {"nbt_envs/DoorHandle-v0": 100_000, "nbt_envs/Screwdriver-v0": 50_000,
+               "nbt_envs/MugCup-v0": 100_000}
+"""Steps each shipped comparator was trained for, per task (the same for every algorithm:
+``nbt-bench train --algo A --env E --steps TRAIN_STEPS[E] --seed 0``). Each task's
+budget is about 70-90 CPU-minutes for its four learners here."""
 SUMMARY_COLUMNS = ("task", "agent", "metric", "mean", "median", "ci95_low", "ci95_high", "n")
 
 
@@ -33,9 +36,12 @@ def model_path(algo: str, env_id: str, root: Path = MODELS) -> Path:
 
 
 def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
-            train_steps: int = TRAIN_STEPS, max_touches: int | None = None,
+            train_steps: int | None = None, max_touches: int | None = None,
             models: Path = MODELS, progress=None, log=print) -> dict:
-    """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...)."""
+    """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...).
+
+    ``train``: first retrain the learned comparators into ``models``, for ``train_steps``
+    steps each (default: :data:`TRAIN_STEPS`, the shipped budgets, hours of CPU)."""
     from baselines.cli import make_agent
 
     out = Path(out)
@@ -45,7 +51,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
         for env_id in TASKS:
             for algo in LEARNED:
                 path = model_path(algo, env_id, models)
-                train_one(algo, env_id, train_steps, seed, path.parent, progress=False)
+                steps = TRAIN_STEPS[env_id] if train_steps is None else train_steps
+                train_one(algo, env_id, steps, seed, path.parent, progress=False)
                 if progress is not None:
                     progress(0)
     kwargs = {} if max_touches is None else {"max_touches": max_touches}

@@ -16,12 +16,14 @@ A saved model zip is code (pickle): load only files you trust.
 from __future__ import annotations
 
 import csv
+import json
+import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-import nbt_envs  # noqa: F401  (registers the ids)
+import nbt_envs  # registers the ids
 from nbt_envs.envs.base import TouchEnv
 from nbt_envs.wrappers import BeliefFeatures, EntropyReward, TouchHistory
 
@@ -79,14 +81,66 @@ def _hyper(algo: str, steps: int) -> dict:
                 "exploration_fraction": 0.3, "target_update_interval": 500,
                 "train_freq": 4, "batch_size": 64}
     n_steps = 256 if steps >= 2048 else max(32, steps // 4)
-    return {"n_steps": n_steps, "batch_size": min(64, n_steps), "ent_coef": 0.01}
+    hyper = {"n_steps": n_steps, "batch_size": min(64, n_steps), "ent_coef": 0.01}
+    if algo == "recurrent_ppo":
+        # A 64-unit LSTM: episodes are at most a few dozen steps, and sb3-contrib's
+        # default 256 units made a 4x slower learner and 11-15 MB model files.
+        hyper["policy_kwargs"] = {"lstm_hidden_size": 64}
+    return hyper
+
+
+def plateau(curve: list[dict], window: float = 0.2, tolerance: float | None = None,
+            seed: int = 0) -> dict:
+    """Is the learning curve flat at its end? Compares the mean episode reward of the
+    last ``window`` of the training steps with the ``window`` before it: the difference
+    (last - previous, bits) with a 95% bootstrap interval (``scipy.stats.bootstrap``).
+
+    ``flat``: the whole interval is below ``tolerance`` (default half a touch's cost,
+    :data:`TOUCH_COST` / 2 bits per episode), so any further gain is worth less than
+    half a touch. ``still_improving``: the whole interval is above 0. A noisy curve can
+    be neither (the interval is too wide to tell)."""
+    if not 0 < window <= 0.5:
+        raise ValueError(f"window must be in (0, 0.5], got {window!r}")
+    tolerance = TOUCH_COST / 2 if tolerance is None else tolerance
+    if not tolerance > 0:
+        raise ValueError(f"tolerance must be > 0 bits, got {tolerance!r}")
+    if not curve:
+        raise ValueError("curve is empty: no episode finished during training")
+    from scipy import stats
+
+    t = np.array([c["timesteps"] for c in curve], dtype=float)
+    r = np.array([c["reward"] for c in curve], dtype=float)
+    end = t.max()
+    last = r[t > end * (1 - window)]
+    prev = r[(t > end * (1 - 2 * window)) & (t <= end * (1 - window))]
+    if len(last) < 2 or len(prev) < 2:
+        raise ValueError(f"too few episodes to judge the curve ({len(prev)} and {len(last)} "
+                         "in the last two windows)")
+    res = stats.bootstrap((last, prev), lambda a, b, axis=-1: a.mean(axis) - b.mean(axis),
+                          n_resamples=2000, confidence_level=0.95, vectorized=True,
+                          rng=np.random.default_rng(seed))
+    lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    return {"window": window, "previous_mean": float(prev.mean()),
+            "last_mean": float(last.mean()), "difference": float(last.mean() - prev.mean()),
+            "ci95_low": lo, "ci95_high": hi,
+            "episodes": [len(prev), len(last)], "tolerance": tolerance,
+            "flat": bool(hi < tolerance), "still_improving": bool(lo > 0)}
+
+
+def _try_plateau(curve, seed):
+    try:
+        return plateau(curve, seed=seed)
+    except ValueError:
+        return None      # too short a training to judge
 
 
 def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
           progress: bool = True, **env_kwargs) -> dict:
     """Train ``algo`` on ``env_id`` for ``steps`` env steps, seeded; write ``model.zip``,
     ``learning_curve.csv`` (per episode: steps so far, reward, touches) and
-    ``learning_curve.png`` (with matplotlib) into ``out``. Returns the paths and curve."""
+    ``learning_curve.png`` (with matplotlib) and ``training.json`` (the command's
+    arguments, versions, wall time and :func:`plateau`) into ``out``. Returns the paths,
+    the curve and the training record."""
     cls = _algo_class(algo)
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
@@ -126,8 +180,11 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
                 self.bar.close()
 
     policy = "MlpLstmPolicy" if algo == "recurrent_ppo" else "MlpPolicy"
-    model = cls(policy, env, seed=seed, verbose=0, device="cpu", **_hyper(algo, steps))
+    hyper = _hyper(algo, steps)
+    model = cls(policy, env, seed=seed, verbose=0, device="cpu", **hyper)
+    start = time.perf_counter()
     model.learn(total_timesteps=steps, callback=Curve())
+    wall = time.perf_counter() - start
     model_path = out / "model.zip"
     model.save(model_path)
     with open(out / "learning_curve.csv", "w", newline="") as f:
@@ -135,6 +192,19 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
         w.writeheader()
         w.writerows(curve)
     files = [str(model_path), str(out / "learning_curve.csv")]
+    import sb3_contrib
+    import stable_baselines3
+    record = {"algo": algo, "env": env_id, "steps": int(steps), "seed": int(seed),
+              "env_kwargs": env_kwargs, "policy": policy, "hyperparameters": hyper,
+              "touch_cost": TOUCH_COST, "episodes": len(curve), "wall_s": round(wall, 1),
+              "steps_per_s": round(steps / wall, 1),
+              "versions": {"stable_baselines3": stable_baselines3.__version__,
+                           "sb3_contrib": sb3_contrib.__version__,
+                           "torch": torch.__version__, "nbt_envs": nbt_envs.__version__},
+              "plateau": _try_plateau(curve, seed)}
+    with open(out / "training.json", "w") as f:
+        json.dump(record, f, indent=2)
+    files.append(str(out / "training.json"))
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -156,7 +226,7 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
             files.append(str(out / "learning_curve.png"))
     except ImportError:
         pass
-    return {"files": files, "curve": curve}
+    return {"files": files, "curve": curve, "record": record}
 
 
 class RLAgent:

@@ -286,3 +286,33 @@ def touch_update_q(log, p, q, q_lo, A, B, R, P, use_tactile, new_log, new_p):
         new_log[c] = new_log[c] - top - lt
         new_p[c] /= s
     return 0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def entropy_nats(p, log):
+    """-sum p log p over the cells with p > 0 (``log`` = log p); reference:
+    :meth:`nbt_envs.belief.Belief.entropy_bits`'s direct sum in the tests."""
+    h = 0.0
+    for i in range(p.size):
+        if p[i] > 0.0:
+            h -= p[i] * log[i]
+    return h
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def run_sums(p, starts, ends, offsets, out):
+    """out[k] = sum of p over the index runs [starts[r], ends[r]) of row k, the runs of
+    row k being offsets[k]:offsets[k + 1]; through one prefix sum of p, so the cost is
+    one pass over p plus one subtraction per run. The result differs from a direct sum
+    by at most about len(p) * eps * sum(p) (p >= 0)."""
+    c = np.empty(p.size + 1)
+    c[0] = 0.0
+    acc = 0.0
+    for i in range(p.size):
+        acc += p[i]
+        c[i + 1] = acc
+    for k in range(out.size):
+        s = 0.0
+        for r in range(offsets[k], offsets[k + 1]):
+            s += c[ends[r]] - c[starts[r]]
+        out[k] = s

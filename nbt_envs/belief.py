@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nbt_envs._kernels import bayes_update
+from nbt_envs._kernels import bayes_update, entropy_nats
 
 
 class Belief:
@@ -57,6 +57,8 @@ class Belief:
         self._log = value
         self._p = None          # the cached probabilities belong to the old array
         self._marg = None
+        self._moments = None
+        self._entropy = None
 
     @property
     def n_cells(self) -> int:
@@ -118,9 +120,10 @@ class Belief:
 
     def entropy_bits(self) -> float:
         """Entropy of the joint belief (bits)."""
-        p = self._probs()
-        nz = p > 0
-        return float(-(p[nz] * self.log[nz]).sum() / np.log(2.0))
+        if self._entropy is None:
+            log = np.ascontiguousarray(self.log).ravel()
+            self._entropy = float(entropy_nats(self._probs().ravel(), log) / np.log(2.0))
+        return self._entropy
 
     def model_probabilities(self) -> np.ndarray:
         """Eqs. 16-18: p(m), the marginal over positions."""
@@ -138,13 +141,31 @@ class Belief:
 
     def mean(self) -> np.ndarray:
         """Posterior mean position (m)."""
-        return self._marginal().ravel() @ self.points
+        return self._moments_()[0].copy()
 
     def covariance(self) -> np.ndarray:
         """Posterior position covariance (m^2), 3 x 3."""
-        w = self._marginal().ravel()
-        d = self.points - w @ self.points
-        return (d * w[:, None]).T @ d
+        return self._moments_()[1].copy()
+
+    def _moments_(self):
+        # The grid is separable: the mean and the central second moments need only the
+        # pairwise marginals of bel(x), three sums over the cells, done once per belief.
+        # Moments are taken about the mean (two passes over the small marginals), so the
+        # variances never cancel and stay >= 0.
+        if self._moments is None:
+            w = self._marginal()
+            pair = {(0, 1): w.sum(axis=2), (0, 2): w.sum(axis=1), (1, 2): w.sum(axis=0)}
+            single = [pair[(0, 1)].sum(axis=1), pair[(0, 1)].sum(axis=0),
+                      pair[(0, 2)].sum(axis=0)]
+            m = np.array([single[i] @ self.axes[i] for i in range(3)])
+            d = [self.axes[i] - m[i] for i in range(3)]
+            cov = np.empty((3, 3))
+            for i in range(3):
+                cov[i, i] = single[i] @ (d[i] * d[i])
+            for (i, j), wij in pair.items():
+                cov[i, j] = cov[j, i] = d[i] @ wij @ d[j]
+            self._moments = (m, cov)
+        return self._moments
 
     def map(self) -> tuple[int, np.ndarray]:
         """The most probable joint cell: (model index, position)."""

@@ -80,3 +80,33 @@ def test_a_short_training_saves_a_model_that_loads_and_evaluates(algo, tmp_path)
     with pytest.raises(ValueError, match="another task"):
         RLAgent(gym.make("nbt_envs/MugCup-v0", action_set="generated"), algo,
                 tmp_path / "model.zip")
+
+
+def test_training_record_and_plateau_verdicts(tmp_path):
+    pytest.importorskip("sb3_contrib")
+    import json
+
+    from baselines.rl import plateau, train
+    train("ppo", "nbt_envs/DoorHandle-v0", 200, 0, tmp_path, progress=False,
+          action_set="paper", max_touches=3)
+    rec = json.loads((tmp_path / "training.json").read_text())
+    assert rec["steps"] == 200 and rec["algo"] == "ppo" and rec["hyperparameters"]["n_steps"] == 50
+
+    rng = np.random.default_rng(0)
+    t = np.arange(1, 4001) * 10
+    flat = [{"timesteps": int(s), "reward": 12 + rng.normal(0, 1)} for s in t]
+    rising = [{"timesteps": int(s), "reward": 8 + s / 10_000 + rng.normal(0, 1)} for s in t]
+    noisy = [{"timesteps": int(s), "reward": 12 + rng.normal(0, 20)} for s in t]
+    p = plateau(flat)
+    assert p["flat"] and not p["still_improving"] and p["episodes"] == [800, 800]
+    # The difference is the direct difference of the two windows' means.
+    r = np.array([c["reward"] for c in flat])
+    assert p["difference"] == pytest.approx(r[3200:].mean() - r[2400:3200].mean())
+    q = plateau(rising)          # +0.8 bit between the windows
+    assert q["still_improving"] and not q["flat"] and q["ci95_low"] < 0.8 < q["ci95_high"]
+    n = plateau(noisy)           # too noisy to tell either way
+    assert not n["flat"] and not n["still_improving"]
+    with pytest.raises(ValueError, match="window"):
+        plateau(flat, window=0.7)
+    with pytest.raises(ValueError, match="empty"):
+        plateau([])

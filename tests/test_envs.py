@@ -1,6 +1,7 @@
 """The Gymnasium tasks: checkers, determinism, copies, vector envs, errors, random agents."""
 
 import copy
+import math
 import pickle
 
 import gymnasium as gym
@@ -158,6 +159,27 @@ def test_a_masked_candidate_is_a_flagged_no_op():
     np.testing.assert_array_equal(env.belief.log, before)
 
 
+@pytest.mark.parametrize("env_id", IDS)
+def test_masks_equal_the_blocked_mass_summed_cell_by_cell(env_id):
+    # Oracle: the belief mass of the joint cells whose start pose is in contact
+    # (first-contact travel <= 0), summed directly, against the 1% limit.
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=3)
+    inf = env.inference
+    blocked = inf.travel.reshape(len(env.candidates), -1) <= 0
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        p = env.belief.probabilities().ravel()
+        mass = np.array([math.fsum(p[row]) for row in blocked])
+        far = np.abs(mass - 0.01) > 1e-9
+        assert far.any()
+        np.testing.assert_array_equal(env.action_masks()[far], (mass <= 0.01)[far])
+        allowed = np.flatnonzero(env.action_masks())
+        _, _, term, trunc, _ = env.step(int(rng.choice(allowed)))
+        if term or trunc:
+            break
+
+
 def test_bad_input_gives_clear_errors():
     env = gym.make(DOOR, action_set="paper").unwrapped
     with pytest.raises(RuntimeError, match="before reset"):
@@ -262,10 +284,10 @@ def test_entropy_reward_telescopes_to_the_entropy_reduction():
     from nbt_envs.wrappers import EntropyReward
     env = EntropyReward(gym.make(DOOR, action_set="paper", max_touches=4), touch_cost=0.5)
     check_env(env, skip_render_check=True)
-    obs, info = env.reset(seed=3)
+    _obs, info = env.reset(seed=3)
     h0, total, steps, done = info["entropy_bits"], 0.0, 0, False
     while not done:
-        obs, r, term, trunc, info = env.step(steps % 3)
+        _obs, r, term, trunc, info = env.step(steps % 3)
         total += r
         steps += 1
         done = term or trunc

@@ -25,9 +25,13 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
-from scipy import sparse
 
-from nbt_envs._kernels import tactile_accumulate, tactile_factor_all, touch_update_q
+from nbt_envs._kernels import (
+    run_sums,
+    tactile_accumulate,
+    tactile_factor_all,
+    touch_update_q,
+)
 from nbt_envs.actions import backed_off, generated
 from nbt_envs.belief import Belief
 from nbt_envs.geometry import (
@@ -86,12 +90,26 @@ class Inference:
     candidates: list
     travel: np.ndarray            # (K, models, cells) int16: first contact, in step quanta
     step_length: np.ndarray       # (K,): travel (m) of the leading part per step
-    blocked: object = None        # sparse (K, joint cells): 1 where the start is in contact
+    blocked: tuple = None         # runs of joint cells whose start is in contact, per K
     packed: object = None         # the primitives of every model, for the compiled kernels
     weights: dict = None          # per candidate: step_weights table (filled on demand)
 
 
 _CACHE: dict = {}
+
+
+def _runs(rows: np.ndarray) -> tuple:
+    """The True entries of each row of a bool (K, n) array as index runs: (starts, ends,
+    offsets), row k's runs being offsets[k]:offsets[k + 1]. Blocked cells come in long
+    runs (contiguous in z), so summing over them is a few contiguous passes."""
+    b = np.zeros((rows.shape[0], rows.shape[1] + 2), dtype=np.int8)
+    b[:, 1:-1] = rows
+    d = np.diff(b, axis=1)
+    ks, starts = np.nonzero(d == 1)
+    _, ends = np.nonzero(d == -1)
+    offsets = np.zeros(rows.shape[0] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(ks, minlength=rows.shape[0]), out=offsets[1:])
+    return starts.astype(np.int64), ends.astype(np.int64), offsets
 
 
 def grid_axes(half_width, spacing: float) -> list:
@@ -205,9 +223,7 @@ def inference_for(spec: TaskSpec, spacing: float, action_set: str) -> Inference:
         _disk_store(key, cands, u)
     steps = [float(PartMotion.of(hand, a).lengths.max()) / (a.T - 1) for a in cands]
     inf = Inference(axes, points, prims, origin, cands, u, np.array(steps))
-    rows, cols = np.nonzero(u.reshape(len(cands), -1) <= 0)
-    inf.blocked = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)),
-                                    shape=(len(cands), u[0].size))
+    inf.blocked = _runs(u.reshape(len(cands), -1) <= 0)
     inf.packed = PackedPrimitives.of(prims)
     inf.weights = {}
     _CACHE[key] = inf
@@ -467,7 +483,9 @@ class TouchEnv(gym.Env):
 
     def _refresh_mask(self) -> None:
         # Called whenever the belief changes (reset, update, restore).
-        self._mask = self.inference.blocked @ self.belief._probs().ravel() <= MAX_BLOCKED
+        mass = np.empty(len(self.candidates))
+        run_sums(self.belief._probs().ravel(), *self.inference.blocked, mass)
+        self._mask = mass <= MAX_BLOCKED
 
     # --- inference --------------------------------------------------------------------
     def _spread(self, a: int) -> float:
