@@ -244,6 +244,9 @@ def cmd_compare(args) -> int:
                           train_steps=args.train_steps, max_touches=max_touches,
                           progress=bar.update, log=lambda m: tqdm.write(m))
     print(cmp.table(res["summary"]))
+    if res["training"]:
+        print("\nlearned comparators' training (learning_curves.png):")
+        print(cmp.training_table(res["training"]))
     print(f"machine: {_machine()}")
     print(f"wrote {', '.join(res['files'])} into {args.out}")
     return 0

@@ -3,7 +3,9 @@
 Agents: NBT, random, scripted, and the learned comparators from the models shipped in
 ``baselines/models/<algo>-<task>/model.zip`` (``--train`` retrains them first). Writes
 ``summary.csv``, ``summary.json``, ``episodes.csv`` and three plots into the output
-folder, and prints the table with 95% bootstrap intervals of the mean.
+folder, and prints the table with 95% bootstrap intervals of the mean; then, for the
+learned comparators, ``training.csv`` and ``learning_curves.png`` (their budgets and
+whether their learning curves had flattened).
 """
 
 from __future__ import annotations
@@ -94,7 +96,99 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             {"task": e.env, "agent": e.agent, "seed": e.seed, "entropy_bits": e.entropy_bits}
             for e in episodes_all]}, indent=1))
     files = ["summary.csv", "summary.json", "episodes.csv", *_plots(episodes_all, summary, out)]
-    return {"summary": summary, "files": files, "skipped": skipped}
+    training = training_summary(models)
+    if training:
+        with open(out / "training.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(TRAINING_COLUMNS))
+            w.writeheader()
+            w.writerows(training)
+        files.append("training.csv")
+        files.extend(_curves_plot(models, out))
+    return {"summary": summary, "files": files, "skipped": skipped, "training": training}
+
+
+TRAINING_COLUMNS = ("task", "agent", "steps", "episodes", "wall_s", "last_reward",
+                    "difference", "ci95_low", "ci95_high", "verdict")
+
+
+def _curve(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return [{"timesteps": int(r["timesteps"]), "reward": float(r["reward"]),
+                 "touches": int(r["touches"])} for r in csv.DictReader(f)]
+
+
+def training_summary(models: Path = MODELS) -> list[dict]:
+    """Per learned comparator in ``models``: its training budget and whether its learning
+    curve had flattened (:func:`baselines.rl.plateau` on ``learning_curve.csv``)."""
+    from baselines.rl import plateau
+
+    rows = []
+    for env_id in TASKS:
+        for algo in LEARNED:
+            folder = model_path(algo, env_id, models).parent
+            if not (folder / "learning_curve.csv").is_file():
+                continue
+            curve = _curve(folder / "learning_curve.csv")
+            rec = {}
+            if (folder / "training.json").is_file():
+                rec = json.loads((folder / "training.json").read_text())
+            try:
+                p = plateau(curve)
+            except ValueError:
+                continue
+            verdict = ("flat" if p["flat"] else "still improving" if p["still_improving"]
+                       else "undecided")
+            rows.append({"task": env_id.split("/")[1], "agent": algo,
+                         "steps": rec.get("steps", max(c["timesteps"] for c in curve)),
+                         "episodes": len(curve), "wall_s": rec.get("wall_s", ""),
+                         "last_reward": round(p["last_mean"], 3),
+                         "difference": round(p["difference"], 3),
+                         "ci95_low": round(p["ci95_low"], 3),
+                         "ci95_high": round(p["ci95_high"], 3), "verdict": verdict})
+    return rows
+
+
+def training_table(rows: list[dict]) -> str:
+    """The terminal table of :func:`training_summary`."""
+    lines = ["| task | agent | steps | episodes | reward, last 20% of steps | change from the "
+             "20% before [95% CI] | curve |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['task']} | {r['agent']} | {r['steps']:,} | {r['episodes']:,} | "
+                     f"{r['last_reward']:.2f} | {r['difference']:+.2f} [{r['ci95_low']:+.2f}, "
+                     f"{r['ci95_high']:+.2f}] | {r['verdict']} |")
+    return "\n".join(lines)
+
+
+def _curves_plot(models: Path, out: Path) -> list[str]:
+    try:
+        import matplotlib
+    except ImportError:
+        return []
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(TASKS), figsize=(5 * len(TASKS), 6), squeeze=False)
+    for j, env_id in enumerate(TASKS):
+        for algo in LEARNED:
+            path = model_path(algo, env_id, models).parent / "learning_curve.csv"
+            if not path.is_file():
+                continue
+            curve = _curve(path)
+            t = np.array([c["timesteps"] for c in curve], dtype=float)
+            for i, key in enumerate(("reward", "touches")):
+                v = np.array([c[key] for c in curve], dtype=float)
+                n = max(1, len(v) // 25)          # a moving mean over 4% of the episodes
+                axes[i][j].plot(t[n - 1:], np.convolve(v, np.ones(n) / n, mode="valid"),
+                                label=algo)
+        axes[0][j].set_title(env_id.split("/")[1])
+        axes[0][j].set_ylabel("training reward [bits] (moving mean)")
+        axes[1][j].set_ylabel("touches (moving mean)")
+        axes[1][j].set_xlabel("training steps")
+    axes[0][-1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curves.png", dpi=100)
+    plt.close(fig)
+    return ["learning_curves.png"]
 
 
 def table(summary: list[dict]) -> str:

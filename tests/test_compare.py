@@ -14,7 +14,7 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     from baselines.rl import train
     models = tmp_path / "models"
     # One learned comparator, trained a few steps, stands for the shipped ones.
-    train("ppo", "nbt_envs/DoorHandle-v0", 64, 0, cmp.model_path("ppo", "nbt_envs/DoorHandle-v0",
+    train("ppo", "nbt_envs/DoorHandle-v0", 200, 0, cmp.model_path("ppo", "nbt_envs/DoorHandle-v0",
                                                                  models).parent, progress=False)
     res = cmp.compare(1, 0, tmp_path / "out", max_touches=2, models=models, log=lambda m: None)
     out = tmp_path / "out"
@@ -32,3 +32,11 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     data = json.loads((out / "summary.json").read_text())
     assert data["summary"] and data["entropy_bits"]
     assert "| DoorHandle-v0 | nbt |" in cmp.table(res["summary"])
+    # The learned comparator's training budget and learning-curve verdict.
+    assert (out / "learning_curves.png").is_file()
+    train_rows = list(csv.DictReader(open(out / "training.csv")))
+    assert list(train_rows[0]) == list(cmp.TRAINING_COLUMNS)
+    assert [(r["task"], r["agent"], r["steps"]) for r in train_rows] == \
+        [("DoorHandle-v0", "ppo", "200")]
+    assert train_rows[0]["verdict"] in ("flat", "still improving", "undecided")
+    assert "| DoorHandle-v0 | ppo | 200 |" in cmp.training_table(res["training"])
