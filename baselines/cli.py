@@ -1,9 +1,9 @@
 """The ``nbt-bench`` command line.
 
-Subcommands so far: ``run`` (one agent, one task, N episodes, metrics), ``figures`` (the
-papers' results), ``bench touch``,
-``bench scenes`` and ``bench envs`` (speed). Bad arguments exit non-zero with a one-line
-message.
+Subcommands: ``compare`` (every agent on every task: the main job), ``run`` (one agent,
+one task, N episodes, metrics; ``--video``), ``train`` (an SB3 comparator), ``figures``
+(the papers' results), ``bench touch|scenes|envs|decide`` (speed). Bad arguments exit
+non-zero with a one-line message.
 """
 
 from __future__ import annotations
@@ -99,7 +99,8 @@ def cmd_bench(args) -> int:
     return 0
 
 
-AGENTS = ("nbt", "random", "scripted", "ppo", "dqn", "maskable_ppo", "recurrent_ppo")
+LEARNED_AGENTS = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
+AGENTS = ("nbt", "random", "scripted", *LEARNED_AGENTS)
 TASKS = ("DoorHandle-v0", "Screwdriver-v0", "MugCup-v0")
 
 
@@ -175,7 +176,16 @@ def cmd_run(args) -> int:
         env = gym.wrappers.RecordVideo(env, str(out / "video"), episode_trigger=lambda i: i == 0,
                                        name_prefix=f"{args.agent}-{args.env.split('/')[1]}",
                                        disable_logger=True)
-    agent = make_agent(args.agent, env, args.seed, args.model)
+    model = args.model
+    if model is None and args.agent in LEARNED_AGENTS:
+        # The shipped comparator (trained on the generated candidates, default settings).
+        from baselines.compare import model_path
+        if args.action_set != "generated":
+            raise ValueError(f"agent {args.agent!r} needs --model PATH: the shipped models "
+                             "are for the generated action set")
+        model = str(model_path(args.agent, args.env))
+        print(f"using the shipped model {model}")
+    agent = make_agent(args.agent, env, args.seed, model)
     episodes = []
     for i in tqdm(range(args.episodes), desc=f"{args.agent} on {args.env}", unit="episode",
                   leave=False):
@@ -273,7 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--action-set", choices=["generated", "paper"], default="generated")
     r.add_argument("--max-touches", type=_positive_int, default=None)
     r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
-    r.add_argument("--model", help="model zip of a learned agent (trusted files only)")
+    r.add_argument("--model", help="model zip of a learned agent (trusted files only; "
+                                   "default: the shipped one)")
     r.add_argument("--video", action="store_true",
                    help="record the first episode as an MP4 into <out>/video (needs moviepy)")
     r.set_defaults(func=cmd_run)

@@ -29,7 +29,8 @@ def test_bench_touch_prints_a_table_and_writes_json(tmp_path, capsys):
     (["run", "--env", "DoorHandle-v0", "--episodes", "-2"], "must be a positive integer"),
     (["run", "--env", "DoorHandle-v0", "--agent", "ppo", "--model", "/no/such.zip"],
      "does not exist"),
-    (["run", "--env", "DoorHandle-v0", "--agent", "ppo"], "needs --model"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "ppo", "--action-set", "paper"],
+     "needs --model"),
     (["train", "--algo", "a2c", "--env", "DoorHandle-v0"], "invalid choice: 'a2c'"),
 ])
 def test_bad_arguments_exit_nonzero_with_one_line(argv, needle):
@@ -58,6 +59,15 @@ def test_run_writes_per_episode_rows_and_a_summary(tmp_path, capsys):
     assert metrics["touches"]["n"] == 2
     assert metrics["touches"]["ci95_low"] <= metrics["touches"]["mean"] <= \
         metrics["touches"]["ci95_high"]
+
+
+def test_run_uses_the_shipped_model_of_a_learned_agent(tmp_path, capsys):
+    pytest.importorskip("sb3_contrib")
+    out = tmp_path / "run"
+    assert main(["run", "--env", "DoorHandle-v0", "--agent", "dqn", "--episodes", "1",
+                 "--out", str(out)]) == 0
+    assert "using the shipped model" in capsys.readouterr().out
+    assert (out / "summary.json").is_file()
 
 
 def test_run_records_a_video_of_the_first_episode(tmp_path):
