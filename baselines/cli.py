@@ -143,8 +143,8 @@ def cmd_train(args) -> int:
               f"{np.mean([c['touches'] for c in tail]):.2f}")
     p = res["record"]["plateau"]
     if p is not None:
-        verdict = ("flat" if p["flat"] else "still improving" if p["still_improving"]
-                   else "undecided: the interval is too wide")
+        from baselines.rl import verdict as _verdict
+        verdict = _verdict(p)
         print(f"learning curve: last 20% of steps vs the 20% before: reward "
               f"{p['difference']:+.3f} bits [{p['ci95_low']:+.3f}, {p['ci95_high']:+.3f}] "
               f"({verdict})")

@@ -120,7 +120,7 @@ def _curve(path: Path) -> list[dict]:
 def training_summary(models: Path = MODELS) -> list[dict]:
     """Per learned comparator in ``models``: its training budget and whether its learning
     curve had flattened (:func:`baselines.rl.plateau` on ``learning_curve.csv``)."""
-    from baselines.rl import plateau
+    from baselines.rl import plateau, verdict
 
     rows = []
     for env_id in TASKS:
@@ -136,15 +136,13 @@ def training_summary(models: Path = MODELS) -> list[dict]:
                 p = plateau(curve)
             except ValueError:
                 continue
-            verdict = ("flat" if p["flat"] else "still improving" if p["still_improving"]
-                       else "undecided")
             rows.append({"task": env_id.split("/")[1], "agent": algo,
                          "steps": rec.get("steps", max(c["timesteps"] for c in curve)),
                          "episodes": len(curve), "wall_s": rec.get("wall_s", ""),
                          "last_reward": round(p["last_mean"], 3),
                          "difference": round(p["difference"], 3),
                          "ci95_low": round(p["ci95_low"], 3),
-                         "ci95_high": round(p["ci95_high"], 3), "verdict": verdict})
+                         "ci95_high": round(p["ci95_high"], 3), "verdict": verdict(p)})
     return rows
 
 

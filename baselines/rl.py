@@ -97,8 +97,9 @@ def plateau(curve: list[dict], window: float = 0.2, tolerance: float | None = No
 
     ``flat``: the whole interval is below ``tolerance`` (default half a touch's cost,
     :data:`TOUCH_COST` / 2 bits per episode), so any further gain is worth less than
-    half a touch. ``still_improving``: the whole interval is above 0. A noisy curve can
-    be neither (the interval is too wide to tell)."""
+    half a touch. ``still_improving``: the whole interval is above 0. ``declining``: the
+    whole interval is below 0 (the learner got worse: the final policy is not its best).
+    A noisy curve can be none of these (the interval is too wide to tell)."""
     if not 0 < window <= 0.5:
         raise ValueError(f"window must be in (0, 0.5], got {window!r}")
     tolerance = TOUCH_COST / 2 if tolerance is None else tolerance
@@ -124,7 +125,17 @@ def plateau(curve: list[dict], window: float = 0.2, tolerance: float | None = No
             "last_mean": float(last.mean()), "difference": float(last.mean() - prev.mean()),
             "ci95_low": lo, "ci95_high": hi,
             "episodes": [len(prev), len(last)], "tolerance": tolerance,
-            "flat": bool(hi < tolerance), "still_improving": bool(lo > 0)}
+            "flat": bool(hi < tolerance), "still_improving": bool(lo > 0),
+            "declining": bool(hi < 0)}
+
+
+def verdict(p: dict) -> str:
+    """One word for a :func:`plateau` result: declining, flat, still improving, undecided."""
+    if p["declining"]:
+        return "declining"
+    if p["flat"]:
+        return "flat"
+    return "still improving" if p["still_improving"] else "undecided"
 
 
 def _try_plateau(curve, seed):

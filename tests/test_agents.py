@@ -86,7 +86,7 @@ def test_training_record_and_plateau_verdicts(tmp_path):
     pytest.importorskip("sb3_contrib")
     import json
 
-    from baselines.rl import plateau, train
+    from baselines.rl import plateau, train, verdict
     train("ppo", "nbt_envs/DoorHandle-v0", 200, 0, tmp_path, progress=False,
           action_set="paper", max_touches=3)
     rec = json.loads((tmp_path / "training.json").read_text())
@@ -97,6 +97,7 @@ def test_training_record_and_plateau_verdicts(tmp_path):
     flat = [{"timesteps": int(s), "reward": 12 + rng.normal(0, 1)} for s in t]
     rising = [{"timesteps": int(s), "reward": 8 + s / 10_000 + rng.normal(0, 1)} for s in t]
     noisy = [{"timesteps": int(s), "reward": 12 + rng.normal(0, 20)} for s in t]
+    falling = [{"timesteps": int(s), "reward": 12 - s / 10_000 + rng.normal(0, 1)} for s in t]
     p = plateau(flat)
     assert p["flat"] and not p["still_improving"] and p["episodes"] == [800, 800]
     # The difference is the direct difference of the two windows' means.
@@ -105,7 +106,9 @@ def test_training_record_and_plateau_verdicts(tmp_path):
     q = plateau(rising)          # +0.8 bit between the windows
     assert q["still_improving"] and not q["flat"] and q["ci95_low"] < 0.8 < q["ci95_high"]
     n = plateau(noisy)           # too noisy to tell either way
-    assert not n["flat"] and not n["still_improving"]
+    assert not n["flat"] and not n["still_improving"] and verdict(n) == "undecided"
+    d = plateau(falling)         # -0.8 bit: the learner got worse
+    assert d["declining"] and verdict(d) == "declining" and verdict(q) == "still improving"
     with pytest.raises(ValueError, match="window"):
         plateau(flat, window=0.7)
     with pytest.raises(ValueError, match="empty"):

@@ -38,5 +38,5 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     assert list(train_rows[0]) == list(cmp.TRAINING_COLUMNS)
     assert [(r["task"], r["agent"], r["steps"]) for r in train_rows] == \
         [("DoorHandle-v0", "ppo", "200")]
-    assert train_rows[0]["verdict"] in ("flat", "still improving", "undecided")
+    assert train_rows[0]["verdict"] in ("declining", "flat", "still improving", "undecided")
     assert "| DoorHandle-v0 | ppo | 200 |" in cmp.training_table(res["training"])
