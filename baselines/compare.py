@@ -26,9 +26,19 @@ LEARNED = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
 MODELS = Path(__file__).resolve().parent / "models"
 TRAIN_STEPS = {"nbt_envs/DoorHandle-v0": 100_000, "nbt_envs/Screwdriver-v0": 50_000,
                "nbt_envs/MugCup-v0": 100_000}
-"""Steps each shipped comparator was trained for, per task (the same for every algorithm:
-``nbt-bench train --algo A --env E --steps TRAIN_STEPS[E] --seed 0``). Each task's
-budget is about 70-90 CPU-minutes for its four learners here."""
+"""Steps each shipped comparator was trained for, per task (the same for every algorithm
+but those in :data:`TRAIN_STEPS_LONGER`): ``nbt-bench train --algo A --env E --steps N
+--seed 0``. About 70-90 CPU-minutes per task for its four learners here."""
+TRAIN_STEPS_LONGER = {("dqn", "nbt_envs/MugCup-v0"): 200_000}
+"""Comparators whose learning curve was still rising at their task's budget, retrained
+longer (the shipped model is the longer run)."""
+
+
+def shipped_steps(algo: str, env_id: str) -> int:
+    """The training steps of the shipped ``algo`` model on ``env_id``."""
+    return TRAIN_STEPS_LONGER.get((algo, env_id), TRAIN_STEPS[env_id])
+
+
 SUMMARY_COLUMNS = ("task", "agent", "metric", "mean", "median", "ci95_low", "ci95_high", "n")
 
 
@@ -43,7 +53,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...).
 
     ``train``: first retrain the learned comparators into ``models``, for ``train_steps``
-    steps each (default: :data:`TRAIN_STEPS`, the shipped budgets, hours of CPU)."""
+    steps each (default: :func:`shipped_steps`, the shipped budgets: hours of CPU)."""
     from baselines.cli import make_agent
 
     out = Path(out)
@@ -53,7 +63,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
         for env_id in TASKS:
             for algo in LEARNED:
                 path = model_path(algo, env_id, models)
-                steps = TRAIN_STEPS[env_id] if train_steps is None else train_steps
+                steps = shipped_steps(algo, env_id) if train_steps is None else train_steps
                 train_one(algo, env_id, steps, seed, path.parent, progress=False)
                 if progress is not None:
                     progress(0)
@@ -182,7 +192,9 @@ def _curves_plot(models: Path, out: Path) -> list[str]:
         axes[0][j].set_ylabel("training reward [bits] (moving mean)")
         axes[1][j].set_ylabel("touches (moving mean)")
         axes[1][j].set_xlabel("training steps")
-    axes[0][-1].legend(fontsize=7)
+    for ax in axes[0]:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "learning_curves.png", dpi=100)
     plt.close(fig)

@@ -40,3 +40,25 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
         [("DoorHandle-v0", "ppo", "200")]
     assert train_rows[0]["verdict"] in ("declining", "flat", "still improving", "undecided")
     assert "| DoorHandle-v0 | ppo | 200 |" in cmp.training_table(res["training"])
+
+
+def test_shipped_comparators_match_their_documented_training():
+    # Each shipped model's training record agrees with the documented budget and
+    # command, and the model loads for its task (spaces checked by RLAgent).
+    pytest.importorskip("sb3_contrib")
+    import gymnasium as gym
+
+    from baselines.rl import RLAgent
+    for env_id in cmp.TASKS:
+        env = gym.make(env_id)
+        for algo in cmp.LEARNED:
+            folder = cmp.model_path(algo, env_id).parent
+            rec = json.loads((folder / "training.json").read_text())
+            assert (rec["algo"], rec["env"], rec["seed"]) == (algo, env_id, 0)
+            assert rec["steps"] == cmp.shipped_steps(algo, env_id)
+            assert rec["env_kwargs"] == {"action_set": "generated"}
+            curve = list(csv.DictReader(open(folder / "learning_curve.csv")))
+            # PPO finishes its last rollout of n_steps.
+            last = rec["steps"] + rec["hyperparameters"].get("n_steps", 0)
+            assert int(curve[-1]["timesteps"]) <= last and len(curve) == rec["episodes"]
+            RLAgent(env, algo, folder / "model.zip")
