@@ -154,12 +154,11 @@ def cmd_train(args) -> int:
 
 
 def cmd_run(args) -> int:
-    import csv
-
     import gymnasium as gym
     from tqdm import tqdm
 
     import nbt_envs  # noqa: F401  (registers the ids)
+    from baselines.io import write_csv
     from nbt_envs.metrics import run_episode, summarize
 
     kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
@@ -196,11 +195,7 @@ def cmd_run(args) -> int:
                            ("ci95_high", "95% CI high", ".3f"), ("n", "n", "d")]))
     env.close()
     out.mkdir(parents=True, exist_ok=True)
-    rows = [e.row() for e in episodes]
-    with open(out / "episodes.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(out / "episodes.csv", [e.row() for e in episodes])
     (out / "summary.json").write_text(json.dumps({
         "env": args.env, "agent": args.agent, "episodes": args.episodes, "seed": args.seed,
         "action_set": args.action_set, "machine": _machine(), "summary": summary,

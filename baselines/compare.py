@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import nbt_envs  # noqa: F401  (registers the ids)
+from baselines.io import moving_mean, save_figure, write_csv
 from nbt_envs.metrics import run_episode, summarize
 
 TASKS = ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0", "nbt_envs/MugCup-v0")
@@ -91,15 +92,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                 summary.append({"task": env_id.split("/")[1], "agent": name, **row})
     for s in skipped:
         log(f"skipped {s} (train it with nbt-bench train or compare --train)")
-    with open(out / "summary.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(SUMMARY_COLUMNS))
-        w.writeheader()
-        w.writerows(summary)
-    rows = [e.row() for e in episodes_all]
-    with open(out / "episodes.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(out / "summary.csv", summary, SUMMARY_COLUMNS)
+    write_csv(out / "episodes.csv", [e.row() for e in episodes_all])
     (out / "summary.json").write_text(json.dumps({
         "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
         "summary": summary, "entropy_bits": [
@@ -108,10 +102,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     files = ["summary.csv", "summary.json", "episodes.csv", *_plots(episodes_all, summary, out)]
     training = training_summary(models)
     if training:
-        with open(out / "training.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(TRAINING_COLUMNS))
-            w.writeheader()
-            w.writerows(training)
+        write_csv(out / "training.csv", training, TRAINING_COLUMNS)
         files.append("training.csv")
         files.extend(_curves_plot(models, out))
     return {"summary": summary, "files": files, "skipped": skipped, "training": training}
@@ -185,9 +176,7 @@ def _curves_plot(models: Path, out: Path) -> list[str]:
             t = np.array([c["timesteps"] for c in curve], dtype=float)
             for i, key in enumerate(("reward", "touches")):
                 v = np.array([c[key] for c in curve], dtype=float)
-                n = max(1, len(v) // 25)          # a moving mean over 4% of the episodes
-                axes[i][j].plot(t[n - 1:], np.convolve(v, np.ones(n) / n, mode="valid"),
-                                label=algo)
+                axes[i][j].plot(*moving_mean(t, v, 25), label=algo)   # over 4% of episodes
         axes[0][j].set_title(env_id.split("/")[1])
         axes[0][j].set_ylabel("training reward [bits] (moving mean)")
         axes[1][j].set_ylabel("touches (moving mean)")
@@ -195,9 +184,7 @@ def _curves_plot(models: Path, out: Path) -> list[str]:
     for ax in axes[0]:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "learning_curves.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "learning_curves.png")
     return ["learning_curves.png"]
 
 
@@ -241,9 +228,7 @@ def _plots(episodes, summary, out: Path) -> list[str]:
         ax.set_title(task.split("/")[1])
         ax.set_ylabel("touches")
         ax.tick_params(axis="x", rotation=45)
-    fig.tight_layout()
-    fig.savefig(out / "touches.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "touches.png")
     files.append("touches.png")
 
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
@@ -263,9 +248,7 @@ def _plots(episodes, summary, out: Path) -> list[str]:
         ax.set_xlabel("touch")
         ax.set_ylabel("entropy [bits] (mean, 25-75%)")
     axes[0][-1].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "entropy.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "entropy.png")
     files.append("entropy.png")
 
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
@@ -280,8 +263,6 @@ def _plots(episodes, summary, out: Path) -> list[str]:
         ax.set_title(task.split("/")[1])
         ax.set_ylabel("success rate (95% CI)")
         ax.tick_params(axis="x", rotation=45)
-    fig.tight_layout()
-    fig.savefig(out / "success.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "success.png")
     files.append("success.png")
     return files

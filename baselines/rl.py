@@ -15,7 +15,6 @@ A saved model zip is code (pickle): load only files you trust.
 
 from __future__ import annotations
 
-import csv
 import json
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 import nbt_envs  # registers the ids
+from baselines.io import moving_mean, save_figure, write_csv
 from nbt_envs.envs.base import TouchEnv
 from nbt_envs.wrappers import BeliefFeatures, EntropyReward, TouchHistory
 
@@ -198,10 +198,7 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
     wall = time.perf_counter() - start
     model_path = out / "model.zip"
     model.save(model_path)
-    with open(out / "learning_curve.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["timesteps", "reward", "touches"])
-        w.writeheader()
-        w.writerows(curve)
+    write_csv(out / "learning_curve.csv", curve, ["timesteps", "reward", "touches"])
     files = [str(model_path), str(out / "learning_curve.csv")]
     import sb3_contrib
     import stable_baselines3
@@ -226,14 +223,11 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
             for a, key in zip(ax, ("reward", "touches"), strict=True):
                 v = np.array([c[key] for c in curve], dtype=float)
                 a.plot(t, v, ".", alpha=0.3)
-                n = max(1, len(v) // 20)
-                a.plot(t[n - 1:], np.convolve(v, np.ones(n) / n, mode="valid"), "-")
+                a.plot(*moving_mean(t, v, 20), "-")
                 a.set_xlabel("steps")
                 a.set_ylabel(key)
             fig.suptitle(f"{algo} on {env_id}")
-            fig.tight_layout()
-            fig.savefig(out / "learning_curve.png", dpi=100)
-            plt.close(fig)
+            save_figure(fig, out / "learning_curve.png")
             files.append(str(out / "learning_curve.png"))
     except ImportError:
         pass
