@@ -1,6 +1,9 @@
-"""Speed benchmarks: ``nbt-bench bench touch`` and ``nbt-bench bench scenes``.
+"""Speed benchmarks: ``nbt-bench bench touch|scenes|envs|decide``.
 
-Benchmarks measure, tests never time. Each prints a table; ``--json`` saves it.
+``touch``: guarded moves per second against raw ``mj_step``; ``scenes``: scene build
+times; ``envs``: the precompute, ``env.step`` and the belief update per task; ``decide``:
+NBT's scoring of every candidate. Benchmarks measure, tests never time. Each prints a
+table; ``--json`` saves it.
 """
 
 from __future__ import annotations
@@ -11,34 +14,44 @@ import time
 import mujoco
 import numpy as np
 
-from nbt_envs.hand import orientation_for
-from nbt_envs.scenes import RADIUS_RANGE, SCENES, Scene, build_spec
+from nbt_envs import task
+from nbt_envs.actions import MARGIN, TouchAction
+from nbt_envs.hand import HandModel, orientation_for
+from nbt_envs.scenes import Scene, build_spec, scene_parameter
 from nbt_envs.sensing import SensorNoise
-from nbt_envs.touch import TouchAction, Toucher
+from nbt_envs.task import TaskSpec
+from nbt_envs.touch import Toucher
 
-PRIOR_HALF_WIDTH = {"door_handle": 0.04, "screwdriver": 0.03, "mug": 0.03, "cup": 0.03}
-"""Half-width (m) of each task's default uniform prior (DESIGN.md section 2)."""
+OVERSHOOT = 0.01
+"""The typical poke ends this far (m) below the lowest surface the prior allows."""
 
 
-def typical_poke(scene: Scene) -> TouchAction:
-    """A fingertip poke that sweeps the task's prior extent onto the object's top.
+def bench_scenes_of_tasks() -> list[tuple[str, TaskSpec]]:
+    """Each distinct scene of the registered tasks (at its nominal parameter), with its task."""
+    out = []
+    for spec in task.tasks():
+        for name, _ in spec.scenes:
+            if name not in [n for n, _ in out]:
+                out.append((name, spec))
+    return out
 
-    It starts a margin above the highest surface the prior allows and ends below
-    the lowest: 2 x half-width + 30 mm of travel, T = 40 steps.
+
+def typical_poke(scene: Scene, spec: TaskSpec) -> TouchAction:
+    """A left-fingertip poke, fingers closed, that sweeps the task's prior extent onto the
+    object's top (:attr:`~nbt_envs.task.TaskSpec.top`).
+
+    It starts :data:`~nbt_envs.actions.MARGIN` above the highest surface the prior allows
+    and ends :data:`OVERSHOOT` below the lowest, T = 40 steps.
     """
-    half = PRIOR_HALF_WIDTH[scene.name]
-    p = scene.nominal_position
-    top = {"door_handle": p + [-0.06, -0.055, 0.01],
-           "screwdriver": p + [0.0, 0.0, scene.radius or 0.0],
-           "mug": p + [0.038, 0.0, 0.095],
-           "cup": p + [0.038, 0.0, 0.095]}[scene.name]
-    q = orientation_for("tip_left", [0, 0, -1], 0.0 if scene.name == "door_handle" else np.pi / 2)
-    tip = np.array([0.006, 0.0, 0.08])  # palm origin relative to the left fingertip (roll 0)
+    half = spec.half_width[2]
+    top = scene.nominal_position + np.array(spec.top)
+    q = orientation_for("tip_left", [0, 0, -1], spec.top_roll)
+    tip = -HandModel.from_model(scene.model).surface_point("tip_left", 0.0)
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, q)
     palm = top + R.reshape(3, 3) @ tip
-    return TouchAction.line("typical_poke", "poke", "tip_left", palm + [0, 0, half + 0.02],
-                            palm - [0, 0, half + 0.01], q, 0.0, T=40)
+    return TouchAction.line("typical_poke", "poke", "tip_left", palm + [0, 0, half + MARGIN],
+                            palm - [0, 0, half + OVERSHOOT], q, 0.0, T=40)
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -59,13 +72,13 @@ def bench_touch(touches: int = 300, seed: int = 0, progress=None) -> list[dict]:
     """
     rows = []
     state_kind = mujoco.mjtState.mjSTATE_INTEGRATION
-    for name in SCENES:
+    for name, spec in bench_scenes_of_tasks():
         scene = Scene.build(name)
         toucher = Toucher(scene)
-        action = typical_poke(scene)
+        action = typical_poke(scene, spec)
         rng = np.random.default_rng(seed)
         noise = SensorNoise(alpha=0.01, beta=0.05, sigma_p=0.001, sigma_n=0.05)
-        half = PRIOR_HALF_WIDTH[name]
+        half = np.array(spec.half_width)
         offsets = rng.uniform(-half, half, (touches, 3))
         m, d = scene.model, scene.data
         starts, nsteps = [], []
@@ -98,7 +111,7 @@ def bench_touch(touches: int = 300, seed: int = 0, progress=None) -> list[dict]:
             mujoco.mj_step(m, d, n)
             t_raw += time.perf_counter() - t
         rows.append({
-            "scene": name,
+            "scene": scene.name,
             "touches_per_s": touches / t_touch,
             "ms_per_touch": 1e3 * t_touch / touches,
             "steps_per_touch": float(np.mean(nsteps)),
@@ -111,7 +124,7 @@ def bench_touch(touches: int = 300, seed: int = 0, progress=None) -> list[dict]:
 
 def bench_scenes(repeats: int = 20) -> list[dict]:
     """Time to build a screwdriver radius variant: MjSpec (used) vs dm_control.mjcf."""
-    radii = np.linspace(*RADIUS_RANGE, repeats)
+    radii = np.linspace(*scene_parameter("screwdriver").range, repeats)
     it = iter(np.tile(radii, 3))
     spec_t = _median_time(lambda: build_spec("screwdriver", next(it)).compile(), repeats)
     rows = [{"composer": "mujoco.MjSpec (used)", "ms_per_variant": 1e3 * spec_t}]
@@ -133,7 +146,7 @@ def bench_scenes(repeats: int = 20) -> list[dict]:
 
         rows.append({"composer": "dm_control.mjcf",
                      "ms_per_variant": 1e3 * _median_time(variant, repeats)})
-    for name in SCENES:
+    for name, _ in bench_scenes_of_tasks():
         rows.append({"composer": f"build {name} (Scene.build, incl. settling)",
                      "ms_per_variant": 1e3 * _median_time(lambda name=name: Scene.build(name), 5)})
     return rows
@@ -150,19 +163,18 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
 
     import gymnasium as gym
 
-    import nbt_envs
-    from nbt_envs.envs import base
+    from nbt_envs.tables import clear_tables
 
     rows = []
-    for env_id in nbt_envs.ENV_IDS:
+    for env_id in (t.id for t in task.benchmark_tasks()):
         saved_env = os.environ.get("NBT_ENVS_CACHE")
         with tempfile.TemporaryDirectory() as tmp:
             os.environ["NBT_ENVS_CACHE"] = tmp       # cold: nothing cached yet
-            base._CACHE.clear()
+            clear_tables()
             t = time.perf_counter()
             gym.make(env_id)
             t_pre = time.perf_counter() - t
-            base._CACHE.clear()                      # warm: read back from disk
+            clear_tables()                           # warm: read back from disk
             t = time.perf_counter()
             env = gym.make(env_id).unwrapped
             t_disk = time.perf_counter() - t
@@ -179,12 +191,12 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
             t = time.perf_counter()
             _, _, term, trunc, info = env.step(a)
             step_t.append(time.perf_counter() - t)
-            reading = env._last_reading
-            saved = env.belief.log, env.belief._probs()
+            z = env.last_reading.measurement()
+            saved = env.belief.log, env.belief.probs
             t = time.perf_counter()
-            env._update_belief(a, reading)
+            env.inference.update(env.belief, a, z)
             update_t.append(time.perf_counter() - t)
-            env.belief._assign(*saved)      # as it was after the step
+            env.belief.assign(*saved)      # as it was after the step
             if progress is not None:
                 progress(1)
             if term or trunc:
@@ -205,16 +217,15 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
     memory-bound limit, with the ratio of the two."""
     import gymnasium as gym
 
-    import nbt_envs
     from nbt_envs.information import InformationGain
 
     rows = []
-    for env_id in nbt_envs.ENV_IDS:
+    for env_id in (t.id for t in task.benchmark_tasks()):
         env = gym.make(env_id).unwrapped
         env.reset(seed=seed)
-        ig = InformationGain(env)
-        ig.scores()                                   # warm-up (compiled code loaded)
-        score_ms = 1e3 * _median_time(ig.scores, repeats)
+        ig = InformationGain(env.inference)
+        ig.scores(env.belief)                         # warm-up (compiled code loaded)
+        score_ms = 1e3 * _median_time(lambda ig=ig, b=env.belief: ig.scores(b), repeats)
         block = np.random.default_rng(seed).random((len(env.candidates), env.belief.n_cells))
         block.sum()
         sum_ms = 1e3 * _median_time(block.sum, repeats)

@@ -16,6 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+import nbt_envs  # noqa: F401  (registers the tasks)
+from baselines.agents import AGENTS, LEARNED, make_agent
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage dump
@@ -99,35 +102,14 @@ def cmd_bench(args) -> int:
     return 0
 
 
-LEARNED_AGENTS = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
-AGENTS = ("nbt", "random", "scripted", *LEARNED_AGENTS)
-TASKS = ("DoorHandle-v0", "Screwdriver-v0", "MugCup-v0")
-
-
 def _env_id(text: str) -> str:
-    name = text.split("/", 1)[1] if text.startswith("nbt_envs/") else text
-    if name not in TASKS:
-        raise argparse.ArgumentTypeError(f"unknown env {text!r}: choose from {', '.join(TASKS)}")
-    return f"nbt_envs/{name}"
+    from nbt_envs import task
 
-
-def make_agent(name: str, env, seed: int, model: str | None = None):
-    """An agent of the shared interface by name (learned ones from ``model``)."""
-    if name == "nbt":
-        from baselines.nbt import NBTAgent
-        return NBTAgent(env, seed=seed)
-    if name == "random":
-        from baselines.simple import RandomAgent
-        return RandomAgent(env, seed=seed)
-    if name == "scripted":
-        from baselines.simple import ScriptedAgent
-        return ScriptedAgent(env, seed=seed)
-    from baselines.rl import ALGOS, RLAgent
-    if name in ALGOS:
-        if model is None:
-            raise ValueError(f"agent {name!r} needs --model PATH (a zip from nbt-bench train)")
-        return RLAgent(env, name, model, seed=seed)
-    raise ValueError(f"unknown agent {name!r}: choose from {', '.join(AGENTS)}")
+    try:
+        return task.get(text).id
+    except ValueError:
+        names = ", ".join(t.env_id for t in task.tasks())
+        raise argparse.ArgumentTypeError(f"unknown env {text!r}: choose from {names}") from None
 
 
 def cmd_train(args) -> int:
@@ -157,7 +139,6 @@ def cmd_run(args) -> int:
     import gymnasium as gym
     from tqdm import tqdm
 
-    import nbt_envs  # noqa: F401  (registers the ids)
     from baselines.io import write_csv
     from nbt_envs.metrics import run_episode, summarize
 
@@ -176,7 +157,7 @@ def cmd_run(args) -> int:
                                        name_prefix=f"{args.agent}-{args.env.split('/')[1]}",
                                        disable_logger=True)
     model = args.model
-    if model is None and args.agent in LEARNED_AGENTS:
+    if model is None and args.agent in LEARNED:
         # The shipped comparator (trained on the generated candidates, default settings).
         from baselines.compare import model_path
         if args.action_set != "generated":
@@ -243,7 +224,7 @@ def cmd_compare(args) -> int:
     episodes = args.episodes if args.episodes is not None else (3 if args.quick else 30)
     max_touches = args.max_touches if args.max_touches is not None else \
         (5 if args.quick else None)
-    total = episodes * len(cmp.TASKS) * (len(cmp.SIMPLE) + len(cmp.LEARNED))
+    total = episodes * len(cmp.task_ids()) * (len(cmp.SIMPLE) + len(cmp.LEARNED))
     with tqdm(total=total, desc="compare", unit="episode", leave=False) as bar:
         res = cmp.compare(episodes, args.seed, args.out, train=args.train,
                           train_steps=args.train_steps, max_touches=max_touches,
@@ -258,6 +239,9 @@ def cmd_compare(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from nbt_envs import task
+
+    ids = ", ".join(t.env_id for t in task.tasks())
     parser = _Parser(prog="nbt-bench", description="nbt-envs benchmark tools")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     b = sub.add_parser("bench", help="speed benchmarks")
@@ -271,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", help="also write the table as JSON to this path")
     b.set_defaults(func=cmd_bench)
     r = sub.add_parser("run", help="run one agent on one task for N episodes")
-    r.add_argument("--env", type=_env_id, required=True, help=f"one of {', '.join(TASKS)}")
+    r.add_argument("--env", type=_env_id, required=True, help=f"a registered task: {ids}")
     r.add_argument("--agent", choices=AGENTS, default="nbt")
     r.add_argument("--episodes", type=_positive_int, default=50)
     r.add_argument("--seed", type=int, default=0)
@@ -284,9 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record the first episode as an MP4 into <out>/video (needs moviepy)")
     r.set_defaults(func=cmd_run)
     t = sub.add_parser("train", help="train an SB3 comparator")
-    t.add_argument("--algo", choices=["ppo", "dqn", "maskable_ppo", "recurrent_ppo"],
-                   required=True)
-    t.add_argument("--env", type=_env_id, required=True, help=f"one of {', '.join(TASKS)}")
+    t.add_argument("--algo", choices=LEARNED, required=True)
+    t.add_argument("--env", type=_env_id, required=True, help=f"a registered task: {ids}")
     t.add_argument("--steps", type=_positive_int, default=50_000)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--action-set", choices=["generated", "paper"], default="generated")

@@ -17,27 +17,24 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-import nbt_envs  # noqa: F401  (registers the ids)
+from baselines.agents import LEARNED, SIMPLE, make_agent
 from baselines.io import moving_mean, save_figure, write_csv
+from nbt_envs import task
 from nbt_envs.metrics import run_episode, summarize
 
-TASKS = ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0", "nbt_envs/MugCup-v0")
-SIMPLE = ("nbt", "random", "scripted")
-LEARNED = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
 MODELS = Path(__file__).resolve().parent / "models"
-TRAIN_STEPS = {"nbt_envs/DoorHandle-v0": 100_000, "nbt_envs/Screwdriver-v0": 50_000,
-               "nbt_envs/MugCup-v0": 100_000}
-"""Steps each shipped comparator was trained for, per task (the same for every algorithm
-but those in :data:`TRAIN_STEPS_LONGER`): ``nbt-bench train --algo A --env E --steps N
---seed 0``. About 70-90 CPU-minutes per task for its four learners here."""
-TRAIN_STEPS_LONGER = {("dqn", "nbt_envs/MugCup-v0"): 200_000}
-"""Comparators whose learning curve was still rising at their task's budget, retrained
-longer (the shipped model is the longer run)."""
+
+
+def task_ids() -> tuple[str, ...]:
+    """The ids of the tasks ``compare`` runs (the registry's benchmark tasks)."""
+    return tuple(t.id for t in task.benchmark_tasks())
 
 
 def shipped_steps(algo: str, env_id: str) -> int:
-    """The training steps of the shipped ``algo`` model on ``env_id``."""
-    return TRAIN_STEPS_LONGER.get((algo, env_id), TRAIN_STEPS[env_id])
+    """The training steps of the shipped ``algo`` model on ``env_id``: the task's budget
+    (:attr:`nbt_envs.task.TaskSpec.train_steps`, longer for a comparator whose curve
+    still rose), trained by ``nbt-bench train --algo A --env E --steps N --seed 0``."""
+    return task.get(env_id).steps_for(algo)
 
 
 SUMMARY_COLUMNS = ("task", "agent", "metric", "mean", "median", "ci95_low", "ci95_high", "n")
@@ -55,13 +52,11 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
 
     ``train``: first retrain the learned comparators into ``models``, for ``train_steps``
     steps each (default: :func:`shipped_steps`, the shipped budgets: hours of CPU)."""
-    from baselines.cli import make_agent
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if train:
         from baselines.rl import train as train_one
-        for env_id in TASKS:
+        for env_id in task_ids():
             for algo in LEARNED:
                 path = model_path(algo, env_id, models)
                 steps = shipped_steps(algo, env_id) if train_steps is None else train_steps
@@ -70,7 +65,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                     progress(0)
     kwargs = {} if max_touches is None else {"max_touches": max_touches}
     episodes_all, summary, skipped = [], [], []
-    for env_id in TASKS:
+    for env_id in task_ids():
         env = gym.make(env_id, **kwargs)
         for name in (*SIMPLE, *LEARNED):
             model = None
@@ -124,7 +119,7 @@ def training_summary(models: Path = MODELS) -> list[dict]:
     from baselines.rl import plateau, verdict
 
     rows = []
-    for env_id in TASKS:
+    for env_id in task_ids():
         for algo in LEARNED:
             folder = model_path(algo, env_id, models).parent
             if not (folder / "learning_curve.csv").is_file():
@@ -166,8 +161,9 @@ def _curves_plot(models: Path, out: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, len(TASKS), figsize=(5 * len(TASKS), 6), squeeze=False)
-    for j, env_id in enumerate(TASKS):
+    ids = task_ids()
+    fig, axes = plt.subplots(2, len(ids), figsize=(5 * len(ids), 6), squeeze=False)
+    for j, env_id in enumerate(ids):
         for algo in LEARNED:
             path = model_path(algo, env_id, models).parent / "learning_curve.csv"
             if not path.is_file():
@@ -200,10 +196,11 @@ def table(summary: list[dict]) -> str:
         return (f"{scale * m['mean']:{fmt}} [{scale * m['ci95_low']:{fmt}}, "
                 f"{scale * m['ci95_high']:{fmt}}]")
 
-    for (task, agent), m in by.items():
+    for (name, agent), m in by.items():
         rad = f"{m['radius_error_mm']['mean']:.2f}" if "radius_error_mm" in m else "-"
-        cls = f"{100 * m['model_correct']['mean']:.0f}%" if task != "DoorHandle-v0" else "-"
-        lines.append(f"| {task} | {agent} | {m['touches']['median']:.0f} "
+        cls = f"{100 * m['model_correct']['mean']:.0f}%" if task.get(name).n_models > 1 \
+            else "-"
+        lines.append(f"| {name} | {agent} | {m['touches']['median']:.0f} "
                      f"({m['touches']['mean']:.2f}) | {ci(m['success'], 100, '.0f')}% | "
                      f"{ci(m['error_mm'])} | {cls} | {rad} |")
     return "\n".join(lines)
@@ -221,20 +218,20 @@ def _plots(episodes, summary, out: Path) -> list[str]:
     agents = list(dict.fromkeys(e.agent for e in episodes))
     files = []
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
-    for ax, task in zip(axes[0], tasks, strict=True):
-        data = [[e.touches for e in episodes if e.env == task and e.agent == a] for a in agents]
+    for ax, tid in zip(axes[0], tasks, strict=True):
+        data = [[e.touches for e in episodes if e.env == tid and e.agent == a] for a in agents]
         keep = [i for i, d in enumerate(data) if d]
         ax.boxplot([data[i] for i in keep], tick_labels=[agents[i] for i in keep])
-        ax.set_title(task.split("/")[1])
+        ax.set_title(tid.split("/")[1])
         ax.set_ylabel("touches")
         ax.tick_params(axis="x", rotation=45)
     save_figure(fig, out / "touches.png")
     files.append("touches.png")
 
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
-    for ax, task in zip(axes[0], tasks, strict=True):
+    for ax, tid in zip(axes[0], tasks, strict=True):
         for a in agents:
-            runs = [e.entropy_bits for e in episodes if e.env == task and e.agent == a]
+            runs = [e.entropy_bits for e in episodes if e.env == tid and e.agent == a]
             if not runs:
                 continue
             n = max(len(r) for r in runs)
@@ -244,7 +241,7 @@ def _plots(episodes, summary, out: Path) -> list[str]:
             x = np.arange(n)
             ax.plot(x, mean, label=a)
             ax.fill_between(x, lo, hi, alpha=0.15)
-        ax.set_title(task.split("/")[1])
+        ax.set_title(tid.split("/")[1])
         ax.set_xlabel("touch")
         ax.set_ylabel("entropy [bits] (mean, 25-75%)")
     axes[0][-1].legend(fontsize=7)
@@ -252,15 +249,15 @@ def _plots(episodes, summary, out: Path) -> list[str]:
     files.append("entropy.png")
 
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
-    for ax, task in zip(axes[0], tasks, strict=True):
-        rows = [r for r in summary if r["task"] == task.split("/")[1] and r["metric"] == "success"]
+    for ax, tid in zip(axes[0], tasks, strict=True):
+        rows = [r for r in summary if r["task"] == tid.split("/")[1] and r["metric"] == "success"]
         names = [r["agent"] for r in rows]
         mean = np.array([r["mean"] for r in rows])
         err = np.array([[r["mean"] - r["ci95_low"] for r in rows],
                         [r["ci95_high"] - r["mean"] for r in rows]])
         ax.bar(names, mean, yerr=np.nan_to_num(err), capsize=3)
         ax.set_ylim(0, 1.05)
-        ax.set_title(task.split("/")[1])
+        ax.set_title(tid.split("/")[1])
         ax.set_ylabel("success rate (95% CI)")
         ax.tick_params(axis="x", rotation=45)
     save_figure(fig, out / "success.png")

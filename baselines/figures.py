@@ -30,11 +30,12 @@ def compute_mug_cup(prior_mm: float = MUG_PRIOR_MM) -> dict:
         options = None if half is None else {"prior": {"kind": "uniform",
                                                        "half_width": [half] * 3}}
         env.reset(seed=0, options=options)
-        ig = InformationGain(env)
+        ig = InformationGain(env.inference)
+        b = env.belief
         out[label] = {
-            "ig_bits": ig.scores().tolist(),
-            "class_ig_bits": [ig.model_information_gain(a) for a in range(3)],
-            "p_cup_null": [ig.null_model_probabilities(a)[:, 1].tolist() for a in range(3)],
+            "ig_bits": ig.scores(b).tolist(),
+            "class_ig_bits": [ig.model_information_gain(a, b) for a in range(3)],
+            "p_cup_null": [ig.null_model_probabilities(a, b)[:, 1].tolist() for a in range(3)],
         }
     return out
 
@@ -53,17 +54,19 @@ def compute_screwdriver(order=(0, 2, 1), radius_bin: int = 6, seeds=range(20)) -
         real = True
         for a in order:
             _, _, term, trunc, info = env.step(a)
-            r = env._last_reading
+            r = env.last_reading
             real &= bool(info["action_valid"]) and bool(np.any(r.touched_geoms >= 0))
             if term or trunc:
                 break
         if real:
             break
     env.reset(seed=seed, options={"true_state": truth})
-    ig = InformationGain(env)
-    out = {"actions": [c.name for c in env.candidates], "ig_bits": ig.scores().tolist(),
-           "radius_ig_bits": [ig.model_information_gain(a) for a in range(3)],
-           "true_radius_mm": 1000 * env.spec_task.radii[radius_bin], "seed": int(seed),
+    ig = InformationGain(env.inference)
+    b = env.belief
+    out = {"actions": [c.name for c in env.candidates], "ig_bits": ig.scores(b).tolist(),
+           "radius_ig_bits": [ig.model_information_gain(a, b) for a in range(3)],
+           "true_radius_mm": 1000 * env.spec_task.parameter.values[radius_bin],
+           "seed": int(seed),
            "order": [env.candidates[a].name for a in order], "executed": [],
            "trace_cov_mm2": [float(1e6 * np.trace(env.belief.covariance()))],
            "variance_mm2": [(1e6 * np.diag(env.belief.covariance())).tolist()]}
@@ -98,7 +101,7 @@ def compute_door(seed: int = 0) -> dict:
     out = {"priors": {}}
     for action_set in ("paper", "generated"):
         env = gym.make("nbt_envs/DoorHandle-v0", action_set=action_set).unwrapped
-        ig = InformationGain(env)
+        ig = InformationGain(env.inference)
         priors = {
             "diffuse_z": {"kind": "gaussian", "mean": [0, 0, 0], "std": [0.003, 0.003, 0.02]},
             "diffuse_y": {"kind": "gaussian", "mean": [0, 0, 0], "std": [0.003, 0.02, 0.003]},
@@ -106,7 +109,7 @@ def compute_door(seed: int = 0) -> dict:
         }
         for name, prior in priors.items():
             env.reset(seed=0, options={"prior": prior, "true_state": {"position": [0, 0, 0]}})
-            s = np.where(env.action_masks(), ig.scores(), -np.inf)
+            s = np.where(env.action_masks(), ig.scores(env.belief), -np.inf)
             best = int(np.argmax(s))
             row = out["priors"].setdefault(name, {})
             row[action_set] = {"best": env.candidates[best].name,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nbt_envs.envs.base import TouchEnv
+from nbt_envs.envs.base import as_touch_env
 from nbt_envs.information import InformationGain
 
 
@@ -19,9 +19,7 @@ class NBTAgent:
     """
 
     def __init__(self, env, seed: int | None = None, gamma: float | None = None):
-        base = env.unwrapped
-        if not isinstance(base, TouchEnv):
-            raise ValueError(f"env must be an nbt_envs task, got {type(base).__name__}")
+        base = as_touch_env(env)
         if gamma is not None and not (isinstance(gamma, (int, float))
                                       and not isinstance(gamma, bool) and gamma >= 0
                                       and np.isfinite(gamma)):
@@ -29,7 +27,7 @@ class NBTAgent:
         self.env = base
         self.gamma = base.gamma if gamma is None else float(gamma)
         self.seed = seed
-        self._ig = InformationGain(base)      # the outcome tables, once per env
+        self._ig = InformationGain(base.inference)      # the outcome tables, once per env
         self._scores = np.zeros(len(base.candidates))
 
     def reset(self) -> None:
@@ -40,7 +38,7 @@ class NBTAgent:
         return self._scores.copy()
 
     def act(self, obs=None, info=None) -> int:
-        self._scores = self._ig.scores()
+        self._scores = self._ig.scores(self.env.belief)
         mask = self.env.action_masks()
         value = np.where(mask, self._scores - self.gamma * self.env.costs, -np.inf)
         if not mask.any():

@@ -24,10 +24,12 @@ import numpy as np
 
 import nbt_envs  # registers the ids
 from baselines.io import moving_mean, save_figure, write_csv
-from nbt_envs.envs.base import TouchEnv
+from nbt_envs.envs.base import as_touch_env
 from nbt_envs.wrappers import BeliefFeatures, EntropyReward, TouchHistory
 
-ALGOS = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
+ALGOS: tuple[str, ...] = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
+"""The learned comparators, by algorithm (the one list: the command line and
+``nbt-bench compare`` read it)."""
 
 
 def _require():
@@ -242,9 +244,7 @@ class RLAgent:
     """
 
     def __init__(self, env, algo: str, model, seed: int | None = None):
-        base = env.unwrapped
-        if not isinstance(base, TouchEnv):
-            raise ValueError(f"env must be an nbt_envs task, got {type(base).__name__}")
+        base = as_touch_env(env)
         cls = _algo_class(algo)
         path = Path(model)
         if not path.is_file():
@@ -264,14 +264,14 @@ class RLAgent:
         self._state = None
         self._start = np.ones((1,), dtype=bool)
         if isinstance(self.wrapper, TouchHistory):
-            self.wrapper._history[:] = 0.0
-            self.wrapper._last_action = None
+            self.wrapper.clear()
         self._last = None
 
     def act(self, obs, info=None) -> int:
         if isinstance(self.wrapper, TouchHistory):
-            self.wrapper._last_action = self._last
-        feats = self.wrapper.observation(obs)
+            feats = self.wrapper.record(obs, self._last)
+        else:
+            feats = self.wrapper.observation(obs)
         kwargs = {"deterministic": True}
         if self.algo == "maskable_ppo":
             kwargs["action_masks"] = self.env.action_masks()

@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from nbt_envs.envs.base import TouchEnv
+from nbt_envs.envs.base import as_touch_env
 
 
 class RandomAgent:
     """Uniform over the unmasked candidates, from its own seeded generator."""
 
     def __init__(self, env, seed: int | None = None):
-        base = env.unwrapped
-        if not isinstance(base, TouchEnv):
-            raise ValueError(f"env must be an nbt_envs task, got {type(base).__name__}")
-        self.env = base
+        self.env = as_touch_env(env)
         self.rng = np.random.default_rng(seed)
 
     def reset(self) -> None:
@@ -25,25 +22,16 @@ class RandomAgent:
         return int(self.rng.choice(allowed)) if len(allowed) else 0
 
 
-SCRIPTS = {
-    "door_handle": ((0, 1, 0), (0, 0, -1), (-1, 0, 0), (1, 0, 0)),
-    "screwdriver": ((0, 0, -1), (0, 1, 0), (0, -1, 0), (1, 0, -1), (-1, 0, -1)),
-    "mug_cup": ((0, 0, -1), (1, 0, 0), (-1, 0, 0), (0, -1, 0), (0, 1, 0)),
-}
-"""Per task, the predefined probe directions (world), cycled in order."""
-
-
 class ScriptedAgent:
     """A fixed, hand-designed probe sequence (as the ARM-S teams used: predefined probes
-    rather than chosen ones): touch i moves along ``SCRIPTS[task][i % n]``, using the
-    unmasked candidate whose direction is closest to it (lowest index on ties)."""
+    rather than chosen ones): touch i moves along the task's ``probes[i % n]`` (its
+    :class:`~nbt_envs.task.TaskSpec`), using the unmasked candidate whose direction is
+    closest to it (lowest index on ties)."""
 
     def __init__(self, env, seed: int | None = None):
-        base = env.unwrapped
-        if not isinstance(base, TouchEnv):
-            raise ValueError(f"env must be an nbt_envs task, got {type(base).__name__}")
+        base = as_touch_env(env)
         self.env = base
-        script = np.array(SCRIPTS[base.spec_task.name], dtype=float)
+        script = np.array(base.spec_task.probes, dtype=float)
         self.script = script / np.linalg.norm(script, axis=1, keepdims=True)
         self.directions = np.array([c.direction for c in base.candidates])
         self.touch = 0

@@ -1,27 +1,39 @@
 """nbt-envs: MuJoCo benchmark environments for Next Best Touch.
 
-Modules: :mod:`~nbt_envs.scenes` (build the MJCF scenes), :mod:`~nbt_envs.hand`
-(the hand's surfaces and sensors), :mod:`~nbt_envs.touch` (touching actions as
-guarded moves), :mod:`~nbt_envs.sensing` (measurement and noise models),
-:mod:`~nbt_envs.geometry` (the belief's own object model), :mod:`~nbt_envs.belief`
-(histogram filter), :mod:`~nbt_envs.actions` (candidates), :mod:`~nbt_envs.envs`
-(the Gymnasium tasks, registered here: ``gym.make("nbt_envs/DoorHandle-v0")``).
+The physics: :mod:`~nbt_envs.scenes` (build the MJCF scenes), :mod:`~nbt_envs.hand`
+(the hand's surfaces, geometry and drive), :mod:`~nbt_envs.touch` (touching actions
+executed as guarded moves). The inference: :mod:`~nbt_envs.actions` (touching actions
+as data), :mod:`~nbt_envs.candidates` (the generated set), :mod:`~nbt_envs.geometry`
+(the belief's own object model), :mod:`~nbt_envs.sensing` (measurement and noise
+models), :mod:`~nbt_envs.belief` (histogram filter), :mod:`~nbt_envs.inference` (the
+belief's model of a task: grid, tables, masks, update), :mod:`~nbt_envs.information`
+(expected information gain). The tasks: :mod:`~nbt_envs.task` (the registry),
+:mod:`~nbt_envs.envs` (the Gymnasium envs, registered on import:
+``gym.make("nbt_envs/DoorHandle-v0")``), :mod:`~nbt_envs.wrappers`, :mod:`~nbt_envs.metrics`.
 """
 
-from gymnasium.envs.registration import register, registry
+import importlib
 
-from nbt_envs.envs import ENV_IDS, DoorHandleEnv, MugCupEnv, ScrewdriverEnv
-from nbt_envs.hand import SURFACES
-from nbt_envs.scenes import RADIUS_RANGE, SCENES, Scene, build_model, load_model
-from nbt_envs.sensing import SensorNoise
-from nbt_envs.touch import TouchAction, TouchConfig, Toucher, TouchReading, execute_touch
+from nbt_envs.envs import SHIPPED
+
+for _name in SHIPPED:                   # registers them, in the benchmark's order
+    importlib.import_module(f"nbt_envs.envs.{_name}")
+
+from nbt_envs.actions import TouchAction  # noqa: E402
+from nbt_envs.envs.door_handle import DoorHandleEnv  # noqa: E402
+from nbt_envs.envs.mug_cup import MugCupEnv  # noqa: E402
+from nbt_envs.envs.screwdriver import RADIUS_RANGE, ScrewdriverEnv  # noqa: E402
+from nbt_envs.hand import SURFACES  # noqa: E402
+from nbt_envs.scenes import SCENES, Scene, build_model, load_model  # noqa: E402
+from nbt_envs.sensing import SensorNoise  # noqa: E402
+from nbt_envs.task import TaskSpec, env_ids  # noqa: E402
+from nbt_envs.touch import TouchConfig, Toucher, TouchReading, execute_touch  # noqa: E402
 
 __version__ = "0.1.0"
 
-for _id, _entry in zip(ENV_IDS, ("nbt_envs.envs:DoorHandleEnv", "nbt_envs.envs:ScrewdriverEnv",
-                                 "nbt_envs.envs:MugCupEnv"), strict=True):
-    if _id not in registry:
-        register(id=_id, entry_point=_entry)
+ENV_IDS: tuple[str, ...] = env_ids()
+"""The ids of the shipped tasks (``nbt_envs.task.env_ids()`` also lists tasks registered
+later)."""
 
 __all__ = [
     "ENV_IDS",
@@ -33,6 +45,7 @@ __all__ = [
     "Scene",
     "ScrewdriverEnv",
     "SensorNoise",
+    "TaskSpec",
     "TouchAction",
     "TouchConfig",
     "TouchReading",

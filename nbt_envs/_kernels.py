@@ -1,10 +1,21 @@
 """Compiled (numba) inner loops of the belief update.
 
-Each kernel has a numpy reference in the module that owns the concept (tests compare
-them): :func:`window_log_likelihood` for :func:`nbt_envs.sensing.cell_contact_log_likelihood`,
-:func:`tactile_log_likelihood` for :func:`nbt_envs.geometry.near_surface_distance` plus
-Eqs. 10-11, :func:`bayes_update` for :meth:`nbt_envs.belief.Belief.update`. One pass over
-the cells each, instead of a few dozen numpy passes.
+Each kernel has a plain numpy reference in the module that owns the concept, and
+``tests/test_kernels.py`` holds each pair equal:
+
+* :func:`_sdf`: :func:`nbt_envs.geometry.signed_distance` (closed forms per primitive);
+* :func:`_density`: :func:`nbt_envs.sensing.tactile_log_density` (Eqs. 10-11);
+* :func:`_block_bounds`: :func:`nbt_envs.geometry.near_blocks`;
+* :func:`tactile_factor_all`: :func:`nbt_envs.geometry.near_surface_distance` then
+  :func:`nbt_envs.sensing.tactile_log_density`;
+* :func:`bayes_update`: :func:`nbt_envs.belief.bayes_reference`;
+* :func:`touch_update_q`: :meth:`nbt_envs.inference.InferenceModel.log_likelihood` (Eq. 9
+  integrated over each cell, :func:`nbt_envs.sensing.cell_contact_log_likelihood`) and
+  :func:`nbt_envs.belief.bayes_reference`;
+* :func:`entropy_nats`: the direct sum :func:`nbt_envs.belief.entropy_reference`;
+* :func:`run_sums`: :func:`nbt_envs.inference.blocked_mass_reference`.
+
+One pass over the cells each, instead of a few dozen numpy passes.
 """
 
 from __future__ import annotations
@@ -15,50 +26,6 @@ import numba
 import numpy as np
 
 _BOX, _CYL, _CAP, _SPH, _PLANE = 0, 1, 2, 3, 4
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _G(v, knots, slope, e0, eT, T):
-    c = min(max(v, 0.0), T - 1.0)
-    j = min(int(c), T - 2)
-    g = knots[j] + (c - j) * slope[j]
-    return g + min(v, 0.0) * e0 + max(v - (T - 1.0), 0.0) * eT
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _mean(e, knots, slope, u, spread, T):
-    if u == np.inf:
-        return e[T]
-    if u == -np.inf:
-        return e[0]
-    m = (_G(u + spread, knots, slope, e[0], e[T], T)
-         - _G(u - spread, knots, slope, e[0], e[T], T)) / (2.0 * spread)
-    return max(m, 0.0)
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def window_log_likelihood(u, spread, e_in, e_out, scale, real, phantom, use_tactile, out):
-    """out[c] = scale + log(mean_in(u_c) * exp(real_c) + mean_out(u_c) * exp(phantom)),
-    or scale + log(mean(u_c)) without the tactile term (``e_in`` is then the table)."""
-    T = e_in.shape[0] - 1
-    k_in = np.empty(T)
-    k_out = np.empty(T)
-    k_in[0] = 0.0
-    k_out[0] = 0.0
-    for j in range(1, T):
-        k_in[j] = k_in[j - 1] + e_in[j]
-        k_out[j] = k_out[j - 1] + e_out[j]
-    s_in = e_in[1:T]
-    s_out = e_out[1:T]
-    ep = math.exp(phantom)
-    for c in range(u.shape[0]):
-        a = _mean(e_in, k_in, s_in, u[c], spread, T)
-        if use_tactile:
-            b = _mean(e_out, k_out, s_out, u[c], spread, T)
-            v = a * math.exp(real[c]) + b * ep
-        else:
-            v = a
-        out[c] = scale + math.log(v) if v > 0.0 else -np.inf
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -111,41 +78,31 @@ def _sdf(kind, px, py, pz, s0, s1, s2):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def near_block(kind, pos, rot, size, z, ax0, ax1, ax2, lo, hi, best, normal):
-    """Update the union's distance ``best`` (nx, ny, nz) and ``normal`` with one
-    primitive on the block of cells lo..hi (exclusive), query points z - x."""
-    for i in range(lo[0], hi[0]):
-        for j in range(lo[1], hi[1]):
-            for k in range(lo[2], hi[2]):
-                wx = z[0] - ax0[i] - pos[0]
-                wy = z[1] - ax1[j] - pos[1]
-                wz = z[2] - ax2[k] - pos[2]
-                px = wx * rot[0, 0] + wy * rot[1, 0] + wz * rot[2, 0]
-                py = wx * rot[0, 1] + wy * rot[1, 1] + wz * rot[2, 1]
-                pz = wx * rot[0, 2] + wy * rot[1, 2] + wz * rot[2, 2]
-                d, gx, gy, gz = _sdf(kind, px, py, pz, size[0], size[1], size[2])
-                if d < best[i, j, k]:
-                    best[i, j, k] = d
-                    normal[i, j, k, 0] = rot[0, 0] * gx + rot[0, 1] * gy + rot[0, 2] * gz
-                    normal[i, j, k, 1] = rot[1, 0] * gx + rot[1, 1] * gy + rot[1, 2] * gz
-                    normal[i, j, k, 2] = rot[2, 0] * gx + rot[2, 1] * gy + rot[2, 2] * gz
+def _density(d, dx, dy, dz, sp, sn, norm):
+    """Eqs. 10-11 log density of a measured contact for a surface at distance ``d`` whose
+    normal differs from the measured one by (dx, dy, dz), before the floor."""
+    return norm - 0.5 * (d / sp) ** 2 - 0.5 * (dx * dx + dy * dy + dz * dz) / (sn * sn)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def tactile_accumulate(best, normal, n, cutoff, sp, sn, norm, floor, out):
-    """out += Eqs. 10-11 log density per cell (floored; the floor beyond the cutoff)."""
-    flat_b = best.ravel()
-    flat_n = normal.reshape(-1, 3)
-    for c in range(flat_b.shape[0]):
-        d = flat_b[c]
-        if abs(d) > cutoff:
-            out[c] += floor
-            continue
-        dx = flat_n[c, 0] - n[0]
-        dy = flat_n[c, 1] - n[1]
-        dz = flat_n[c, 2] - n[2]
-        ll = norm - 0.5 * (d / sp) ** 2 - 0.5 * (dx * dx + dy * dy + dz * dz) / (sn * sn)
-        out[c] += max(ll, floor)
+def _block_bounds(kind, plane_ax, pos, ext, z, axes, cutoff, lo, hi):
+    """The block of cells (lo..hi, exclusive, per axis) where ``z - x`` is within
+    ``cutoff`` of a primitive's world box (half-extents ``ext``), or, for a half-space
+    (``plane_ax`` = +/-(1 + axis) of an axis-aligned normal, 0 if tilted), on its inner
+    side up to ``cutoff`` out."""
+    for i in range(3):
+        c = z[i] - pos[i]
+        a = axes[i]
+        if kind == _PLANE:
+            lo_x, hi_x = -np.inf, np.inf
+            if plane_ax == i + 1:
+                lo_x = c - cutoff
+            elif plane_ax == -(i + 1):
+                hi_x = c + cutoff
+        else:
+            lo_x, hi_x = c - ext[i] - cutoff, c + ext[i] + cutoff
+        lo[i] = np.searchsorted(a, lo_x)
+        hi[i] = np.searchsorted(a, hi_x, side="right")
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -177,12 +134,10 @@ def bayes_update(log, ll, new_log, p):
     return 0
 
 
-
-
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out):
-    """out *= exp(Eqs. 10-11 log density) per cell, floored (the floor beyond the cutoff):
-    the linear form of :func:`tactile_accumulate`."""
+    """out *= exp(Eqs. 10-11 log density) per cell, floored (the floor beyond the cutoff),
+    for the surface distance ``best`` and normal ``normal`` of each cell."""
     flat_b = best.ravel()
     flat_n = normal.reshape(-1, 3)
     ef = math.exp(floor)
@@ -194,8 +149,7 @@ def tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out):
         dx = flat_n[c, 0] - n[0]
         dy = flat_n[c, 1] - n[1]
         dz = flat_n[c, 2] - n[2]
-        ll = norm - 0.5 * (d / sp) ** 2 - 0.5 * (dx * dx + dy * dy + dz * dz) / (sn * sn)
-        out[c] *= math.exp(max(ll, floor))
+        out[c] *= math.exp(max(_density(d, dx, dy, dz, sp, sn, norm), floor))
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -212,19 +166,7 @@ def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0,
     lo = np.empty(3, np.int64)
     hi = np.empty(3, np.int64)
     for p in range(kinds.shape[0]):
-        for i in range(3):
-            c = z[i] - pos[p, i]
-            a = axes[i]
-            if kinds[p] == _PLANE:
-                lo_x, hi_x = -np.inf, np.inf
-                if plane_axis[p] == i + 1:
-                    lo_x = c - cutoff
-                elif plane_axis[p] == -(i + 1):
-                    hi_x = c + cutoff
-            else:
-                lo_x, hi_x = c - ext[p, i] - cutoff, c + ext[p, i] + cutoff
-            lo[i] = np.searchsorted(a, lo_x)
-            hi[i] = np.searchsorted(a, hi_x, side="right")
+        _block_bounds(kinds[p], plane_axis[p], pos[p], ext[p], z, axes, cutoff, lo, hi)
         m = owner[p]
         R = rot[p]
         for i in range(lo[0], hi[0]):
@@ -290,8 +232,7 @@ def touch_update_q(log, p, q, q_lo, A, B, R, P, use_tactile, new_log, new_p):
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def entropy_nats(p, log):
-    """-sum p log p over the cells with p > 0 (``log`` = log p); reference:
-    :meth:`nbt_envs.belief.Belief.entropy_bits`'s direct sum in the tests."""
+    """-sum p log p over the cells with p > 0 (``log`` = log p)."""
     h = 0.0
     for i in range(p.size):
         if p[i] > 0.0:

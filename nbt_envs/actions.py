@@ -1,132 +1,140 @@
-"""Candidate touching actions (paper Section III-C, DESIGN.md section 3).
+"""Touching actions as plain data, and their constructors (paper Section III-C).
 
-Generated candidates: the touching directions are the negated outward normals
-of the object model's faces at the prior mean (box faces, cylinder and capsule
-caps, and 8 radial normals of each round side), one candidate per distinct
-(direction, aim point). Each is paired with a touching surface of the hand whose
-normal is aligned with the direction by the minimum rotation
-(:func:`nbt_envs.hand.orientation_for`), at a few rolls about it: the palm (fingers
-open wide, so the object can pass between them) or the fingertips (fingers
-closed). Near a table, horizontal faces are also approached 45 degrees from above
-(a horizontal approach to a low face puts the palm into the table). The motion starts
-and ends a margin beyond the prior's extent along the direction, so every hypothesis of
-the prior box is swept. Pinch and cage
-actions come from the object's principal horizontal axes. Collision pruning
-happens against the belief (:mod:`nbt_envs.envs`): a candidate whose start pose
-penetrates the object for more than a small part of the prior is masked.
+A :class:`TouchAction` is a trajectory sampled at ``T`` steps of the travel parameter
+tau in [0, 1]: the palm position and the finger opening at each step, and one hand
+orientation (every touching action of the papers keeps its hand posture while it
+moves; reorienting happens in free space, before the action). The simulator
+(:mod:`nbt_envs.touch`) executes one; the belief's geometry (:mod:`nbt_envs.geometry`)
+predicts where it first touches; both import it from here.
 
-Each task also has the paper's three actions (``action_set="paper"``), in the
-paper's order.
+:func:`poke`, :func:`pinch` and :func:`cage` build the three kinds; the hand's surface
+points come from :class:`nbt_envs.hand.HandModel` (read from the MJCF).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from nbt_envs.geometry import HandModel, Primitive, leading_clearance, projected_extent
-from nbt_envs.hand import FINGER_LENGTH, OPENING_RANGE, orientation_for
-from nbt_envs.touch import TouchAction
+from nbt_envs.hand import OPENING_RANGE, SURFACES, HandModel, orientation_for
 
-G = mujoco.mjtGeom
+KINDS: tuple[str, ...] = ("poke", "pinch", "cage")
+"""Kinds of touching action (paper Section III-C)."""
+
+T_MIN = 2
+
+
+def _as_array(name: str, value, shape: tuple) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN or inf), got {arr!r}")
+    return arr
+
+
+def _check_T(T) -> int:
+    if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < T_MIN:
+        raise ValueError(f"T (number of steps) must be an integer >= {T_MIN}, got {T!r}")
+    return int(T)
+
+
+@dataclass(frozen=True, eq=False)
+class TouchAction:
+    """A touching action: palm positions (T, 3) in the world (m), finger openings
+    (T,) (m), hand orientation ``quat`` (w, x, y, z), sampled at tau = linspace(0, 1, T).
+
+    ``kind`` is ``poke``, ``pinch`` or ``cage``; ``surface`` the hand surface meant
+    to make the contact (one of :data:`nbt_envs.hand.SURFACES`).
+    """
+
+    name: str
+    kind: str
+    surface: str
+    positions: np.ndarray
+    openings: np.ndarray
+    quat: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        if self.surface not in SURFACES:
+            raise ValueError(f"surface must be one of {', '.join(SURFACES)}, got {self.surface!r}")
+        pos = np.array(self.positions, dtype=float) if _is_numeric(self.positions) else None
+        if pos is None or pos.ndim != 2 or pos.shape[1] != 3:
+            raise ValueError(f"positions must be a (T, 3) array, got {np.shape(self.positions)}")
+        T = _check_T(pos.shape[0])
+        pos = _as_array("positions", pos, (T, 3))
+        op = _as_array("openings", self.openings, (T,))
+        lo, hi = OPENING_RANGE
+        if np.any(op < lo) or np.any(op > hi):
+            raise ValueError(
+                f"openings must lie in [{lo}, {hi}] m, got min {op.min()} max {op.max()}")
+        q = _as_array("quat", self.quat, (4,))
+        norm = float(np.linalg.norm(q))
+        if abs(norm - 1.0) > 1e-6:
+            raise ValueError(f"quat must be a unit quaternion (w, x, y, z), got norm {norm}")
+        for attr, arr in (("positions", pos), ("openings", op), ("quat", q)):
+            arr.setflags(write=False)
+            object.__setattr__(self, attr, arr)
+
+    @property
+    def T(self) -> int:
+        """Number of steps."""
+        return self.positions.shape[0]
+
+    @property
+    def tau(self) -> np.ndarray:
+        """Travel parameter at each step."""
+        return np.linspace(0.0, 1.0, self.T)
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit world direction of the palm's motion (zero for a motion-less pinch)."""
+        d = self.positions[-1] - self.positions[0]
+        n = float(np.linalg.norm(d))
+        return d / n if n > 0 else np.zeros(3)
+
+    @property
+    def path_length(self) -> float:
+        """Length (m) of the palm's path."""
+        return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
+
+    @classmethod
+    def line(cls, name: str, kind: str, surface: str, start, end, quat, opening, T: int = 40,
+             opening_end=None) -> "TouchAction":
+        """A straight-line action from ``start`` to ``end`` (world, m) in ``T`` steps,
+        the opening going linearly from ``opening`` to ``opening_end`` (default: constant)."""
+        T = _check_T(T)
+        start = _as_array("start", start, (3,))
+        end = _as_array("end", end, (3,))
+        tau = np.linspace(0.0, 1.0, T)[:, None]
+        o_end = opening if opening_end is None else opening_end
+        openings = np.linspace(float(opening), float(o_end), T)
+        return cls(name=name, kind=kind, surface=surface, positions=start + tau * (end - start),
+                   openings=openings, quat=quat)
+
+
+def _is_numeric(value) -> bool:
+    try:
+        np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
 T_STEPS = 40
 """Samples of tau per action."""
 MARGIN = 0.02
 """Travel (m) before and after the prior's extent along the direction."""
-ROLLS = (0.0, np.pi / 2)
-"""Roll samples (rad) about the touching direction (the hand is symmetric under pi)."""
-LARGE_FACE = 0.15
-"""A face wider than this (m, half-size) is aimed at a point near the object, not its centre."""
 POKE_SURFACES = ("palm", "tips")
-"""Surfaces a generated poke can use: the palm face (fingers open) or the fingertips."""
-
-# Offset of each touching surface's reference point from the palm origin (hand frame)
-# at a finger opening: palm face centre; the midpoint of the two fingertips.
-_PALM_FACE = np.array([0.0, 0.0, -0.01])
-_TIPS = np.array([0.0, 0.0, -0.01 - FINGER_LENGTH])
-
-
-@dataclass(frozen=True)
-class Face:
-    """A face of the object model: outward ``normal`` and ``point`` (its aim point), world."""
-
-    name: str
-    normal: np.ndarray
-    point: np.ndarray
-
-
-def model_faces(prims: list[Primitive], origin: np.ndarray) -> list[Face]:
-    """The faces of the object model at the prior mean (``origin``: the object origin)."""
-    faces = []
-    for p in prims:
-        s, R = p.size, p.rot
-        if p.kind == G.mjGEOM_BOX:
-            for i in range(3):
-                for sign in (-1.0, 1.0):
-                    n = sign * R[:, i]
-                    others = [j for j in range(3) if j != i]
-                    point = p.pos + n * s[i]
-                    if max(s[others]) > LARGE_FACE:
-                        point = _near_point(p, i, sign, origin)
-                        if point is None:
-                            continue
-                    faces.append(Face(f"{p.name}{'+-'[sign < 0]}{'xyz'[i]}", n, point))
-        elif p.kind in (G.mjGEOM_CYLINDER, G.mjGEOM_CAPSULE):
-            axis = R[:, 2]
-            cap = s[1] + (s[0] if p.kind == G.mjGEOM_CAPSULE else 0.0)
-            for sign in (-1.0, 1.0):
-                faces.append(Face(f"{p.name}_cap{'+-'[sign < 0]}", sign * axis,
-                                  p.pos + sign * cap * axis))
-            for k in range(8):
-                ang = k * np.pi / 4
-                n = np.cos(ang) * R[:, 0] + np.sin(ang) * R[:, 1]
-                faces.append(Face(f"{p.name}_side{k}", n, p.pos + s[0] * n))
-        elif p.kind == G.mjGEOM_PLANE:
-            # The table: aim in front of the object (towards the robot at -y).
-            n = R[:, 2]
-            point = origin - n * (n @ (origin - p.pos)) + np.array([0.0, -0.12, 0.0])
-            faces.append(Face(f"{p.name}", n, point))
-        elif p.kind == G.mjGEOM_SPHERE:
-            for i in range(3):
-                for sign in (-1.0, 1.0):
-                    n = sign * R[:, i]
-                    faces.append(Face(f"{p.name}{'+-'[sign < 0]}{'xyz'[i]}", n, p.pos + s[0] * n))
-    return faces
-
-
-def _near_point(p: Primitive, i: int, sign: float, origin: np.ndarray):
-    """On a large box face: the point nearest the object origin, moved 0.12 m down (or
-    towards the robot on a horizontal face); ``None`` if the face is far or too small."""
-    s, R = p.size, p.rot
-    local = R.T @ (origin - p.pos)
-    local[i] = sign * s[i]
-    local = np.clip(local, -s[:3], s[:3])
-    world = p.pos + R @ local
-    if np.linalg.norm(world - origin) > 0.2:
-        return None
-    n = sign * R[:, i]
-    want = np.array([0.0, -0.5, -1.0])
-    want -= n * (n @ want)
-    if np.linalg.norm(want) < 1e-9:
-        return None
-    world = world + 0.12 * want / np.linalg.norm(want)
-    local = R.T @ (world - p.pos)
-    if np.any(np.abs(np.delete(local, i)) > np.delete(s[:3], i)):
-        return None
-    return world
-
-
-def _visible(face: Face, prims: list[Primitive], reach: float = 0.3) -> bool:
-    """The face can be approached: the line back along its normal is free for ``reach`` m."""
-    from nbt_envs.geometry import ray_interval
-    o = (face.point + 1e-3 * face.normal)[None]
-    for p in prims:
-        t_in, t_out = ray_interval(p, o, face.normal)
-        if t_in[0] <= t_out[0] and t_out[0] >= 0 and t_in[0] <= reach:
-            return False
-    return True
+"""Surfaces a poke can use: the palm face (fingers open) or the fingertips (closed)."""
 
 
 def sweep_extent(direction: np.ndarray, half_width: np.ndarray) -> float:
@@ -135,9 +143,10 @@ def sweep_extent(direction: np.ndarray, half_width: np.ndarray) -> float:
 
 
 def poke(name: str, surface: str, target, direction, half_width, roll: float = 0.0,
-         T: int = T_STEPS) -> TouchAction:
+         T: int = T_STEPS, hand: HandModel | None = None) -> TouchAction:
     """A straight poke whose ``surface`` ("palm" or "tips") passes ``target`` moving along
-    ``direction``, sweeping the prior's extent (``half_width`` per axis) plus a margin."""
+    ``direction``, sweeping the prior's extent (``half_width`` per axis) plus a margin.
+    ``hand`` (default: the shipped hand) places the surface's reference point."""
     d = np.asarray(direction, dtype=float)
     d = d / np.linalg.norm(d)
     if surface not in POKE_SURFACES:
@@ -148,7 +157,7 @@ def poke(name: str, surface: str, target, direction, half_width, roll: float = 0
     mujoco.mju_quat2Mat(R, q)
     R = R.reshape(3, 3)
     opening = OPENING_RANGE[1] if surface == "palm" else OPENING_RANGE[0]
-    ref = _PALM_FACE if surface == "palm" else _TIPS
+    ref = (hand or HandModel.shipped()).surface_point(surface, opening)
     palm_at_target = np.asarray(target, dtype=float) - R @ ref
     reach = sweep_extent(d, np.asarray(half_width, dtype=float)) + MARGIN
     return TouchAction.line(name, "poke", label, palm_at_target - reach * d,
@@ -157,7 +166,8 @@ def poke(name: str, surface: str, target, direction, half_width, roll: float = 0
 
 def _palm_down(axis, tips_at) -> tuple[np.ndarray, np.ndarray]:
     """Palm facing down, fingers sliding along horizontal ``axis`` (world): the hand
-    orientation and the palm position that puts the fingertips' midpoint at ``tips_at``."""
+    orientation and the palm position that puts the fingertips' midpoint (fingers
+    closed) at ``tips_at``."""
     a = np.asarray(axis, dtype=float)
     a = a / np.linalg.norm(a)
     r = np.zeros(4)
@@ -166,7 +176,8 @@ def _palm_down(axis, tips_at) -> tuple[np.ndarray, np.ndarray]:
     mujoco.mju_mulQuat(q, r, orientation_for("palm", [0.0, 0.0, -1.0], 0.0))
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, q)
-    return q, np.asarray(tips_at, dtype=float) - R.reshape(3, 3) @ _TIPS
+    tips = HandModel.shipped().surface_point("tips", OPENING_RANGE[0])
+    return q, np.asarray(tips_at, dtype=float) - R.reshape(3, 3) @ tips
 
 
 def pinch(name: str, centre, axis, T: int = T_STEPS) -> TouchAction:
@@ -186,73 +197,6 @@ def cage(name: str, centre, axis, half_width, height: float, T: int = T_STEPS) -
     reach = sweep_extent(d, np.asarray(half_width, dtype=float)) + MARGIN
     return TouchAction.line(name, "cage", "tip_left", palm - (height + reach) * d,
                             palm + reach * d, q, OPENING_RANGE[1], T)
-
-
-def backed_off(action: TouchAction, prims, hand: HandModel, offsets,
-               limit: float = 0.15) -> TouchAction:
-    """``action`` with its start moved back along the motion until no hypothesis in
-    ``offsets`` has the hand overlapping the object at the start (5 mm clear), by at most
-    ``limit`` m; unchanged if it is clear, or cannot be cleared (it is then masked)."""
-    if action.kind == "pinch":
-        return action
-    clear = leading_clearance(prims, hand, action, offsets)
-    need = 0.005 - clear
-    if not (0 < need <= limit):
-        return action
-    d = action.direction
-    start = action.positions[0] - need * d
-    return TouchAction.line(action.name, action.kind, action.surface, start,
-                            action.positions[-1], action.quat, float(action.openings[0]),
-                            action.T, opening_end=float(action.openings[-1]))
-
-
-def generated(prims: list[Primitive], origin, half_width, table: bool,
-              surfaces=POKE_SURFACES, rolls=ROLLS, approach=None) -> list[TouchAction]:
-    """The generated candidate set (see the module docstring), in a fixed order.
-
-    ``approach`` (a unit vector, optional): the side the robot works from; faces
-    whose normal points more than 72 degrees away from it are not approached
-    (the door is touched from the robot's side, never from behind). With a ``table`` the hand never
-    comes from below it.
-    """
-    origin = np.asarray(origin, dtype=float)
-    half = np.asarray(half_width, dtype=float)
-    faces = [f for f in model_faces(prims, origin) if _visible(f, prims)]
-    if table:
-        faces = [f for f in faces if f.normal[2] > -0.3]
-    if approach is not None:
-        faces = [f for f in faces if f.normal @ np.asarray(approach, dtype=float) > -0.3]
-    chosen: list[Face] = []
-    for f in faces:
-        same = any(f.normal @ c.normal > np.cos(np.radians(25))
-                   and np.linalg.norm(f.point - c.point) < 0.03 for c in chosen)
-        if not same:
-            chosen.append(f)
-    out = []
-    for f in chosen:
-        directions = [("", -f.normal)]
-        if table and abs(f.normal[2]) < 0.3:
-            # A horizontal approach near the table puts the palm (150 mm long) into it:
-            # also approach the face 45 degrees from above.
-            tilt = -f.normal - np.array([0.0, 0.0, 1.0])
-            directions.append(("_tilt", tilt / np.linalg.norm(tilt)))
-        for suffix, d in directions:
-            for s in surfaces:
-                for r in rolls:
-                    out.append(poke(f"poke_{f.name}{suffix}_{s}_r{round(np.degrees(r))}", s,
-                                    f.point, d, half, r))
-    if table:
-        body = [p for p in prims if p.kind != G.mjGEOM_PLANE]
-        table_z = min(p.pos[2] for p in prims if p.kind == G.mjGEOM_PLANE)
-        centre = np.mean([p.pos for p in body], axis=0)
-        up = np.array([[0.0, 0.0, 1.0]])
-        top = max(p.pos[2] + projected_extent(p, up)[0] for p in body)
-        for axis, label in ((np.array([1.0, 0.0, 0.0]), "x"), (np.array([0.0, 1.0, 0.0]), "y")):
-            z = table_z + half[2] + 0.005
-            out.append(pinch(f"pinch_{label}", [centre[0], centre[1], z], axis))
-            out.append(cage(f"cage_{label}", [centre[0], centre[1], table_z], axis, half,
-                            top - table_z + half[2]))
-    return out
 
 
 def level_roll(surface: str, direction) -> float:

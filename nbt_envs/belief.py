@@ -43,8 +43,6 @@ class Belief:
                 raise ValueError("log_prior must not contain NaN or +inf")
             self.log = lp
         self._normalize()
-        grids = np.meshgrid(*self.axes, indexing="ij")
-        self.points = np.stack([g.ravel() for g in grids], axis=1)   # (cells, 3)
 
     @property
     def log(self) -> np.ndarray:
@@ -100,19 +98,28 @@ class Belief:
         p.setflags(write=False)
         self._p = p.reshape(self.shape)
 
-    def _assign(self, log: np.ndarray, p: np.ndarray) -> None:
-        # A normalised update computed elsewhere (the env's fused kernel): p = exp(log).
+    def assign(self, log: np.ndarray, p: np.ndarray) -> None:
+        """Take a normalised belief computed elsewhere (the inference model's fused
+        update): ``log`` its log-weights and ``p = exp(log)``, either shape :attr:`shape`
+        or flat. The arrays are kept, not copied: the caller hands them over."""
+        log = np.asarray(log, dtype=float)
+        p = np.asarray(p, dtype=float)
+        if log.size != self.n_cells or p.size != self.n_cells:
+            raise ValueError(f"log and p must have {self.n_cells} cells, got {log.size} and "
+                             f"{p.size}")
         self.log = log.reshape(self.shape)
         p = p.reshape(self.shape)
         p.setflags(write=False)
         self._p = p
 
     def probabilities(self) -> np.ndarray:
-        """bel(x, m) as probabilities, shape :attr:`shape`, summing to 1."""
-        return self._probs().copy()
+        """bel(x, m) as probabilities, shape :attr:`shape`, summing to 1 (a copy)."""
+        return self.probs.copy()
 
-    def _probs(self) -> np.ndarray:
-        # Cached until the log-weights change; read-only.
+    @property
+    def probs(self) -> np.ndarray:
+        """bel(x, m) as probabilities without a copy: a read-only array, shape
+        :attr:`shape`, cached until the belief changes."""
         if self._p is None:
             self._p = np.exp(self.log)
             self._p.setflags(write=False)
@@ -122,12 +129,12 @@ class Belief:
         """Entropy of the joint belief (bits)."""
         if self._entropy is None:
             log = np.ascontiguousarray(self.log).ravel()
-            self._entropy = float(entropy_nats(self._probs().ravel(), log) / np.log(2.0))
+            self._entropy = float(entropy_nats(self.probs.ravel(), log) / np.log(2.0))
         return self._entropy
 
     def model_probabilities(self) -> np.ndarray:
         """Eqs. 16-18: p(m), the marginal over positions."""
-        return self._probs().reshape(self.shape[0], -1).sum(axis=1)
+        return self.probs.reshape(self.shape[0], -1).sum(axis=1)
 
     def position_marginal(self) -> np.ndarray:
         """bel(x), summed over models, shape (nx, ny, nz)."""
@@ -135,7 +142,7 @@ class Belief:
 
     def _marginal(self) -> np.ndarray:
         if self._marg is None:
-            self._marg = self._probs().sum(axis=0)
+            self._marg = self.probs.sum(axis=0)
             self._marg.setflags(write=False)
         return self._marg
 
@@ -171,3 +178,21 @@ class Belief:
         """The most probable joint cell: (model index, position)."""
         idx = np.unravel_index(int(np.argmax(self.log)), self.shape)
         return int(idx[0]), np.array([self.axes[i][idx[i + 1]] for i in range(3)])
+
+
+def bayes_reference(log: np.ndarray, log_likelihood: np.ndarray) -> np.ndarray:
+    """Eq. 2 in numpy: log(bel * likelihood) normalised, from log-weights (any shape).
+    The reference of the compiled updates (:meth:`Belief.update`, the inference model's
+    fused one)."""
+    new = np.asarray(log, dtype=float) + np.asarray(log_likelihood, dtype=float)
+    top = np.max(new)
+    if not np.isfinite(top):
+        raise ValueError("the belief has no mass left")
+    return new - top - np.log(np.exp(new - top).sum())
+
+
+def entropy_reference(p: np.ndarray) -> float:
+    """-sum p log p (nats) over the cells with p > 0, directly."""
+    p = np.asarray(p, dtype=float).ravel()
+    live = p > 0
+    return float(-(p[live] * np.log(p[live])).sum())

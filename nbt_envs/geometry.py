@@ -41,15 +41,19 @@ import mujoco
 import numpy as np
 from scipy import ndimage
 
-from nbt_envs._kernels import near_block
-from nbt_envs.touch import TouchAction
+from nbt_envs.actions import TouchAction
+from nbt_envs.hand import PARTS, HandModel
+from nbt_envs.sensing import step_index
+
+__all__ = ["PARTS", "HandModel", "PackedPrimitives", "PartMotion", "Primitive",
+           "first_contact_steps", "first_contact_travel", "leading_clearance",
+           "near_blocks", "near_surface_distance", "object_primitives", "plane_axis",
+           "projected_extent",
+           "ray_interval", "signed_distance", "steps_from_travel"]
 
 G = mujoco.mjtGeom
 _SUPPORTED = (G.mjGEOM_PLANE, G.mjGEOM_SPHERE, G.mjGEOM_CAPSULE, G.mjGEOM_CYLINDER, G.mjGEOM_BOX)
 _EPS = 1e-12
-
-PARTS: tuple[str, ...] = ("palm", "finger_left", "finger_right")
-"""The hand's rigid parts (collision geoms of the same names in ``xml/hand.xml``)."""
 
 
 @dataclass(frozen=True)
@@ -253,26 +257,36 @@ def signed_distance(prims: list[Primitive], points: np.ndarray):
     return best, normal
 
 
+def plane_axis(prim: Primitive) -> int:
+    """For a half-space whose normal is a world axis: +/-(1 + axis index), the sign that
+    of the normal; 0 for a tilted half-space or any other primitive."""
+    if prim.kind != G.mjGEOM_PLANE:
+        return 0
+    n = prim.rot[:, 2]
+    i = int(np.argmax(np.abs(n)))
+    aligned = abs(abs(n[i]) - 1.0) < 1e-12
+    return int(np.sign(n[i])) * (i + 1) if aligned else 0
+
+
 def near_blocks(prims: list[Primitive], point, axes, cutoff: float):
     """Per primitive, the block of grid cells (index ranges ``lo``, ``hi`` per axis)
     where ``point - x`` lies within ``cutoff`` of its bounding box (for a half-space:
     on its inner side, up to ``cutoff`` out: a point deep inside one primitive is far
-    from the union's surface). Yields ``(prim, lo, hi)`` for the non-empty blocks."""
+    from the union's surface). Yields ``(prim, lo, hi)`` for the non-empty blocks.
+    The compiled update uses the same bounds (``_kernels._block_bounds``, tested equal)."""
     z = np.asarray(point, dtype=float)
     world = np.eye(3)
     for prim in prims:
         lo_x = z - prim.pos
         hi_x = z - prim.pos
         if prim.kind == G.mjGEOM_PLANE:
-            n = prim.rot[:, 2]
-            i = int(np.argmax(np.abs(n)))
+            c = lo_x.copy()
             lo_x, hi_x = np.full(3, -np.inf), np.full(3, np.inf)
-            if abs(abs(n[i]) - 1.0) < 1e-12:
-                c = z[i] - prim.pos[i]
-                if n[i] > 0:
-                    lo_x[i] = c - cutoff
-                else:
-                    hi_x[i] = c + cutoff
+            pa = plane_axis(prim)
+            if pa > 0:
+                lo_x[pa - 1] = c[pa - 1] - cutoff
+            elif pa < 0:
+                hi_x[-pa - 1] = c[-pa - 1] + cutoff
         else:
             ext = projected_extent(prim, world) + cutoff
             lo_x, hi_x = lo_x - ext, hi_x + ext
@@ -288,9 +302,9 @@ def near_surface_distance(prims: list[Primitive], point, axes, cutoff: float):
     exact wherever ``|distance| <= cutoff`` and ``inf`` (normal 0) elsewhere.
 
     Each primitive is evaluated only on its :func:`near_blocks` block: the cost follows
-    the surface near the point, not the grid. :func:`near_surface_distance_fast` is the
-    compiled version; this one (numpy, over :func:`signed_distance`'s closed forms) is
-    its reference.
+    the surface near the point, not the grid. The belief update computes the same in
+    compiled form (:func:`nbt_envs._kernels.tactile_factor_all`); this one (numpy, over
+    :func:`signed_distance`'s closed forms) is its tested reference.
     """
     z = np.asarray(point, dtype=float)
     shape = tuple(len(a) for a in axes)
@@ -333,83 +347,13 @@ class PackedPrimitives:
     @classmethod
     def of(cls, models: list[list[Primitive]]) -> "PackedPrimitives":
         rows = [(m, p) for m, prims in enumerate(models) for p in prims]
-        plane_axis, ext = [], []
-        for _, p in rows:
-            if p.kind == G.mjGEOM_PLANE:
-                nrm = p.rot[:, 2]
-                i = int(np.argmax(np.abs(nrm)))
-                aligned = abs(abs(nrm[i]) - 1.0) < 1e-12
-                plane_axis.append(int(np.sign(nrm[i])) * (i + 1) if aligned else 0)
-                ext.append(np.zeros(3))
-            else:
-                plane_axis.append(0)
-                ext.append(projected_extent(p, np.eye(3)))
+        ext = [np.zeros(3) if p.kind == G.mjGEOM_PLANE else projected_extent(p, np.eye(3))
+               for _, p in rows]
         return cls(np.array([_KERNEL_KIND[p.kind] for _, p in rows], dtype=np.int64),
                    np.array([p.pos for _, p in rows]), np.array([p.rot for _, p in rows]),
                    np.array([p.size for _, p in rows]), np.array(ext),
-                   np.array(plane_axis, dtype=np.int64),
+                   np.array([plane_axis(p) for _, p in rows], dtype=np.int64),
                    np.array([m for m, _ in rows], dtype=np.int64))
-
-
-def near_surface_distance_fast(prims: list[Primitive], point, axes, cutoff: float):
-    """:func:`near_surface_distance` with compiled loops (same results), except that
-    cells beyond the cutoff may hold their (finite) distance instead of ``inf``."""
-    z = np.asarray(point, dtype=float)
-    shape = tuple(len(a) for a in axes)
-    best = np.full(shape, np.inf)
-    normal = np.zeros((*shape, 3))
-    for prim, lo, hi in near_blocks(prims, z, axes, cutoff):
-        near_block(_KERNEL_KIND[prim.kind], prim.pos, np.ascontiguousarray(prim.rot),
-                   prim.size, z, axes[0], axes[1], axes[2], lo, hi, best, normal)
-    return best, normal
-
-
-# --- the hand ----------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class HandModel:
-    """The hand's rigid parts as boxes in the palm frame, read from the compiled MJCF.
-
-    ``half`` (3 parts, 3): box half-sizes along the hand axes. ``centre(opening)``
-    gives the part centres (palm frame) at a finger opening.
-    """
-
-    half: np.ndarray
-    base: np.ndarray          # (3, 3): part centres at opening 0
-    slide: np.ndarray         # (3, 3): centre displacement per metre of opening
-
-    @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> "HandModel":
-        def ident(kind, name):
-            i = mujoco.mj_name2id(model, kind, name)
-            if i < 0:
-                raise ValueError(f"the model has no {name!r}: is xml/hand.xml included?")
-            return i
-
-        palm_body = ident(mujoco.mjtObj.mjOBJ_BODY, "palm")
-        half, base, slide = [], [], []
-        for part in PARTS:
-            g = ident(mujoco.mjtObj.mjOBJ_GEOM, part)
-            if model.geom_type[g] != G.mjGEOM_BOX or not np.allclose(model.geom_quat[g],
-                                                                     [1, 0, 0, 0]):
-                raise ValueError(f"hand geom {part!r} must be an axis-aligned box")
-            half.append(model.geom_size[g].copy())
-            body = model.geom_bodyid[g]
-            if body == palm_body:
-                base.append(model.geom_pos[g].copy())
-                slide.append(np.zeros(3))
-                continue
-            if model.body_parentid[body] != palm_body or not np.allclose(model.body_quat[body],
-                                                                         [1, 0, 0, 0]):
-                raise ValueError(f"finger body of {part!r} must be an unrotated child of the palm")
-            j = model.body_jntadr[body]
-            base.append(model.body_pos[body] + model.geom_pos[g])
-            slide.append(0.5 * model.jnt_axis[j])      # each finger moves half the opening
-        return cls(np.array(half), np.array(base), np.array(slide))
-
-    def centres(self, opening: float) -> np.ndarray:
-        """Part centres (palm frame, m) at finger ``opening`` (m)."""
-        return self.base + opening * self.slide
 
 
 # --- first contact -------------------------------------------------------------------
@@ -421,14 +365,6 @@ def _leading_axis(vec_hand: np.ndarray, name: str) -> tuple[int, float]:
         raise ValueError(f"action {name!r}: every hand part must move along one of the hand's "
                          "axes (the palm normal for a poke or cage, the finger axis in a pinch)")
     return i, float(np.sign(vec_hand[i]))
-
-
-@dataclass(frozen=True)
-class _Sweep:
-    axis: np.ndarray        # world direction of motion (unit)
-    e: np.ndarray           # (2, 3): world axes of the plane normal to it
-    parts: tuple            # part indices moving along axis
-    length: np.ndarray      # distance each part travels over the action (m)
 
 
 def first_contact_steps(prims: list[Primitive], hand: HandModel, action: TouchAction,
@@ -444,10 +380,9 @@ def first_contact_steps(prims: list[Primitive], hand: HandModel, action: TouchAc
 
 
 def steps_from_travel(u: np.ndarray, T: int) -> np.ndarray:
-    """The step index of a continuous first-contact position ``u`` (in steps)."""
-    with np.errstate(invalid="ignore"):
-        k = np.where(u <= 0, 0, np.where(u > T - 1, T, np.ceil(np.minimum(u, T) - 1e-9)))
-    return k.astype(np.int16)
+    """The step index of a continuous first-contact position ``u`` (in steps), int16
+    (:func:`nbt_envs.sensing.step_index`)."""
+    return step_index(u, T).astype(np.int16)
 
 
 @dataclass(frozen=True)

@@ -19,8 +19,10 @@ so the exact IG needs, per action, one belief-weighted histogram of q over the c
 tactile reading at the stop (Eqs. 10-11) is not part of this expectation: the IG is
 that of the contact outcome (it is what the paper's Eq. 6 uses to weigh the stops).
 
-:func:`reference_information_gain` is the slow, obviously-correct path (loops over cells
-and outcomes) that the tests compare against.
+Everything is computed on the belief's own model (:class:`nbt_envs.inference.
+InferenceModel`), never on the simulation. :func:`reference_information_gain` is the
+slow, obviously-correct path (plain loops over cells and outcomes, not compiled) that
+the tests hold the compiled :func:`_scores` to.
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ import math
 import numba
 import numpy as np
 
-from nbt_envs.sensing import contact_log_likelihood, travel_range
+from nbt_envs.belief import Belief
+from nbt_envs.inference import InferenceModel
+from nbt_envs.sensing import contact_log_likelihood, silent_log_likelihood, travel_range
 
 _LN2 = math.log(2.0)
 
@@ -49,12 +53,7 @@ def null_matrix(T: int, alpha: float, beta: float) -> np.ndarray:
     """N[k, j] = P(the detector stays silent at steps 0..j | first contact at k)."""
     k = np.arange(T + 1)[:, None]
     n = np.arange(1, T + 1)[None, :]                      # steps read: j + 1
-    free = np.minimum(n, k)
-    missed = n - free
-    with np.errstate(divide="ignore"):
-        lb = math.log(beta) if beta > 0 else -np.inf
-    out = free * math.log1p(-alpha) + np.where(missed > 0, missed * lb, 0.0)
-    return np.exp(out)
+    return np.exp(silent_log_likelihood(n, k, alpha, beta))
 
 
 def _entropy_rows(P: np.ndarray) -> np.ndarray:
@@ -120,28 +119,40 @@ def _scores(travel, q_lo, p, k_lo, kw, M, H_rows, hist, out):
         out[a] = max(H - cond, 0.0)
 
 
-class InformationGain:
-    """Exact expected information gain of every candidate of an env, per belief.
+def _probabilities(belief) -> np.ndarray:
+    """The flat probabilities of a :class:`~nbt_envs.belief.Belief` or of an array."""
+    if isinstance(belief, Belief):
+        return belief.probs.reshape(-1)
+    return np.ascontiguousarray(belief, dtype=float).reshape(-1)
 
-    Holds, per candidate, the step weights in sparse form and the entropy of the
-    outcome given each quantized travel, for the env's measurement model (built on first
-    use). :meth:`scores` gives the IG (bits) of all candidates for the env's current
-    belief in one compiled pass over cells x candidates.
+
+class InformationGain:
+    """Exact expected information gain of every candidate of an inference model.
+
+    ``model``: an :class:`~nbt_envs.inference.InferenceModel` (an env's is
+    ``env.unwrapped.inference``). Holds, per candidate, the step weights in sparse form
+    and the entropy of the outcome given each quantized travel, for the model's
+    measurement model. :meth:`scores` gives the IG (bits) of all candidates for a belief
+    in one compiled pass over cells x candidates. Every method takes the belief (a
+    :class:`~nbt_envs.belief.Belief`, or its probabilities as an array of its shape).
     """
 
-    def __init__(self, env):
-        base = env.unwrapped
-        self.env = base
-        Ts = {c.T for c in base.candidates}
+    def __init__(self, model):
+        if not isinstance(model, InferenceModel):
+            raise ValueError("model must be an nbt_envs.inference.InferenceModel (an env's "
+                             f"is env.unwrapped.inference), got {type(model).__name__}")
+        self.model = model
+        Ts = {c.T for c in model.candidates}
         if len(Ts) != 1:
             raise ValueError("all candidates must have the same number of steps T")
         T = Ts.pop()
         self.T = T
         self.q_lo, q_hi = travel_range(T)
         self.n_bins = q_hi - self.q_lo + 1
-        self.M = outcome_matrix(T, base.model_alpha, base.model_beta)
-        K = len(base.candidates)
-        weights = [base.step_weights(a) for a in range(K)]
+        alpha, beta = model.measurement.alpha, model.measurement.beta
+        self.M = outcome_matrix(T, alpha, beta)
+        K = len(model.candidates)
+        weights = [model.step_weights(a) for a in range(K)]
         nz = [W != 0 for W in weights]
         first = [np.argmax(z, axis=1) for z in nz]
         last = [T - np.argmax(z[:, ::-1], axis=1) for z in nz]
@@ -154,85 +165,76 @@ class InformationGain:
                 cols = np.minimum(fst + j, T)
                 self.kw[a, :, j] = np.where(fst + j <= T, W[rows, cols], 0.0)
         self.H_rows = np.stack([_entropy_rows(W @ self.M) for W in weights])    # (K, Q)
-        self._null = null_matrix(T, base.model_alpha, base.model_beta)
-        self.histograms_ = np.zeros((K, self.n_bins))
+        self._null = null_matrix(T, alpha, beta)
+        self._hist = np.zeros((K, self.n_bins))
 
-    def _p(self, probabilities):
-        if probabilities is None:
-            return self.env.belief._probs().reshape(-1)
-        return np.ascontiguousarray(probabilities, dtype=float).reshape(-1)
-
-    def scores(self, probabilities: np.ndarray | None = None) -> np.ndarray:
-        """Expected information gain (bits) of every candidate, shape (K,). Also fills
-        :attr:`histograms_` (K, Q): belief mass per quantized travel of each candidate."""
-        base = self.env
-        out = np.empty(len(base.candidates))
-        _scores(base.inference.travel.reshape(len(base.candidates), -1), self.q_lo,
-                self._p(probabilities), self.k_lo, self.kw, self.M, self.H_rows,
-                self.histograms_, out)
+    def scores(self, belief) -> np.ndarray:
+        """Expected information gain (bits) of every candidate for ``belief``, (K,)."""
+        model = self.model
+        K = len(model.candidates)
+        out = np.empty(K)
+        _scores(model.travel.reshape(K, -1), self.q_lo, _probabilities(belief), self.k_lo,
+                self.kw, self.M, self.H_rows, self._hist, out)
         return out / _LN2
 
-    def histogram(self, a: int, probabilities: np.ndarray | None = None) -> np.ndarray:
+    def histogram(self, a: int, belief) -> np.ndarray:
         """Belief mass per quantized travel of candidate ``a``, shape (Q,)."""
-        t = self.env.inference.travel[a].reshape(-1).astype(np.int64) - self.q_lo
-        return np.bincount(t, weights=self._p(probabilities), minlength=self.n_bins)
+        t = self.model.travel[a].reshape(-1).astype(np.int64) - self.q_lo
+        return np.bincount(t, weights=_probabilities(belief), minlength=self.n_bins)
 
-    def per_outcome(self, a: int, probabilities: np.ndarray | None = None) -> np.ndarray:
+    def per_outcome(self, a: int, belief) -> np.ndarray:
         """IG of candidate ``a`` broken down by outcome (stop step 0..T-1, T = no stop):
         sum_q h_q P(o|q) log(P(o|q) / p(o)), bits; sums to the candidate's IG."""
-        h = self.histogram(a, probabilities)
-        P = self.env.step_weights(a) @ self.M
+        h = self.histogram(a, belief)
+        P = self.model.step_weights(a) @ self.M
         p_o = h @ P
         with np.errstate(divide="ignore", invalid="ignore"):
             terms = np.where(P > 0, h[:, None] * P * np.log(P / p_o[None, :]), 0.0)
         return terms.sum(axis=0) / _LN2
 
-    def model_information_gain(self, a: int) -> float:
+    def _by_model(self, a: int, belief) -> tuple[np.ndarray, np.ndarray]:
+        # Per model m: the belief mass (p(m)) and the q-histogram of its cells.
+        model = self.model
+        p = _probabilities(belief).reshape(model.n_models, -1)
+        travel = model.travel[a]
+        hist = np.stack([np.bincount(travel[m].astype(np.int64) - self.q_lo, weights=p[m],
+                                     minlength=self.n_bins) for m in range(model.n_models)])
+        return p.sum(axis=1), hist
+
+    def model_information_gain(self, a: int, belief) -> float:
         """Expected information (bits) the outcome of candidate ``a`` carries about the
         model alone (class or radius): I(M; O) = H(O) - sum_m P(m) H(O | m), with
         P(o | m) = sum_x bel(x | m) P(o | x, m)."""
-        base = self.env
-        p = base.belief._probs().reshape(base.n_models, -1)
-        travel = base.inference.travel[a]
-        P = base.step_weights(a) @ self.M
-        pm = p.sum(axis=1)
-        p_o_m = np.stack([np.bincount(travel[m].astype(np.int64) - self.q_lo, weights=p[m],
-                                      minlength=self.n_bins) @ P for m in range(base.n_models)])
+        pm, hist = self._by_model(a, belief)
+        p_o_m = hist @ (self.model.step_weights(a) @ self.M)
         p_o = p_o_m.sum(axis=0)
         cond = sum(float(pm[m]) * float(_entropy_rows(p_o_m[m] / pm[m]))
-                   for m in range(base.n_models) if pm[m] > 0)
+                   for m in range(len(pm)) if pm[m] > 0)
         return max(float(_entropy_rows(p_o)) - cond, 0.0) / _LN2
 
-    def null_model_probabilities(self, a: int) -> np.ndarray:
+    def null_model_probabilities(self, a: int, belief) -> np.ndarray:
         """P(model | the detector stayed silent at steps 0..j) along candidate ``a``, for
         j = 0..T-1: shape (T, models) (thesis Fig. 4.20, paper Fig. 11)."""
-        base = self.env
-        p = base.belief._probs().reshape(base.n_models, -1)
-        travel = base.inference.travel[a]                             # (models, cells)
-        W = base.step_weights(a)
-        out = np.empty((self.T, base.n_models))
-        for m in range(base.n_models):
-            h = np.bincount(travel[m].astype(np.int64) - self.q_lo, weights=p[m],
-                            minlength=self.n_bins)
-            out[:, m] = h @ (W @ self._null)
+        _, hist = self._by_model(a, belief)
+        out = (hist @ (self.model.step_weights(a) @ self._null)).T
         return out / out.sum(axis=1, keepdims=True)
 
 
-def reference_information_gain(env, a: int) -> float:
-    """IG (bits) of candidate ``a`` by the definition: loops over cells and outcomes,
-    the posterior of each outcome by Bayes' rule, the expected KL from the prior."""
-    base = env.unwrapped
-    T = base.candidates[a].T
+def reference_information_gain(model, belief, a: int) -> float:
+    """IG (bits) of candidate ``a`` of ``model`` for ``belief``, by the definition: loops
+    over cells and outcomes, the posterior of each outcome by Bayes' rule, the expected
+    KL from the prior."""
+    T = model.candidates[a].T
     q_lo = travel_range(T)[0]
-    W = base.step_weights(a)
-    b = base.belief.probabilities().reshape(-1)
-    q = base.inference.travel[a].reshape(-1)
+    W = model.step_weights(a)
+    b = np.array(_probabilities(belief))
+    q = model.travel[a].reshape(-1)
     k = np.arange(T + 1)
+    alpha, beta = model.measurement.alpha, model.measurement.beta
     expected = 0.0
     for o in range(T + 1):
         stop, stopped = (o, True) if o < T else (T - 1, False)
-        lik_k = np.exp(contact_log_likelihood(k, stop, stopped, T, base.model_alpha,
-                                              base.model_beta))
+        lik_k = np.exp(contact_log_likelihood(k, stop, stopped, T, alpha, beta))
         lik = np.array([W[qc - q_lo] @ lik_k for qc in q])       # P(o | cell), cell by cell
         p_o = float(b @ lik)
         if p_o <= 0:

@@ -1,4 +1,10 @@
-"""Build the task scenes (MjModel) from the package's MJCF, and move their objects.
+"""Build the task scenes (MjModel) from MJCF, and move their objects.
+
+A scene is a shipped name (``nbt_envs/xml/<name>.xml``) or the path of an MJCF file of
+the user's, which may ``<include>`` the package's ``hand.xml`` and ``common/*.xml`` by
+those names. A scene may have one continuous parameter set at build time (the
+screwdriver's handle radius), registered by its task with
+:func:`register_scene_parameter`: the code that edits the MJCF lives with the task.
 
 Composition uses MuJoCo's native ``mujoco.MjSpec``, not ``dm_control.mjcf``: both
 compose these files (``<include>`` of the hand and of ``common/``), but a screwdriver
@@ -10,6 +16,8 @@ handles the ``touch_grid`` plugin natively. ``nbt-bench bench scenes`` measures 
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -20,12 +28,6 @@ import numpy as np
 SCENES: tuple[str, ...] = ("door_handle", "screwdriver", "mug", "cup")
 """Names of the shipped scenes (files ``nbt_envs/xml/<name>.xml``)."""
 
-RADIUS_RANGE: tuple[float, float] = (0.008, 0.020)
-"""Allowed screwdriver handle radius (m), inclusive: the task's prior range."""
-
-NOMINAL_RADIUS = 0.014
-"""Handle radius (m) of ``screwdriver.xml`` as written."""
-
 SETTLE_TIME = 0.3
 """Simulated seconds a free object rests on the table when a scene is built."""
 
@@ -35,11 +37,28 @@ def xml_dir() -> Path:
     return Path(str(resources.files("nbt_envs") / "xml"))
 
 
-def scene_path(name: str) -> Path:
-    """Path of the MJCF file of scene ``name``; ``ValueError`` for an unknown name."""
+def scene_path(name) -> Path:
+    """Path of the MJCF file of scene ``name`` (a shipped name, or a path to an existing
+    ``.xml`` file); ``ValueError`` for an unknown name."""
+    if isinstance(name, Path) or (isinstance(name, str) and name.endswith(".xml")):
+        return Path(name)
     if not isinstance(name, str) or name not in SCENES:
-        raise ValueError(f"scene name {name!r} is unknown; allowed: {', '.join(SCENES)}")
+        raise ValueError(f"scene name {name!r} is unknown; allowed: {', '.join(SCENES)}, "
+                         "or the path of an MJCF file")
     return xml_dir() / f"{name}.xml"
+
+
+def scene_label(name) -> str:
+    """A short name of a scene: its shipped name, or its file's stem."""
+    return Path(name).stem if isinstance(name, Path) or str(name).endswith(".xml") else name
+
+
+@functools.lru_cache(maxsize=1)
+def _package_includes() -> dict[str, bytes]:
+    # The package's shared MJCF, for user scenes that include it by name.
+    root = xml_dir()
+    files = [root / "hand.xml", *sorted((root / "common").glob("*.xml"))]
+    return {str(f.relative_to(root)): f.read_bytes() for f in files}
 
 
 def load_spec(path: str | Path) -> mujoco.MjSpec:
@@ -52,7 +71,9 @@ def load_spec(path: str | Path) -> mujoco.MjSpec:
     if not path.is_file():
         raise ValueError(f"MJCF file {str(path)!r} does not exist")
     try:
-        return mujoco.MjSpec.from_file(str(path))
+        if path.resolve().parent == xml_dir().resolve():
+            return mujoco.MjSpec.from_file(str(path))
+        return mujoco.MjSpec.from_file(str(path), include=_package_includes())
     except ValueError as err:  # MuJoCo reports XML errors as ValueError
         raise ValueError(f"{path}: {err}") from err
 
@@ -70,48 +91,73 @@ def load_model(path: str | Path) -> mujoco.MjModel:
     return compile_spec(load_spec(path), path)
 
 
-def check_radius(radius: float) -> float:
-    """Validate a screwdriver handle radius (m) and return it as float."""
-    lo, hi = RADIUS_RANGE
-    try:
-        r = float(radius)
-    except (TypeError, ValueError):
-        raise ValueError(f"radius must be a number in [{lo}, {hi}] m, got {radius!r}") from None
-    if not (lo <= r <= hi):  # also rejects NaN
-        raise ValueError(f"radius must be in [{lo}, {hi}] m, got {radius!r}")
-    return r
+@dataclass(frozen=True)
+class SceneParameter:
+    """A continuous parameter of a scene, set when the scene is built: ``name`` (the
+    keyword, e.g. ``radius``), its allowed ``range`` (inclusive), the ``nominal`` value
+    of the MJCF as written, and ``apply(spec, value)``, which edits the ``MjSpec``."""
+
+    name: str
+    range: tuple[float, float]
+    nominal: float
+    apply: Callable[[mujoco.MjSpec, float], None]
+
+    def check(self, value) -> float:
+        """``value`` as a float, or a ``ValueError`` naming the parameter and its range."""
+        lo, hi = self.range
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.name} must be a number in [{lo}, {hi}], got "
+                             f"{value!r}") from None
+        if not (lo <= v <= hi):  # also rejects NaN
+            raise ValueError(f"{self.name} must be in [{lo}, {hi}], got {value!r}")
+        return v
+
+
+_PARAMETERS: dict[str, SceneParameter] = {}
+
+
+def register_scene_parameter(scene: str, parameter: SceneParameter) -> None:
+    """Give scene ``scene`` its build-time parameter (called by the scene's task module)."""
+    if not isinstance(parameter, SceneParameter):
+        raise ValueError(f"parameter must be a SceneParameter, got {type(parameter).__name__}")
+    _PARAMETERS[scene_label(scene)] = parameter
+
+
+def scene_parameter(name) -> SceneParameter | None:
+    """The build-time parameter of scene ``name``, if it has one."""
+    return _PARAMETERS.get(scene_label(name))
 
 
 _BASE_SPECS: dict[str, mujoco.MjSpec] = {}
 
 
-def _base_spec(name: str) -> mujoco.MjSpec:
-    # Parse each shipped file once per process; variants are cheap copies.
-    if name not in _BASE_SPECS:
-        _BASE_SPECS[name] = load_spec(scene_path(name))
-    return _BASE_SPECS[name]
+def _base_spec(name) -> mujoco.MjSpec:
+    # Parse each file once per process; variants are cheap copies.
+    path = scene_path(name)
+    key = str(path)
+    if key not in _BASE_SPECS:
+        _BASE_SPECS[key] = load_spec(path)
+    return _BASE_SPECS[key]
 
 
-def build_spec(name: str, radius: float | None = None) -> mujoco.MjSpec:
-    """The ``MjSpec`` of scene ``name``; for the screwdriver, with handle ``radius`` (m).
-
-    The screwdriver variant sets the handle radius and lifts the body so that
-    the handle rests on the table (its axis at height ``radius``): geometry
-    changes, nothing else. ``radius`` is only allowed for the screwdriver.
-    """
+def build_spec(name, radius: float | None = None) -> mujoco.MjSpec:
+    """The ``MjSpec`` of scene ``name`` with its parameter (``radius``, the only one a
+    shipped scene has: the screwdriver's handle) set, if given."""
     spec = _base_spec(name).copy()
-    if name == "screwdriver":
-        r = NOMINAL_RADIUS if radius is None else check_radius(radius)
-        handle = spec.geom("handle")
-        handle.size[0] = r
-        body = spec.body("object")
-        body.pos[2] = body.pos[2] - NOMINAL_RADIUS + r
+    param = scene_parameter(name)
+    if param is not None:
+        value = param.nominal if radius is None else param.check(radius)
+        param.apply(spec, value)
     elif radius is not None:
-        raise ValueError(f"radius is only a parameter of the screwdriver scene, not of {name!r}")
+        having = ", ".join(sorted(_PARAMETERS)) or "no"
+        raise ValueError(f"radius is only a parameter of the {having} scene, not of "
+                         f"{scene_label(name)!r}")
     return spec
 
 
-def build_model(name: str, radius: float | None = None) -> mujoco.MjModel:
+def build_model(name, radius: float | None = None) -> mujoco.MjModel:
     """Compile scene ``name`` (see :func:`build_spec`)."""
     return compile_spec(build_spec(name, radius), scene_path(name))
 
@@ -129,7 +175,7 @@ class Scene:
     name: str
     model: mujoco.MjModel
     data: mujoco.MjData
-    radius: float | None = None
+    radius: float | None = None       # the scene parameter's value, if it has one
     object_body: int = field(init=False)
     free_object: bool = field(init=False)
     _qpos_adr: int = field(init=False, default=-1)
@@ -141,13 +187,14 @@ class Scene:
     _object_nominal: np.ndarray = field(init=False, repr=False)
 
     @classmethod
-    def build(cls, name: str, radius: float | None = None) -> "Scene":
-        """Build scene ``name`` (``radius`` for the screwdriver), object at rest."""
+    def build(cls, name, radius: float | None = None) -> "Scene":
+        """Build scene ``name`` (with its parameter, if it has one), object at rest."""
         model = build_model(name, radius)
-        if name == "screwdriver" and radius is None:
-            radius = NOMINAL_RADIUS
-        scene = cls(name=name, model=model, data=mujoco.MjData(model), radius=radius)
-        return scene
+        param = scene_parameter(name)
+        if param is not None and radius is None:
+            radius = param.nominal
+        return cls(name=scene_label(name), model=model, data=mujoco.MjData(model),
+                   radius=radius)
 
     def __post_init__(self) -> None:
         m = self.model
@@ -211,8 +258,3 @@ class Scene:
     def object_position(self) -> np.ndarray:
         """Current world position of the object origin (m)."""
         return self.data.xpos[self.object_body].copy()
-
-    def object_quat(self) -> np.ndarray:
-        """Current world orientation (w, x, y, z) of the object."""
-        return self.data.xquat[self.object_body].copy()
-

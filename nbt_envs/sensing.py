@@ -12,6 +12,13 @@ step of an action; :class:`SensorNoise` turns it into what the robot reads:
 * Eq. 11, contact normal: the measured normal is the true unit normal plus
   isotropic Gaussian noise of standard deviation ``sigma_n`` per axis,
   renormalised to unit length.
+
+The belief's side: :class:`MeasurementModel` (the rates and spreads the belief assumes),
+:class:`Measurement` (what it sees of a reading), the likelihoods of Eq. 9 (per first-
+contact step, and integrated over a grid cell) and of Eqs. 10-11, the one rule that maps
+a continuous first-contact position to a step (:func:`step_index`), and the quantized
+travel tables the compiled update reads. Everything here is numpy: the compiled kernels
+of :mod:`nbt_envs._kernels` are tested against these functions.
 """
 
 from __future__ import annotations
@@ -20,8 +27,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from nbt_envs._kernels import window_log_likelihood
 
 
 def _check_rate(name: str, value) -> float:
@@ -100,6 +105,29 @@ def _log(p: float) -> float:
     return math.log(p) if p > 0.0 else -math.inf
 
 
+def step_index(u, T: int) -> np.ndarray:
+    """The step at which a hand whose first contact lies at continuous position ``u``
+    (in steps; -inf/inf allowed) is first in contact: 0 if ``u <= 0`` (it starts in
+    contact), ``T`` (never) if ``u > T - 1``, else ``ceil(u)`` (step k is reached at k).
+    int64, the shape of ``u``."""
+    u = np.asarray(u, dtype=float)
+    with np.errstate(invalid="ignore"):
+        k = np.where(u <= 0, 0, np.where(u > T - 1, T, np.ceil(np.minimum(u, T) - 1e-9)))
+    return k.astype(np.int64)
+
+
+def silent_log_likelihood(n_silent, first_contact, alpha: float, beta: float) -> np.ndarray:
+    """Eq. 9 for a silent prefix: log P(the detector reads 0 at the first ``n_silent``
+    steps | first contact at step ``first_contact``). A step before the contact reads 0
+    with probability 1 - alpha, a step in contact with probability beta (a miss).
+    Broadcasts over both arguments."""
+    n = np.asarray(n_silent)
+    free = np.minimum(n, np.asarray(first_contact))   # silent steps before first contact
+    missed = n - free                                 # ... and in contact (false negatives)
+    with np.errstate(invalid="ignore"):
+        return free * _log(1.0 - alpha) + np.where(missed > 0, missed * _log(beta), 0.0)
+
+
 def contact_log_likelihood(first_contact: np.ndarray, stop_index: int, stopped: bool, T: int,
                            alpha: float, beta: float) -> np.ndarray:
     """Log-likelihood of a guarded move's detector readings, per hypothesis (Eqs. 2, 9).
@@ -118,13 +146,31 @@ def contact_log_likelihood(first_contact: np.ndarray, stop_index: int, stopped: 
         raise ValueError(f"stop_index must be an integer in [0, {T - 1}], got {stop_index!r}")
     alpha, beta = _check_rate("alpha", alpha), _check_rate("beta", beta)
     silent = int(stop_index) if stopped else T       # steps that read 0: 0 .. silent - 1
-    free = np.minimum(silent, k)                      # ... of which before first contact
-    missed = silent - free                            # ... and in contact (false negatives)
-    with np.errstate(invalid="ignore"):
-        out = free * _log(1.0 - alpha) + np.where(missed > 0, missed * _log(beta), 0.0)
+    out = silent_log_likelihood(silent, k, alpha, beta)
     if stopped:
         out = out + np.where(stop_index < k, _log(alpha), _log(1.0 - beta))
     return out
+
+
+def _window_mean(e: np.ndarray, u: np.ndarray, spread: float) -> np.ndarray:
+    """Mean of the step function f(v) = e[step_index(v)] over [u - spread, u + spread]
+    per entry of ``u``: a difference of f's antiderivative, piecewise linear with knots
+    at the integer steps (``u = +/-inf``: e[T] / e[0])."""
+    T = len(e) - 1
+    knots = np.concatenate([[0.0], np.cumsum(e[1:T])])     # integral of f over (0, j]
+    slope = e[1:T]
+
+    def antiderivative(v):
+        c = np.clip(v, 0.0, T - 1.0)
+        j = np.minimum(c.astype(np.int64), T - 2)
+        return (knots[j] + (c - j) * slope[j] + np.minimum(v, 0.0) * e[0]
+                + np.maximum(v - (T - 1.0), 0.0) * e[T])
+
+    finite = np.isfinite(u)
+    uf = np.where(finite, u, 0.0)
+    mean = (antiderivative(uf + spread) - antiderivative(uf - spread)) / (2.0 * spread)
+    mean = np.maximum(mean, 0.0)
+    return np.where(finite, mean, np.where(u > 0, e[T], e[0]))
 
 
 def cell_contact_log_likelihood(travel: np.ndarray, spread: float, stop_index: int,
@@ -144,7 +190,8 @@ def cell_contact_log_likelihood(travel: np.ndarray, spread: float, stop_index: i
     terms of the steps ``k <= stop_index`` and ``k > stop_index`` respectively.
 
     The readings' likelihood depends on the cell only through k, so it is a table
-    over k = 0..T looked up per cell: a few passes over the cells.
+    over k = 0..T averaged over each cell's window (numpy; the env's update reads the
+    same numbers from quantized tables, :func:`step_weights`).
     """
     u = np.asarray(travel, dtype=float)
     if not (np.isfinite(spread) and spread >= 0):
@@ -162,26 +209,15 @@ def cell_contact_log_likelihood(travel: np.ndarray, spread: float, stop_index: i
         e_in, e_out = np.where(ks <= stop_index, e, 0.0), np.where(ks > stop_index, e, 0.0)
 
     if spread == 0:
-        with np.errstate(invalid="ignore"):
-            k = np.where(u <= 0, 0, np.where(u > T - 1, T, np.ceil(np.minimum(u, T) - 1e-9)))
-        k = k.astype(np.int64)
+        k = step_index(u, T)
         a, b = e_in[k], (e_out[k] if tactile is not None else 0.0)
-        with np.errstate(divide="ignore"):
-            if tactile is None:
-                return scale + np.log(a)
-            return scale + np.log(a * np.exp(real) + b * np.exp(phantom))
-    # The window mean of the step function f(v) = e[k(v)] is a difference of its
-    # antiderivative, piecewise linear with knots at the integer steps: one compiled
-    # pass over the cells.
-    flat = np.ascontiguousarray(u, dtype=float).ravel()
-    out = np.empty(flat.shape)
-    if tactile is None:
-        window_log_likelihood(flat, float(spread), e_in, e_out, scale, flat, 0.0, False, out)
     else:
-        r = np.ascontiguousarray(np.broadcast_to(real, u.shape), dtype=float).ravel()
-        window_log_likelihood(flat, float(spread), e_in, e_out, scale, r, float(phantom),
-                              True, out)
-    return out.reshape(u.shape)
+        a = _window_mean(e_in, u, float(spread))
+        b = _window_mean(e_out, u, float(spread)) if tactile is not None else 0.0
+    with np.errstate(divide="ignore"):
+        if tactile is None:
+            return scale + np.log(a)
+        return scale + np.log(a * np.exp(real) + b * np.exp(phantom))
 
 
 TRAVEL_QUANTUM = 16
@@ -219,11 +255,89 @@ def step_weights(spread: float, T: int) -> np.ndarray:
     b_lo = np.where(k == 0, -np.inf, k - 1.0)
     b_hi = np.where(k == 0, 0.0, np.where(k == T, np.inf, k.astype(float)))
     if spread == 0:
-        with np.errstate(invalid="ignore"):
-            kk = np.where(u <= 0, 0, np.where(u > T - 1, T, np.ceil(u - 1e-9))).astype(int)
         W = np.zeros((len(u), T + 1))
-        W[np.arange(len(u)), kk] = 1.0
+        W[np.arange(len(u)), step_index(u, T)] = 1.0
         return W
     w_lo, w_hi = u[:, None] - spread, u[:, None] + spread
     W = np.clip(np.minimum(w_hi, b_hi) - np.maximum(w_lo, b_lo), 0.0, None) / (2 * spread)
     return W
+
+
+RATE_FLOOR = 1e-3
+"""The belief never models a perfect detector: its alpha and beta are at least this."""
+NORMAL_SLACK = 0.05
+"""Spread added (in quadrature) to sigma_n: the model's normals are those of its faces."""
+CONTACT_SLACK = 5e-4
+"""Model slack (m) added to the half-cell spread of a cell's first contact."""
+FLOOR_SIGMAS = 3.0
+"""The tactile density is floored at that of a reading this many sigma off in both
+position and normal: a reading the model cannot explain never zeroes a cell."""
+
+
+@dataclass(frozen=True)
+class MeasurementModel:
+    """The measurement model the belief assumes (Eqs. 9-11), for a grid of cells.
+
+    ``alpha``, ``beta``: the detector rates, at least :data:`RATE_FLOOR`; ``sigma_p`` (m),
+    ``sigma_n``: the tactile spreads, widened by the cell's own extent (a cell stands for
+    every state within it, uniform per axis: variance spacing^2 / 12) and the model's
+    normal slack; ``contact_spread`` (m): the half-width of the window over which a cell's
+    first contact varies along the motion (half a cell plus :data:`CONTACT_SLACK`).
+    """
+
+    alpha: float
+    beta: float
+    sigma_p: float
+    sigma_n: float
+    contact_spread: float
+
+    @classmethod
+    def for_grid(cls, noise: SensorNoise, grid_spacing: float) -> "MeasurementModel":
+        """The belief's model of sensors with ``noise`` on a grid of ``grid_spacing`` (m)."""
+        return cls(alpha=max(noise.alpha, RATE_FLOOR), beta=max(noise.beta, RATE_FLOOR),
+                   sigma_p=math.sqrt(noise.sigma_p ** 2 + grid_spacing ** 2 / 12),
+                   sigma_n=math.sqrt(noise.sigma_n ** 2 + NORMAL_SLACK ** 2),
+                   contact_spread=0.5 * grid_spacing + CONTACT_SLACK)
+
+    @property
+    def log_norm(self) -> float:
+        """Log normaliser of the Eqs. 10-11 density (one position and one normal axis)."""
+        sp, sn = self.sigma_p, self.sigma_n
+        return -math.log(math.sqrt(2 * math.pi) * sp) - math.log(math.sqrt(2 * math.pi) * sn)
+
+    @property
+    def tactile_floor(self) -> float:
+        """Log density of a reading :data:`FLOOR_SIGMAS` off in position and in normal:
+        the floor of a real contact's density, and the density of a false positive."""
+        return self.log_norm - 0.5 * FLOOR_SIGMAS ** 2 - 0.5 * FLOOR_SIGMAS ** 2
+
+    @property
+    def cutoff(self) -> float:
+        """Distance (m) beyond which a surface is at the floor whatever the normal."""
+        return math.sqrt(2 * FLOOR_SIGMAS ** 2) * self.sigma_p
+
+
+@dataclass(frozen=True, eq=False)
+class Measurement:
+    """What the belief sees of a touch (Eq. 8): ``stop_index`` and ``stopped`` of the
+    guarded move, and per flagged surface the contact ``points`` (n, 3) and unit
+    ``normals`` (n, 3) in the world frame (n = 0 when it did not stop)."""
+
+    stop_index: int
+    stopped: bool
+    points: np.ndarray
+    normals: np.ndarray
+
+
+def tactile_log_density(distance, model_normal, measured_normal, model: MeasurementModel):
+    """Eqs. 10-11: the log density of a measured contact (normal ``measured_normal``) for
+    a surface at ``distance`` (m) from the measured point with normal ``model_normal``
+    (..., 3), floored at :attr:`MeasurementModel.tactile_floor`; at the floor beyond the
+    cutoff. The compiled update (``_kernels._density``) is tested against it."""
+    d = np.asarray(distance, dtype=float)
+    dn = np.asarray(model_normal, dtype=float) - np.asarray(measured_normal, dtype=float)
+    sp, sn = model.sigma_p, model.sigma_n
+    with np.errstate(invalid="ignore", over="ignore"):
+        ll = model.log_norm - 0.5 * (d / sp) ** 2 - 0.5 * (dn * dn).sum(axis=-1) / (sn * sn)
+    return np.where(np.abs(d) > model.cutoff, model.tactile_floor,
+                    np.maximum(ll, model.tactile_floor))

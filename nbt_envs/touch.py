@@ -1,140 +1,31 @@
-"""Touching actions and their execution in MuJoCo as guarded moves.
+"""Touching actions (:class:`nbt_envs.actions.TouchAction`) executed in MuJoCo as guarded moves.
 
-A :class:`TouchAction` is a trajectory sampled at ``T`` steps of the travel
-parameter tau in [0, 1]: the palm position and the finger opening at each
-step, and one hand orientation (every touching action of the papers keeps its
-hand posture while it moves; reorienting happens in free space, before the
-action). :func:`execute_touch` drives the compliant hand along it and stops at
-the first step whose contact detector fires (a touch sensor above the force
-threshold, through the noise model of :mod:`nbt_envs.sensing`), or at the end.
+:func:`execute_touch` drives the compliant hand along an action and stops at the first
+step whose contact detector fires (a touch sensor above the force threshold, through
+the noise model of :mod:`nbt_envs.sensing`), or at the end.
 
-Between two steps the hand's servo targets move at constant velocity inside
-MuJoCo (``mj_step(..., nstep=n)``, no Python per physics step); the detector is
-read once per step of tau. The hand thus reaches the commanded pose of step k
-when step k is checked, which is what the belief's contact prediction assumes.
+Between two samples of tau the hand's servo targets move at constant velocity inside
+MuJoCo; the force is checked after every physics step (so a brief impact between two
+samples is not missed) and the noisy detector is read once per sample. The hand thus
+reaches the commanded pose of step k when step k is checked, which is what the
+belief's contact prediction assumes.
 """
 
 from __future__ import annotations
 
 import math
 import weakref
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from nbt_envs.hand import OPENING_RANGE, SURFACE_NORMALS, SURFACES, TAXEL_PADS, TAXEL_SHAPE, Hand
+from nbt_envs.actions import KINDS, TouchAction
+from nbt_envs.hand import SURFACE_NORMALS, SURFACES, TAXEL_PADS, TAXEL_SHAPE, Hand
 from nbt_envs.scenes import Scene
-from nbt_envs.sensing import SensorNoise
+from nbt_envs.sensing import Measurement, SensorNoise
 
-KINDS: tuple[str, ...] = ("poke", "pinch", "cage")
-"""Kinds of touching action (paper Section III-C)."""
-
-T_MIN = 2
-
-
-def _as_array(name: str, value, shape: tuple) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
-    if arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite (no NaN or inf), got {arr!r}")
-    return arr
-
-
-def _check_T(T) -> int:
-    if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < T_MIN:
-        raise ValueError(f"T (number of steps) must be an integer >= {T_MIN}, got {T!r}")
-    return int(T)
-
-
-@dataclass(frozen=True, eq=False)
-class TouchAction:
-    """A touching action: palm positions (T, 3) in the world (m), finger openings
-    (T,) (m), hand orientation ``quat`` (w, x, y, z), sampled at tau = linspace(0, 1, T).
-
-    ``kind`` is ``poke``, ``pinch`` or ``cage``; ``surface`` the hand surface meant
-    to make the contact (one of :data:`nbt_envs.hand.SURFACES`).
-    """
-
-    name: str
-    kind: str
-    surface: str
-    positions: np.ndarray
-    openings: np.ndarray
-    quat: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
-
-    def __post_init__(self):
-        if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
-        if self.surface not in SURFACES:
-            raise ValueError(f"surface must be one of {', '.join(SURFACES)}, got {self.surface!r}")
-        pos = np.array(self.positions, dtype=float) if _is_numeric(self.positions) else None
-        if pos is None or pos.ndim != 2 or pos.shape[1] != 3:
-            raise ValueError(f"positions must be a (T, 3) array, got {np.shape(self.positions)}")
-        T = _check_T(pos.shape[0])
-        pos = _as_array("positions", pos, (T, 3))
-        op = _as_array("openings", self.openings, (T,))
-        lo, hi = OPENING_RANGE
-        if np.any(op < lo) or np.any(op > hi):
-            raise ValueError(
-                f"openings must lie in [{lo}, {hi}] m, got min {op.min()} max {op.max()}")
-        q = _as_array("quat", self.quat, (4,))
-        norm = float(np.linalg.norm(q))
-        if abs(norm - 1.0) > 1e-6:
-            raise ValueError(f"quat must be a unit quaternion (w, x, y, z), got norm {norm}")
-        for attr, arr in (("positions", pos), ("openings", op), ("quat", q)):
-            arr.setflags(write=False)
-            object.__setattr__(self, attr, arr)
-
-    @property
-    def T(self) -> int:
-        """Number of steps."""
-        return self.positions.shape[0]
-
-    @property
-    def tau(self) -> np.ndarray:
-        """Travel parameter at each step."""
-        return np.linspace(0.0, 1.0, self.T)
-
-    @property
-    def direction(self) -> np.ndarray:
-        """Unit world direction of the palm's motion (zero for a motion-less pinch)."""
-        d = self.positions[-1] - self.positions[0]
-        n = float(np.linalg.norm(d))
-        return d / n if n > 0 else np.zeros(3)
-
-    @property
-    def path_length(self) -> float:
-        """Length (m) of the palm's path."""
-        return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
-
-    @classmethod
-    def line(cls, name: str, kind: str, surface: str, start, end, quat, opening, T: int = 40,
-             opening_end=None) -> "TouchAction":
-        """A straight-line action from ``start`` to ``end`` (world, m) in ``T`` steps,
-        the opening going linearly from ``opening`` to ``opening_end`` (default: constant)."""
-        T = _check_T(T)
-        start = _as_array("start", start, (3,))
-        end = _as_array("end", end, (3,))
-        tau = np.linspace(0.0, 1.0, T)[:, None]
-        o_end = opening if opening_end is None else opening_end
-        openings = np.linspace(float(opening), float(o_end), T)
-        return cls(name=name, kind=kind, surface=surface, positions=start + tau * (end - start),
-                   openings=openings, quat=quat)
-
-
-def _is_numeric(value) -> bool:
-    try:
-        np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return True
-
+__all__ = ["KINDS", "TouchAction", "TouchConfig", "TouchReading", "Toucher", "execute_touch"]
 
 @dataclass(frozen=True)
 class TouchConfig:
@@ -203,6 +94,15 @@ class TouchReading:
         R = np.empty(9)
         mujoco.mju_quat2Mat(R, self.palm_quat)
         return R.reshape(3, 3) @ np.asarray(vec_hand, dtype=float)
+
+    def measurement(self) -> Measurement:
+        """What the belief sees of this reading (Eq. 8): the stop, and for every flagged
+        surface the contact point and normal in the world frame."""
+        flagged = np.flatnonzero(self.contact)
+        points = np.array([self.to_world(self.position[s]) for s in flagged]).reshape(-1, 3)
+        normals = np.array([self.direction_to_world(self.normal[s])
+                            for s in flagged]).reshape(-1, 3)
+        return Measurement(int(self.stop_index), bool(self.stopped), points, normals)
 
 
 class Toucher:

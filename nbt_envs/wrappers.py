@@ -17,14 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from nbt_envs.envs.base import TouchEnv
-
-
-def _touch_env(env: gym.Env) -> TouchEnv:
-    base = env.unwrapped
-    if not isinstance(base, TouchEnv):
-        raise ValueError(f"env must wrap an nbt_envs task, got {type(base).__name__}")
-    return base
+from nbt_envs.envs.base import as_touch_env
 
 
 class BeliefFeatures(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
@@ -34,10 +27,10 @@ class BeliefFeatures(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env):
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.ObservationWrapper.__init__(self, env)
-        base = _touch_env(env)
+        base = as_touch_env(env)
         self._half = np.array(base.spec_task.half_width)
         self._iu = np.triu_indices(3)
-        self._hmax = math.log2(base.inference.points.shape[0] * base.n_models)
+        self._hmax = math.log2(base.inference.n_cells)
         n = 3 + 6 + 1 + base.n_models + 1
         lo = np.full(n, -1.0, dtype=np.float32)
         lo[3:] = 0.0
@@ -64,7 +57,7 @@ class TouchHistory(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env, k: int = 4):
         gym.utils.RecordConstructorArgs.__init__(self, k=k)
         gym.ObservationWrapper.__init__(self, env)
-        _touch_env(env)
+        as_touch_env(env)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 100:
             raise ValueError(f"k must be an integer in [1, 100], got {k!r}")
         self.k = int(k)
@@ -77,13 +70,24 @@ class TouchHistory(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         self._last_action = None
 
     def reset(self, **kwargs):
-        self._history[:] = 0.0
-        self._last_action = None
+        self.clear()
         return super().reset(**kwargs)
 
     def step(self, action):
         self._last_action = int(action)
         return super().step(action)
+
+    def clear(self) -> None:
+        """Forget the history (the start of an episode)."""
+        self._history[:] = 0.0
+        self._last_action = None
+
+    def record(self, observation, action: int | None) -> np.ndarray:
+        """The features after ``observation``, the reading of ``action`` (None: the
+        reset's observation, which adds no row): for an agent that drives the env itself
+        and keeps this wrapper only to compute its inputs."""
+        self._last_action = None if action is None else int(action)
+        return self.observation(observation)
 
     def observation(self, observation):
         if self._last_action is not None:
@@ -108,7 +112,7 @@ class EntropyReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env, touch_cost: float = 0.5):
         gym.utils.RecordConstructorArgs.__init__(self, touch_cost=touch_cost)
         gym.Wrapper.__init__(self, env)
-        _touch_env(env)
+        as_touch_env(env)
         ok = isinstance(touch_cost, (int, float)) and not isinstance(touch_cost, bool)
         if not (ok and math.isfinite(touch_cost) and touch_cost >= 0):
             raise ValueError(f"touch_cost must be a finite number >= 0, got {touch_cost!r}")

@@ -7,9 +7,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 import numpy as np
 
-from nbt_envs.actions import level_roll
-from nbt_envs.hand import orientation_for
-from nbt_envs.touch import TouchAction
+from nbt_envs.actions import TouchAction, level_roll
+from nbt_envs.hand import HandModel, orientation_for
 
 
 def surface_distance(model, data, geom, point):
@@ -53,13 +52,7 @@ def poke(name, surface, target, direction, back=0.1, past=0.03, roll=0.0, openin
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, q)
     R = R.reshape(3, 3)
-    offset = {
-        "palm": np.array([0.0, 0.0, -0.01]),
-        "finger_left": np.array([-opening / 2, 0.0, -0.045]),
-        "finger_right": np.array([opening / 2, 0.0, -0.045]),
-        "tip_left": np.array([-opening / 2 - 0.006, 0.0, -0.08]),
-        "tip_right": np.array([opening / 2 + 0.006, 0.0, -0.08]),
-    }[surface]
+    offset = HandModel.shipped().surface_point(surface, opening)
     palm_at_target = np.asarray(target, float) - R @ offset
     return TouchAction.line(name, "poke", surface, palm_at_target - back * d,
                             palm_at_target + past * d, q, opening, T)

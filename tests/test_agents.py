@@ -30,7 +30,8 @@ def test_nbt_picks_the_best_unmasked_value_and_reports_the_scores():
     value = np.where(env.action_masks(), s - 2.0 * env.costs, -np.inf)
     assert a == int(np.argmax(value))
     for k in (a, int(np.argmin(np.where(env.action_masks(), s, np.inf)))):
-        assert s[k] == pytest.approx(reference_information_gain(env, k), rel=1e-9, abs=1e-12)
+        assert s[k] == pytest.approx(reference_information_gain(env.inference, env.belief, k),
+                                     rel=1e-9, abs=1e-12)
 
 
 def test_nbt_localizes_the_door_handle_within_the_budget():
@@ -51,11 +52,10 @@ def test_bad_agent_arguments():
 
 
 def test_scripted_agent_follows_its_probe_sequence():
-    from baselines.simple import SCRIPTS
     env = gym.make("nbt_envs/DoorHandle-v0").unwrapped
     env.reset(seed=0)
     agent = ScriptedAgent(env)
-    for want in SCRIPTS["door_handle"]:
+    for want in nbt_envs.task.get("door_handle").probes:
         a = agent.act()
         w = np.asarray(want, float) / np.linalg.norm(want)
         allowed = np.flatnonzero(env.action_masks())

@@ -49,7 +49,7 @@ def test_shipped_comparators_match_their_documented_training():
     import gymnasium as gym
 
     from baselines.rl import RLAgent
-    for env_id in cmp.TASKS:
+    for env_id in cmp.task_ids():
         env = gym.make(env_id)
         for algo in cmp.LEARNED:
             folder = cmp.model_path(algo, env_id).parent

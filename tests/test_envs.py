@@ -242,9 +242,9 @@ def test_tactile_contact_concentrates_the_belief_on_the_truth():
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id):
-    # The env's compiled one-pass update against belief.update(log-likelihood): numpy
-    # contact and tactile terms, log-space Bayes.
-    from nbt_envs.belief import Belief
+    # The env's compiled one-pass update against the numpy reference: the contact and
+    # tactile terms of InferenceModel.log_likelihood, Bayes' rule in log space.
+    from nbt_envs.belief import Belief, bayes_reference
     env = gym.make(env_id, action_set="paper").unwrapped
     env.reset(seed=4)
     for a in (0, 2, 1, 0):
@@ -252,7 +252,9 @@ def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id)
             continue
         ref = Belief(env.inference.axes, env.n_models, env.belief.log.copy())
         *_, term, trunc, _ = env.step(a)
-        ref.update(env._log_likelihood(a, env._last_reading))
+        ref_log = bayes_reference(ref.log, env.inference.log_likelihood(
+            a, env.last_reading.measurement()))
+        ref.update(ref_log - ref.log)
         p, q = env.belief.probabilities(), ref.probabilities()
         np.testing.assert_allclose(p, q, rtol=1e-9, atol=1e-12 * p.max())
         live = q > 1e-200
@@ -262,13 +264,13 @@ def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id)
 
 
 def test_the_precompute_is_kept_on_disk_and_read_back_identically(tmp_path, monkeypatch):
-    from nbt_envs.envs import base
+    from nbt_envs import _cache, tables
     monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path))
-    monkeypatch.setattr(base, "_CACHE", {})
-    first = base.inference_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
+    monkeypatch.setattr(tables, "_TABLES", {})
+    first = tables.tables_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
     assert len(list(tmp_path.glob("door_handle-*.npz"))) == 1
-    monkeypatch.setattr(base, "_CACHE", {})
-    again = base.inference_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
+    monkeypatch.setattr(tables, "_TABLES", {})
+    again = tables.tables_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
     assert again is not first
     np.testing.assert_array_equal(again.travel, first.travel)
     for a, b in zip(first.candidates, again.candidates, strict=True):
@@ -277,7 +279,7 @@ def test_the_precompute_is_kept_on_disk_and_read_back_identically(tmp_path, monk
         np.testing.assert_array_equal(a.openings, b.openings)
         np.testing.assert_array_equal(a.quat, b.quat)
     monkeypatch.setenv("NBT_ENVS_CACHE", "off")
-    assert base.cache_dir() is None
+    assert _cache.cache_dir() is None
 
 
 def test_entropy_reward_telescopes_to_the_entropy_reduction():

@@ -7,17 +7,17 @@ import numpy as np
 import pytest
 from conftest import poke, surface_distance
 
+from nbt_envs.actions import TouchAction
 from nbt_envs.geometry import (
-    HandModel,
     Primitive,
     first_contact_steps,
     object_primitives,
     ray_interval,
     signed_distance,
 )
-from nbt_envs.hand import orientation_for
+from nbt_envs.hand import HandModel, orientation_for
 from nbt_envs.scenes import Scene
-from nbt_envs.touch import TouchAction, Toucher
+from nbt_envs.touch import Toucher
 
 G = mujoco.mjtGeom
 TABLE = 0.75
@@ -139,9 +139,22 @@ def test_an_action_the_model_cannot_represent_is_refused():
         first_contact_steps(prims, hand, diagonal, np.zeros((1, 3)), resolution=0.0)
 
 
+def near_surface_distance_fast(prims, z, axes, cutoff):
+    # The compiled distance of the belief update (its scratch arrays), for one model.
+    from nbt_envs._kernels import tactile_factor_all
+    from nbt_envs.geometry import PackedPrimitives
+    pk = PackedPrimitives.of([prims])
+    shape = (1, *(len(a) for a in axes))
+    best, normal, out = np.empty(shape), np.empty((*shape, 3)), np.ones(int(np.prod(shape)))
+    tactile_factor_all(pk.kinds, pk.pos, pk.rot, pk.size, pk.ext, pk.plane_axis, pk.owner,
+                       np.asarray(z, float), np.array([0.0, 0.0, 1.0]), *axes, cutoff, 1e-3,
+                       0.05, 0.0, -9.0, best, normal, out)
+    return best[0], normal[0]
+
+
 @pytest.mark.parametrize("name", ["door_handle", "mug", "screwdriver"])
 def test_near_surface_distance_equals_the_full_evaluation_within_the_cutoff(name):
-    from nbt_envs.geometry import near_surface_distance, near_surface_distance_fast
+    from nbt_envs.geometry import near_surface_distance
     scene = Scene.build(name)
     prims = object_primitives(scene.model, scene.data)
     axes = [np.linspace(-0.03, 0.03, 13)] * 3

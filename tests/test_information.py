@@ -21,27 +21,30 @@ def test_exact_ig_equals_the_definition_on_random_beliefs(env_id):
     env = gym.make(env_id, action_set="paper", grid_spacing=0.01, alpha=0.03, beta=0.1).unwrapped
     env.reset(seed=0)
     rng = np.random.default_rng(2)
-    ig = InformationGain(env)
+    ig = InformationGain(env.inference)
     for _ in range(3):
         p = rng.gamma(0.3, 1.0, env.belief.shape)
         p[rng.random(p.shape) < 0.2] = 0.0
         p /= p.sum()
         with np.errstate(divide="ignore"):
-            env.belief._assign(np.log(p), p.copy())
-        got = ig.scores()
-        want = [reference_information_gain(env, a) for a in range(len(env.candidates))]
+            env.belief.assign(np.log(p), p.copy())
+        got = ig.scores(env.belief)
+        want = [reference_information_gain(env.inference, env.belief, a)
+                for a in range(len(env.candidates))]
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
         for a in range(len(env.candidates)):
-            assert ig.per_outcome(a).sum() == pytest.approx(got[a], rel=1e-9, abs=1e-12)
+            assert ig.per_outcome(a, env.belief).sum() == pytest.approx(got[a], rel=1e-9,
+                                                                        abs=1e-12)
 
 
 def test_exact_ig_on_the_generated_door_candidates():
     env = gym.make("nbt_envs/DoorHandle-v0", grid_spacing=0.01).unwrapped
     env.reset(seed=1)
-    ig = InformationGain(env)
-    got = ig.scores()
+    ig = InformationGain(env.inference)
+    got = ig.scores(env.belief)
     for a in range(0, len(env.candidates), 7):
-        assert got[a] == pytest.approx(reference_information_gain(env, a), rel=1e-9, abs=1e-12)
+        assert got[a] == pytest.approx(reference_information_gain(env.inference, env.belief, a),
+                                       rel=1e-9, abs=1e-12)
 
 
 def test_outcome_and_null_matrices_follow_eq_9():
@@ -61,11 +64,12 @@ def test_outcome_and_null_matrices_follow_eq_9():
 def test_null_contact_model_probabilities_are_bayes_on_the_silent_prefix():
     env = gym.make("nbt_envs/MugCup-v0", action_set="paper", grid_spacing=0.01).unwrapped
     env.reset(seed=0)
-    ig = InformationGain(env)
+    ig = InformationGain(env.inference)
     a = 0
-    got = ig.null_model_probabilities(a)
+    got = ig.null_model_probabilities(a, env.belief)
     p = env.belief.probabilities().reshape(env.n_models, -1)
-    W = env.step_weights(a)
+    W = env.inference.step_weights(a)
+    mm = env.inference.measurement
     q_lo = travel_range(env.candidates[a].T)[0]
     T = env.candidates[a].T
     for j in (1, 10, 25, T - 1):
@@ -75,7 +79,7 @@ def test_null_contact_model_probabilities_are_bayes_on_the_silent_prefix():
             for c, q in enumerate(env.inference.travel[a][m]):
                 w = W[int(q) - q_lo]
                 lik[m, c] = sum(w[k] * math.exp(contact_log_likelihood(
-                    np.array([k]), j, False, j + 1, env.model_alpha, env.model_beta)[0])
+                    np.array([k]), j, False, j + 1, mm.alpha, mm.beta)[0])
                     for k in range(T + 1) if w[k] > 0)
         post = (p * lik).sum(axis=1)
         np.testing.assert_allclose(got[j], post / post.sum(), rtol=1e-9)
@@ -85,8 +89,8 @@ def test_the_handle_action_moves_the_class_and_the_others_do_not():
     # Paper Fig. 11: under null contacts, P(cup) rises along the handle action only.
     env = gym.make("nbt_envs/MugCup-v0", action_set="paper").unwrapped
     env.reset(seed=0)
-    ig = InformationGain(env)
-    handle, side, top = (ig.null_model_probabilities(a)[:, 1] for a in range(3))
+    ig = InformationGain(env.inference)
+    handle, side, top = (ig.null_model_probabilities(a, env.belief)[:, 1] for a in range(3))
     assert handle[-1] > 0.55 and handle.max() > 0.6 and handle[0] == pytest.approx(0.5)
     # The side poke can graze the handle's end for extreme offsets at the end of its
     # travel: P(cup) moves by about 1% there.

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import nbt_envs
+from nbt_envs.envs.screwdriver import RADIUS_RANGE
 from nbt_envs.hand import Hand
 from nbt_envs.scenes import (
-    RADIUS_RANGE,
     SCENES,
     Scene,
     build_model,

@@ -1,10 +1,6 @@
-"""The three touch tasks as Gymnasium environments (registered on ``import nbt_envs``)."""
+"""The touch tasks as Gymnasium environments: one file per task (its spec, paper actions
+and docstring) on a shared base (:mod:`nbt_envs.envs.base`). Importing a task's module
+registers it; :mod:`nbt_envs` imports the shipped ones."""
 
-from nbt_envs.envs.base import TouchEnv
-from nbt_envs.envs.door_handle import DoorHandleEnv
-from nbt_envs.envs.mug_cup import MugCupEnv
-from nbt_envs.envs.screwdriver import ScrewdriverEnv
-
-ENV_IDS = ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0", "nbt_envs/MugCup-v0")
-
-__all__ = ["ENV_IDS", "DoorHandleEnv", "MugCupEnv", "ScrewdriverEnv", "TouchEnv"]
+SHIPPED: tuple[str, ...] = ("door_handle", "screwdriver", "mug_cup")
+"""The shipped tasks' modules, in the benchmark's order (the order they register in)."""

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from nbt_envs import task
 from nbt_envs.actions import poke
-from nbt_envs.envs.base import TaskSpec, TouchEnv
+from nbt_envs.envs.base import TouchEnv
 
 HALF_WIDTH = (0.04, 0.04, 0.04)
 
@@ -79,13 +80,16 @@ class DoorHandleEnv(TouchEnv):
       reach (the door has one model).
 
     The belief uses the same noise, with alpha and beta at least 1e-3 and sigma_p,
-    sigma_n widened by the cell's extent (see :class:`nbt_envs.envs.base.TouchEnv`).
+    sigma_n widened by the cell's extent (:class:`nbt_envs.sensing.MeasurementModel`).
 
     ## Version History
     * v0: initial version.
     """
 
-    spec_task = TaskSpec(
-        name="door_handle", scenes=(("door_handle", None),), labels=("door_handle",),
-        half_width=HALF_WIDTH, table=False, approach=(0.0, -1.0, 0.0),
-        paper_actions=paper_actions)
+    spec_task = task.register(task.TaskSpec(
+        name="door_handle", env_id="DoorHandle-v0", scenes=(("door_handle", None),),
+        labels=("door_handle",), half_width=HALF_WIDTH, table=False,
+        approach=(0.0, -1.0, 0.0), paper_actions=paper_actions, benchmark=True,
+        probes=((0, 1, 0), (0, 0, -1), (-1, 0, 0), (1, 0, 0)), train_steps=100_000,
+        top=(-0.06, -0.055, 0.01), top_roll=0.0,
+        entry_point="nbt_envs.envs.door_handle:DoorHandleEnv"))

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from nbt_envs import task
 from nbt_envs.actions import level_roll, poke
-from nbt_envs.envs.base import TaskSpec, TouchEnv
+from nbt_envs.envs.base import TouchEnv
 
 HALF_WIDTH = (0.03, 0.03, 0.03)
 
@@ -57,6 +58,11 @@ class MugCupEnv(TouchEnv):
     * v0: initial version.
     """
 
-    spec_task = TaskSpec(
-        name="mug_cup", scenes=(("mug", None), ("cup", None)), labels=("mug", "cup"),
-        half_width=HALF_WIDTH, table=True, approach=None, paper_actions=paper_actions)
+    spec_task = task.register(task.TaskSpec(
+        name="mug_cup", env_id="MugCup-v0", scenes=(("mug", None), ("cup", None)),
+        labels=("mug", "cup"), half_width=HALF_WIDTH, table=True, approach=None,
+        paper_actions=paper_actions, benchmark=True,
+        probes=((0, 0, -1), (1, 0, 0), (-1, 0, 0), (0, -1, 0), (0, 1, 0)),
+        train_steps=100_000, train_steps_longer=(("dqn", 200_000),),
+        top=(0.038, 0.0, 0.095), top_roll=np.pi / 2,
+        entry_point="nbt_envs.envs.mug_cup:MugCupEnv"))

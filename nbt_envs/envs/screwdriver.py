@@ -4,12 +4,34 @@ from __future__ import annotations
 
 import numpy as np
 
+from nbt_envs import task
 from nbt_envs.actions import cage, pinch, poke
-from nbt_envs.envs.base import TaskSpec, TouchEnv
+from nbt_envs.envs.base import TouchEnv
+from nbt_envs.scenes import SceneParameter, register_scene_parameter
 
 HALF_WIDTH = (0.03, 0.03, 0.03)
+RADIUS_RANGE: tuple[float, float] = (0.008, 0.020)
+"""Allowed handle radius (m), inclusive: the task's prior range."""
+NOMINAL_RADIUS = 0.014
+"""Handle radius (m) of ``screwdriver.xml`` as written."""
 RADII = tuple(round(0.008 + 0.001 * i, 3) for i in range(13))
+"""The radius bins (m) of the belief: 8..20 mm in 1 mm steps."""
 TABLE = 0.75
+"""Height (m) of the table top at the nominal pose."""
+CAGE_CLEARANCE = 0.04
+"""The paper's cage starts this far (m) above the top of the prior's table range."""
+
+
+def set_radius(spec, radius: float) -> None:
+    """Edit ``screwdriver.xml``'s spec to handle ``radius`` (m): the handle's size, and the
+    body lifted so that the handle rests on the table (its axis at height ``radius``)."""
+    spec.geom("handle").size[0] = radius
+    body = spec.body("object")
+    body.pos[2] = body.pos[2] - NOMINAL_RADIUS + radius
+
+
+register_scene_parameter("screwdriver", SceneParameter("radius", RADIUS_RANGE, NOMINAL_RADIUS,
+                                                       set_radius))
 
 
 def paper_actions(origin, half):
@@ -17,9 +39,9 @@ def paper_actions(origin, half):
     o = np.asarray(origin)
     table = np.array([o[0], o[1], TABLE])
     return [
-        poke("top", "tips", o + [0.0, 0.0, 0.014], [0, 0, -1], half, roll=np.pi / 2),
+        poke("top", "tips", o + [0.0, 0.0, NOMINAL_RADIUS], [0, 0, -1], half, roll=np.pi / 2),
         pinch("pinch", table + [0.0, 0.0, 0.010], [0, 1, 0]),
-        cage("cage", table, [0, 1, 0], half, 0.04 + half[2]),
+        cage("cage", table, [0, 1, 0], half, CAGE_CLEARANCE + half[2]),
     ]
 
 
@@ -66,7 +88,13 @@ class ScrewdriverEnv(TouchEnv):
     * v0: initial version.
     """
 
-    spec_task = TaskSpec(
-        name="screwdriver", scenes=tuple(("screwdriver", r) for r in RADII),
+    spec_task = task.register(task.TaskSpec(
+        name="screwdriver", env_id="Screwdriver-v0",
+        scenes=tuple(("screwdriver", r) for r in RADII),
         labels=tuple(f"r{round(r * 1000)}mm" for r in RADII), half_width=HALF_WIDTH,
-        table=True, approach=None, paper_actions=paper_actions, radii=RADII, model_tolerance=1)
+        table=True, approach=None, paper_actions=paper_actions,
+        parameter=task.ModelParameter("radius", RADII, tolerance_mm=1.0), model_tolerance=1,
+        generator_model=len(RADII) // 2, clearance_model=len(RADII) - 1, benchmark=True,
+        probes=((0, 0, -1), (0, 1, 0), (0, -1, 0), (1, 0, -1), (-1, 0, -1)),
+        train_steps=50_000, top=(0.0, 0.0, NOMINAL_RADIUS), top_roll=np.pi / 2,
+        entry_point="nbt_envs.envs.screwdriver:ScrewdriverEnv"))

@@ -1,0 +1,39 @@
+"""The agent registry: every agent of the shared interface, by name.
+
+An agent is ``Agent(env, seed=..., **options)`` with ``act(obs, info) -> int`` and
+``reset()``. ``nbt`` (:class:`baselines.nbt.NBTAgent`), ``random`` and ``scripted``
+(:mod:`baselines.simple`) need nothing else; the learned comparators
+(:data:`baselines.rl.ALGOS`) load a trained model.
+"""
+
+from __future__ import annotations
+
+from baselines.rl import ALGOS
+
+SIMPLE: tuple[str, ...] = ("nbt", "random", "scripted")
+"""Agents that need no model."""
+LEARNED: tuple[str, ...] = ALGOS
+"""The learned comparators (one per Stable-Baselines3 algorithm)."""
+AGENTS: tuple[str, ...] = (*SIMPLE, *LEARNED)
+
+
+def make_agent(name: str, env, seed: int | None = None, model: str | None = None):
+    """The agent ``name`` on ``env`` (a learned one from the model zip ``model``)."""
+    if name in LEARNED:
+        from baselines.rl import RLAgent
+        if model is None:
+            raise ValueError(f"agent {name!r} needs --model PATH (a zip from nbt-bench train)")
+        return RLAgent(env, name, model, seed=seed)
+    if model is not None:
+        raise ValueError(f"agent {name!r} takes no model (only {', '.join(LEARNED)} do), "
+                         f"got {model!r}")
+    if name == "nbt":
+        from baselines.nbt import NBTAgent
+        return NBTAgent(env, seed=seed)
+    if name == "random":
+        from baselines.simple import RandomAgent
+        return RandomAgent(env, seed=seed)
+    if name == "scripted":
+        from baselines.simple import ScriptedAgent
+        return ScriptedAgent(env, seed=seed)
+    raise ValueError(f"unknown agent {name!r}: choose from {', '.join(AGENTS)}")

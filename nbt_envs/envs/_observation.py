@@ -1,0 +1,47 @@
+"""The observation of the touch tasks: the readings after a touch, as a Gymnasium Dict."""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from nbt_envs.hand import SURFACES, TAXEL_PADS, TAXEL_SHAPE
+
+_N = len(SURFACES)
+_TAXELS = (len(TAXEL_PADS), TAXEL_SHAPE[0] * TAXEL_SHAPE[1])
+
+
+def observation_space() -> spaces.Dict:
+    """contact, force, tactile, taxels, travel and hand_pose (see the task docstrings)."""
+    return spaces.Dict({
+        "contact": spaces.MultiBinary(_N),
+        "force": spaces.Box(0.0, np.inf, (_N,), np.float32),
+        "tactile": spaces.Box(-np.inf, np.inf, (_N, 6), np.float32),
+        "taxels": spaces.Box(0.0, np.inf, _TAXELS, np.float32),
+        "travel": spaces.Box(0.0, 1.0, (1,), np.float32),
+        "hand_pose": spaces.Box(-np.inf, np.inf, (7,), np.float32),
+    })
+
+
+def before_touching(palm_pos: np.ndarray, palm_quat: np.ndarray) -> dict:
+    """The observation at reset: no contact, the hand at its parked pose."""
+    return {
+        "contact": np.zeros(_N, dtype=np.int8),
+        "force": np.zeros(_N, dtype=np.float32),
+        "tactile": np.zeros((_N, 6), dtype=np.float32),
+        "taxels": np.zeros(_TAXELS, dtype=np.float32),
+        "travel": np.zeros(1, dtype=np.float32),
+        "hand_pose": np.concatenate([palm_pos, palm_quat]).astype(np.float32),
+    }
+
+
+def of_reading(r) -> dict:
+    """The observation of a :class:`nbt_envs.touch.TouchReading`."""
+    return {
+        "contact": r.contact.astype(np.int8),
+        "force": np.maximum(r.force, 0.0).astype(np.float32),
+        "tactile": np.concatenate([r.position, r.normal], axis=1).astype(np.float32),
+        "taxels": np.maximum(r.taxels, 0.0).reshape(len(TAXEL_PADS), -1).astype(np.float32),
+        "travel": np.array([r.tau], dtype=np.float32),
+        "hand_pose": np.concatenate([r.palm_pos, r.palm_quat]).astype(np.float32),
+    }

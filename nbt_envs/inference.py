@@ -1,0 +1,217 @@
+"""The belief's model of a task configuration: the model the env keeps and the agents plan on.
+
+It knows nothing of Gymnasium or of the simulation it estimates. A configuration (a
+task, a grid spacing, an action set) has :class:`Tables`, computed once by
+:func:`nbt_envs.tables.tables_for`: the state grid, the candidates and the first-contact
+travel of every candidate for every cell and model (predicted by :mod:`nbt_envs.geometry`
+from the belief's own compiled copy of the task's MJCF). :class:`InferenceModel` adds the
+measurement model the belief assumes (:class:`nbt_envs.sensing.MeasurementModel`) and
+answers, for a :class:`~nbt_envs.belief.Belief`: which candidates are feasible
+(:meth:`~InferenceModel.masks`), how a touch's :class:`~nbt_envs.sensing.Measurement`
+updates it (:meth:`~InferenceModel.update`, one compiled pass;
+:meth:`~InferenceModel.log_likelihood` is its numpy reference), and the per-candidate
+step weights the information gain (:mod:`nbt_envs.information`) needs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nbt_envs._kernels import run_sums, tactile_factor_all, touch_update_q
+from nbt_envs.actions import TouchAction
+from nbt_envs.belief import Belief
+from nbt_envs.geometry import PackedPrimitives, near_surface_distance
+from nbt_envs.sensing import (
+    TRAVEL_QUANTUM,
+    Measurement,
+    MeasurementModel,
+    cell_contact_log_likelihood,
+    contact_log_likelihood,
+    step_weights,
+    tactile_log_density,
+    travel_range,
+)
+
+MAX_BLOCKED = 0.01
+"""A candidate is masked when more belief mass than this has its start pose in contact."""
+
+
+@dataclass
+class Tables:
+    """What a configuration shares across envs and episodes (computed once)."""
+
+    axes: list                    # three 1-D arrays of cell centres (m, offsets)
+    points: np.ndarray            # (cells, 3) offsets
+    prims: list                   # the object primitives of each model (nominal pose)
+    origin: np.ndarray            # nominal object origin (world)
+    candidates: list
+    travel: np.ndarray            # (K, models, cells) int16: first contact, in step quanta
+    step_length: np.ndarray       # (K,): travel (m) of the leading part per step
+    blocked: tuple                # runs of joint cells whose start is in contact, per K
+    packed: PackedPrimitives      # the primitives of every model, for the compiled kernels
+    weights: dict = field(default_factory=dict)   # per candidate: step weights (on demand)
+
+
+def blocked_mass_reference(travel: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Per candidate, the belief mass of the joint cells whose start pose is in contact
+    (first-contact travel <= 0), summed directly: the reference of :meth:`InferenceModel.
+    blocked_mass`."""
+    K = travel.shape[0]
+    blocked = travel.reshape(K, -1) <= 0
+    flat = np.asarray(p, dtype=float).ravel()
+    return np.array([flat[row].sum() for row in blocked])
+
+
+class InferenceModel:
+    """The belief's model of one configuration with one measurement model (see the module
+    docstring). ``tables`` from :func:`nbt_envs.tables.tables_for`; ``measurement`` the belief's
+    :class:`~nbt_envs.sensing.MeasurementModel`; ``n_models`` the discrete models."""
+
+    def __init__(self, tables: Tables, measurement: MeasurementModel, n_models: int):
+        if not isinstance(measurement, MeasurementModel):
+            raise ValueError(f"measurement must be a MeasurementModel, got "
+                             f"{type(measurement).__name__}")
+        self.tables = tables
+        self.measurement = measurement
+        self.n_models = int(n_models)
+        self.shape = (self.n_models, *(len(a) for a in tables.axes))
+        self._scratch = None
+
+    # --- the grid and the candidates ------------------------------------------------------
+    @property
+    def axes(self) -> list:
+        """Cell centres per axis (m, offsets from the nominal pose)."""
+        return self.tables.axes
+
+    @property
+    def points(self) -> np.ndarray:
+        """(cells, 3): the offset of every position cell."""
+        return self.tables.points
+
+    @property
+    def origin(self) -> np.ndarray:
+        """The nominal object origin (world, m)."""
+        return self.tables.origin
+
+    @property
+    def candidates(self) -> list[TouchAction]:
+        return self.tables.candidates
+
+    @property
+    def travel(self) -> np.ndarray:
+        """(K, models, cells) int16: each candidate's first contact, in 1/16 steps."""
+        return self.tables.travel
+
+    @property
+    def n_cells(self) -> int:
+        """Joint cells (models x positions)."""
+        return int(np.prod(self.shape))
+
+    def new_belief(self, log_prior=None) -> Belief:
+        """A belief over this model's grid and models."""
+        return Belief(self.axes, self.n_models, log_prior)
+
+    # --- masks ------------------------------------------------------------------------------
+    def blocked_mass(self, belief: Belief) -> np.ndarray:
+        """(K,): the belief mass whose start pose is in contact, per candidate (runs of
+        blocked cells through one prefix sum)."""
+        mass = np.empty(len(self.candidates))
+        run_sums(belief.probs.ravel(), *self.tables.blocked, mass)
+        return mass
+
+    def masks(self, belief: Belief) -> np.ndarray:
+        """Bool (K,): candidates whose start pose is in contact for at most
+        :data:`MAX_BLOCKED` of the belief."""
+        return self.blocked_mass(belief) <= MAX_BLOCKED
+
+    # --- the contact model ------------------------------------------------------------------
+    def spread(self, a: int) -> float:
+        """Half-width (in steps of candidate ``a``) of the window over which a cell's first
+        contact varies (:attr:`MeasurementModel.contact_spread`)."""
+        return self.measurement.contact_spread / float(self.tables.step_length[a])
+
+    def step_weights(self, a: int) -> np.ndarray:
+        """P(first-contact step k | cell) per quantized travel of candidate ``a``
+        (:func:`nbt_envs.sensing.step_weights` at the candidate's spread; read-only)."""
+        w = self.tables.weights.get(a)
+        if w is None:
+            w = step_weights(self.spread(a), self.candidates[a].T)
+            w.setflags(write=False)
+            self.tables.weights[a] = w
+        return w
+
+    # --- the update -------------------------------------------------------------------------
+    def update(self, belief: Belief, a: int, z: Measurement) -> None:
+        """Eq. 2 for one touch of candidate ``a`` in one compiled pass
+        (:func:`nbt_envs._kernels.touch_update_q`): equal to Bayes' rule with
+        :meth:`log_likelihood`, its reference."""
+        cand = self.candidates[a]
+        mm = self.measurement
+        table = contact_log_likelihood(np.arange(cand.T + 1), z.stop_index, z.stopped,
+                                       cand.T, mm.alpha, mm.beta)
+        e = np.exp(table - table.max())
+        W = self.step_weights(a)
+        if z.stopped:
+            ks = np.arange(cand.T + 1)
+            A = W @ np.where(ks <= z.stop_index, e, 0.0)
+            B = W @ np.where(ks > z.stop_index, e, 0.0)
+            R, P = self.tactile_factor(z)
+        else:
+            A, B, R, P = W @ e, np.zeros(1), np.ones(1), 0.0
+        n = belief.n_cells
+        new_log, new_p = np.empty(n), np.empty(n)
+        code = touch_update_q(belief.log.reshape(-1), belief.probs.reshape(-1),
+                              self.travel[a].reshape(-1), travel_range(cand.T)[0],
+                              A, B, R, P, bool(z.stopped), new_log, new_p)
+        if code == 1:
+            raise ValueError("the belief has no mass left: the readings are impossible under "
+                             "the measurement model")
+        belief.assign(new_log, new_p)
+
+    def tactile_factor(self, z: Measurement) -> tuple[np.ndarray, float]:
+        """Eqs. 10-11 in linear form: (exp(density) per joint cell, exp(false-positive
+        density)) over every flagged surface of ``z``."""
+        mm = self.measurement
+        sp, sn = mm.sigma_p, mm.sigma_n
+        norm, floor1, cutoff = mm.log_norm, mm.tactile_floor, mm.cutoff
+        axes = self.axes
+        out = np.ones(self.n_cells)
+        if self._scratch is None:
+            self._scratch = (np.empty(self.shape), np.empty((*self.shape, 3)))
+        best, normal = self._scratch
+        pk = self.tables.packed
+        for point, nrm in zip(z.points, z.normals, strict=True):
+            tactile_factor_all(pk.kinds, pk.pos, pk.rot, pk.size, pk.ext, pk.plane_axis,
+                               pk.owner, point, nrm, axes[0], axes[1], axes[2], cutoff, sp, sn,
+                               norm, floor1, best, normal, out)
+        return out, math.exp(floor1 * len(z.points))
+
+    def log_likelihood(self, a: int, z: Measurement) -> np.ndarray:
+        """The log-likelihood of ``z`` per joint cell (shape :attr:`shape`) in numpy, the
+        reference of :meth:`update`: Eq. 9 integrated over each cell
+        (:func:`nbt_envs.sensing.cell_contact_log_likelihood`), the tactile term from the
+        surface distance and normal (:func:`nbt_envs.geometry.near_surface_distance`,
+        :func:`nbt_envs.sensing.tactile_log_density`)."""
+        cand = self.candidates[a]
+        mm = self.measurement
+        u = self.travel[a] / TRAVEL_QUANTUM                 # (models, cells), in steps
+        tactile = self.tactile_log_likelihood(z) if z.stopped else None
+        ll = cell_contact_log_likelihood(u, self.spread(a), z.stop_index, z.stopped, cand.T,
+                                         mm.alpha, mm.beta, tactile)
+        return ll.reshape(self.shape)
+
+    def tactile_log_likelihood(self, z: Measurement) -> tuple[np.ndarray, float]:
+        """Eqs. 10-11 for every flagged surface: ``(real, phantom)`` log densities, numpy.
+        ``real`` (models, cells): the reading's density if the cell's contact is real,
+        floored at :attr:`MeasurementModel.tactile_floor`; ``phantom``: that floor, the
+        density of a false positive."""
+        mm = self.measurement
+        out = np.zeros(self.shape)
+        for point, nrm in zip(z.points, z.normals, strict=True):
+            for m, prims in enumerate(self.tables.prims):
+                d, model_normal = near_surface_distance(prims, point, self.axes, mm.cutoff)
+                out[m] += tactile_log_density(d, model_normal, nrm, mm)
+        return out.reshape(self.n_models, -1), mm.tactile_floor * len(z.points)
