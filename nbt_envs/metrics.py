@@ -1,4 +1,5 @@
-"""Per-episode metrics and their summary (DESIGN.md section 6)."""
+"""Per-episode metrics and their summary: touches, success, final position error, class
+and radius, path length, entropy and information per touch, decision time."""
 
 from __future__ import annotations
 
