@@ -17,13 +17,15 @@ LEARNED: tuple[str, ...] = ALGOS
 AGENTS: tuple[str, ...] = (*SIMPLE, *LEARNED)
 
 
-def make_agent(name: str, env, seed: int | None = None, model: str | None = None):
-    """The agent ``name`` on ``env`` (a learned one from the model zip ``model``)."""
+def make_agent(name: str, env, seed: int | None = None, model: str | None = None,
+               trusted: bool = False):
+    """The agent ``name`` on ``env`` (a learned one from the model zip ``model``; see
+    :class:`baselines.rl.RLAgent` for ``trusted``)."""
     if name in LEARNED:
         from baselines.rl import RLAgent
         if model is None:
             raise ValueError(f"agent {name!r} needs --model PATH (a zip from nbt-bench train)")
-        return RLAgent(env, name, model, seed=seed)
+        return RLAgent(env, name, model, seed=seed, trusted=trusted)
     if model is not None:
         raise ValueError(f"agent {name!r} takes no model (only {', '.join(LEARNED)} do), "
                          f"got {model!r}")

@@ -18,11 +18,17 @@ import numpy as np
 
 import nbt_envs  # noqa: F401  (registers the tasks)
 from baselines.agents import AGENTS, LEARNED, make_agent
+from baselines.io import StagedOutput, check_writable_file, write_file_atomically
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage dump
         self.exit(2, f"nbt-bench: error: {message}\n")
+
+
+MAX_COUNT = 10 ** 9
+"""The largest count (episodes, touches, steps) an option takes."""
+MAX_SEED = 2 ** 32 - 1
 
 
 def _positive_int(text: str) -> int:
@@ -32,6 +38,19 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
     if value <= 0:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    if value > MAX_COUNT:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_COUNT:,}, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_SEED}], "
+                                         f"got {text!r}") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_SEED}], got {text!r}")
     return value
 
 
@@ -66,6 +85,8 @@ def _progress(total: int, desc: str):
 def cmd_bench(args) -> int:
     from baselines import bench
 
+    if args.json:
+        check_writable_file(args.json)
     if args.what == "touch":
         bar, tick = _progress(args.touches * 4, "touches")
         rows = bench.bench_touch(args.touches, args.seed, progress=tick)
@@ -97,8 +118,8 @@ def cmd_bench(args) -> int:
     print(_table(rows, cols))
     print(f"machine: {_machine()}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"machine": _machine(), "rows": rows}, indent=2))
+        write_file_atomically(args.json, json.dumps({"machine": _machine(), "rows": rows},
+                                                    indent=2))
     return 0
 
 
@@ -115,8 +136,10 @@ def _env_id(text: str) -> str:
 def cmd_train(args) -> int:
     from baselines.rl import train
 
-    out = args.out or f"results/train-{args.algo}-{args.env.split('/')[1]}"
-    res = train(args.algo, args.env, args.steps, args.seed, out, action_set=args.action_set)
+    out = StagedOutput(args.out or f"results/train-{args.algo}-{args.env.split('/')[1]}")
+    with out as folder:
+        res = train(args.algo, args.env, args.steps, args.seed, folder,
+                    action_set=args.action_set)
     curve = res["curve"]
     if curve:
         tail = curve[-max(1, len(curve) // 10):]
@@ -130,12 +153,19 @@ def cmd_train(args) -> int:
         print(f"learning curve: last 20% of steps vs the 20% before: reward "
               f"{p['difference']:+.3f} bits [{p['ci95_low']:+.3f}, {p['ci95_high']:+.3f}] "
               f"({verdict})")
-    print("wrote " + ", ".join(res["files"]))
-    print("a model zip is code (pickle): load only files you trust")
+    print("wrote " + ", ".join(str(out.target / Path(f).name) for f in res["files"]))
     return 0
 
 
 def cmd_run(args) -> int:
+    staged = StagedOutput(args.out or f"results/run-{args.env.split('/')[1]}-{args.agent}")
+    with staged as out:
+        _run_into(args, out)
+    print(f"wrote {staged.target / 'episodes.csv'} and {staged.target / 'summary.json'}")
+    return 0
+
+
+def _run_into(args, out: Path) -> None:
     import gymnasium as gym
     from tqdm import tqdm
 
@@ -143,7 +173,6 @@ def cmd_run(args) -> int:
     from nbt_envs.metrics import run_episode, summarize
 
     kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
-    out = Path(args.out or f"results/run-{args.env.split('/')[1]}-{args.agent}")
     if args.video:
         try:
             import moviepy  # noqa: F401
@@ -165,7 +194,9 @@ def cmd_run(args) -> int:
                              "are for the generated action set")
         model = str(model_path(args.agent, args.env))
         print(f"using the shipped model {model}")
-    agent = make_agent(args.agent, env, args.seed, model)
+    if args.trust_model and args.agent not in LEARNED:
+        raise ValueError(f"--trust-model is for the learned agents, not {args.agent!r}")
+    agent = make_agent(args.agent, env, args.seed, model, trusted=args.trust_model)
     episodes = []
     for i in tqdm(range(args.episodes), desc=f"{args.agent} on {args.env}", unit="episode",
                   leave=False):
@@ -175,14 +206,11 @@ def cmd_run(args) -> int:
                            ("median", "median", ".3f"), ("ci95_low", "95% CI low", ".3f"),
                            ("ci95_high", "95% CI high", ".3f"), ("n", "n", "d")]))
     env.close()
-    out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "episodes.csv", [e.row() for e in episodes])
     (out / "summary.json").write_text(json.dumps({
         "env": args.env, "agent": args.agent, "episodes": args.episodes, "seed": args.seed,
         "action_set": args.action_set, "machine": _machine(), "summary": summary,
         "per_episode": [vars(e) for e in episodes]}, indent=2))
-    print(f"wrote {out / 'episodes.csv'} and {out / 'summary.json'}")
-    return 0
 
 
 def cmd_figures(args) -> int:
@@ -194,8 +222,9 @@ def cmd_figures(args) -> int:
 
     from baselines.figures import make_figures
 
-    with tqdm(total=3, desc="figures", unit="figure", leave=False) as bar:
-        res = make_figures(args.out, progress=bar.update)
+    staged = StagedOutput(args.out)
+    with staged as folder, tqdm(total=3, desc="figures", unit="figure", leave=False) as bar:
+        res = make_figures(folder, progress=bar.update)
     mug, sd, door = res["mug_cup"], res["screwdriver"], res["door"]
     print(f"mug/cup (+/-{mug['prior_half_width_mm']:.0f} mm prior): IG bits "
           + ", ".join(f"{n} {v:.2f}" for n, v in zip(mug["actions"], mug["localized"]["ig_bits"],
@@ -225,8 +254,9 @@ def cmd_compare(args) -> int:
     max_touches = args.max_touches if args.max_touches is not None else \
         (5 if args.quick else None)
     total = episodes * len(cmp.task_ids()) * (len(cmp.SIMPLE) + len(cmp.LEARNED))
-    with tqdm(total=total, desc="compare", unit="episode", leave=False) as bar:
-        res = cmp.compare(episodes, args.seed, args.out, train=args.train,
+    staged = StagedOutput(args.out)
+    with staged as folder, tqdm(total=total, desc="compare", unit="episode", leave=False) as bar:
+        res = cmp.compare(episodes, args.seed, folder, train=args.train,
                           train_steps=args.train_steps, max_touches=max_touches,
                           progress=bar.update, log=lambda m: tqdm.write(m))
     print(cmp.table(res["summary"]))
@@ -251,19 +281,23 @@ def build_parser() -> argparse.ArgumentParser:
                         "decide: NBT's scoring of all candidates")
     b.add_argument("--touches", type=_positive_int, default=300,
                    help="touches per scene (touch) or steps per task (envs, try 60)")
-    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--seed", type=_seed, default=0)
     b.add_argument("--json", help="also write the table as JSON to this path")
     b.set_defaults(func=cmd_bench)
     r = sub.add_parser("run", help="run one agent on one task for N episodes")
     r.add_argument("--env", type=_env_id, required=True, help=f"a registered task: {ids}")
     r.add_argument("--agent", choices=AGENTS, default="nbt")
     r.add_argument("--episodes", type=_positive_int, default=50)
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=_seed, default=0)
     r.add_argument("--action-set", choices=["generated", "paper"], default="generated")
     r.add_argument("--max-touches", type=_positive_int, default=None)
     r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
-    r.add_argument("--model", help="model zip of a learned agent (trusted files only; "
-                                   "default: the shipped one)")
+    r.add_argument("--model", help="model zip of a learned agent (default: the shipped one), "
+                                   "loaded as weights and plain data")
+    r.add_argument("--trust-model", action="store_true",
+                   help="load the model with Stable-Baselines3's own loader instead: it "
+                        "unpickles the file, so a crafted file runs arbitrary code on this "
+                        "machine. Only for files you trust (and custom policies)")
     r.add_argument("--video", action="store_true",
                    help="record the first episode as an MP4 into <out>/video (needs moviepy)")
     r.set_defaults(func=cmd_run)
@@ -271,19 +305,20 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--algo", choices=LEARNED, required=True)
     t.add_argument("--env", type=_env_id, required=True, help=f"a registered task: {ids}")
     t.add_argument("--steps", type=_positive_int, default=50_000)
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=_seed, default=0)
     t.add_argument("--action-set", choices=["generated", "paper"], default="generated")
     t.add_argument("--out", help="output folder (default results/train-<algo>-<env>)")
     t.set_defaults(func=cmd_train)
     c = sub.add_parser("compare", help="every agent on every task (the main job)")
     c.add_argument("--episodes", type=_positive_int, default=None,
                    help="seeds per agent and task (default 30; 3 with --quick)")
-    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--seed", type=_seed, default=0)
     c.add_argument("--quick", action="store_true",
                    help="smoke version: 3 episodes of at most 5 touches")
     c.add_argument("--max-touches", type=_positive_int, default=None)
     c.add_argument("--train", action="store_true",
-                   help="retrain the learned comparators (into baselines/models) first")
+                   help="retrain the learned comparators first, into <out>/models (the "
+                        "shipped ones stay as they are), and compare those")
     c.add_argument("--train-steps", type=_positive_int, default=None,
                    help="steps per comparator with --train (default: the shipped budgets, "
                         "100k door and mug, 50k screwdriver)")
@@ -304,6 +339,12 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"nbt-bench: error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:
+        print(f"nbt-bench: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("nbt-bench: interrupted (no results written)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -50,11 +50,13 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             models: Path = MODELS, progress=None, log=print) -> dict:
     """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...).
 
-    ``train``: first retrain the learned comparators into ``models``, for ``train_steps``
-    steps each (default: :func:`shipped_steps`, the shipped budgets: hours of CPU)."""
+    ``train``: first retrain the learned comparators into ``out/models`` (never into the
+    package), for ``train_steps`` steps each (default: :func:`shipped_steps`, the shipped
+    budgets: hours of CPU), and compare those."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if train:
+        models = out / "models"
         from baselines.rl import train as train_one
         for env_id in task_ids():
             for algo in LEARNED:

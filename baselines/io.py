@@ -1,9 +1,13 @@
-"""Small output helpers shared by the nbt-bench commands: CSV tables, saved figures,
-moving means of learning curves."""
+"""Small output helpers shared by the nbt-bench commands: results written whole or not at
+all (:class:`StagedOutput`), CSV tables, saved figures, moving means of learning curves."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -30,3 +34,117 @@ def moving_mean(t: np.ndarray, v: np.ndarray, parts: int) -> tuple[np.ndarray, n
     """The moving mean of ``v`` over 1/``parts`` of its length, with the matching ``t``."""
     n = max(1, len(v) // parts)
     return t[n - 1:], np.convolve(v, np.ones(n) / n, mode="valid")
+
+
+def _under_a_file(path: Path, what: str) -> None:
+    for p in path.absolute().parents:
+        if p.exists():
+            if not p.is_dir():
+                raise ValueError(f"{what} {str(path)!r} lies under {str(p)!r}, a file")
+            return
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
+
+
+class StagedOutput:
+    """A command's output folder, written whole or not at all.
+
+    Created before any work starts, so a path that cannot be written fails at once (an
+    existing file, a path under a file, a read-only place: ``ValueError`` naming it). The
+    command writes into :attr:`path`, a fresh hidden sibling of ``target``;
+    :meth:`commit` moves it into place (the previous run's folder, if any, is replaced),
+    and :meth:`abort` (or an exception inside ``with``) removes it, leaving ``target`` as
+    it was. Leftovers of a killed run are removed by the next one.
+    """
+
+    def __init__(self, target: str | Path, what: str = "--out"):
+        self.target = Path(target)
+        if self.target.exists() and not self.target.is_dir():
+            raise ValueError(f"{what} {str(self.target)!r} exists and is not a folder")
+        _under_a_file(self.target, what)
+        parent = self.target.absolute().parent
+        self._prefix = f".{self.target.name}.nbt-"
+        self._made = [p for p in (parent, *parent.parents) if not p.exists()]
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            self._clean(parent)
+            self.path = Path(tempfile.mkdtemp(dir=parent, prefix=f"{self._prefix}{os.getpid()}-"))
+        except OSError as err:
+            raise ValueError(f"{what} {str(self.target)!r} cannot be written: "
+                             f"{err.strerror or err}") from None
+
+    def _clean(self, parent: Path) -> None:
+        for p in parent.glob(f"{self._prefix}*"):
+            pid = p.name[len(self._prefix):].split("-", 1)[0]
+            if pid.isdigit() and not _alive(int(pid)):
+                shutil.rmtree(p, ignore_errors=True)
+
+    def commit(self) -> Path:
+        """Move the finished output into place; returns the target."""
+        old = None
+        if self.target.exists():
+            old = self.path.with_name(self.path.name + "-old")
+            os.rename(self.target, old)
+        os.rename(self.path, self.target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return self.target
+
+    def abort(self) -> None:
+        """Remove the unfinished output, and the folders made for it if they stay empty."""
+        shutil.rmtree(self.path, ignore_errors=True)
+        for p in self._made:
+            with contextlib.suppress(OSError):
+                p.rmdir()
+
+    def __enter__(self) -> Path:
+        return self.path
+
+    def __exit__(self, kind, value, tb) -> None:
+        if kind is None:
+            self.commit()
+        else:
+            self.abort()
+
+
+def write_file_atomically(path: str | Path, text: str, what: str = "--json") -> None:
+    """Write ``text`` to ``path`` through a temporary file renamed into place."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a folder")
+    try:
+        path.absolute().parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.absolute().parent, prefix=f".{path.name}.")
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except OSError as err:
+        with contextlib.suppress(NameError, OSError):
+            os.unlink(tmp)
+        raise ValueError(f"{what} {str(path)!r} cannot be written: {err.strerror or err}") \
+            from None
+
+
+def check_writable_file(path: str | Path, what: str = "--json") -> None:
+    """A ``ValueError`` now, before any work, if ``path`` could not be written later."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a folder")
+    _under_a_file(path, what)
+    parent = path.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as err:
+        raise ValueError(f"{what} {str(path)!r} cannot be written: {err.strerror or err}") \
+            from None

@@ -10,7 +10,9 @@ They train on :class:`~nbt_envs.wrappers.EntropyReward` (entropy reduction minus
 per touch): the env's KL reward does not telescope, and a first PPO run learned to
 stretch episodes to the touch limit to collect it.
 
-A saved model zip is code (pickle): load only files you trust.
+A model zip holds pickles, so SB3's loader runs whatever a crafted file carries;
+:class:`RLAgent` loads weights and plain data instead (:func:`load_policy`), and SB3's
+loader only when asked (``trusted=True``, ``nbt-bench run --trust-model``).
 """
 
 from __future__ import annotations
@@ -236,14 +238,94 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
     return {"files": files, "curve": curve, "record": record}
 
 
+_POLICY_MODULES = {"ppo": "stable_baselines3.common.policies",
+                   "dqn": "stable_baselines3.dqn.policies",
+                   "maskable_ppo": "sb3_contrib.common.maskable.policies",
+                   "recurrent_ppo": "sb3_contrib.common.recurrent.policies"}
+_POLICY_KWARGS = ("lstm_hidden_size", "n_lstm_layers", "net_arch", "shared_lstm",
+                  "enable_critic_lstm")
+"""The policy keywords a model file may set (plain JSON values only)."""
+
+
+def _policy_class(algo: str):
+    _require()
+    import sb3_contrib.common.maskable.policies as maskable
+    import sb3_contrib.common.recurrent.policies as recurrent
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.dqn.policies import DQNPolicy
+    return {"ppo": ActorCriticPolicy, "dqn": DQNPolicy,
+            "maskable_ppo": maskable.MaskableActorCriticPolicy,
+            "recurrent_ppo": recurrent.RecurrentActorCriticPolicy}[algo]
+
+
+def load_policy(algo: str, path: str | Path, observation_space, action_space):
+    """The policy of a Stable-Baselines3 model zip, loaded as weights and plain data: the
+    network is rebuilt here for ``algo`` and the given spaces, its weights read from the
+    zip's ``policy.pth`` with ``torch.load(weights_only=True)`` and its keywords from the
+    JSON of the zip's ``data`` entry, whose pickled fields are never decoded. A crafted
+    file cannot run code; one that is not such a zip, or is another algorithm's or
+    another task's, is a ``ValueError`` naming it."""
+    import io
+    import zipfile
+
+    import torch
+
+    cls = _policy_class(algo)
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            if "policy.pth" not in names:
+                raise ValueError(f"model {str(path)!r} is not a Stable-Baselines3 model zip "
+                                 "(no policy.pth)")
+            data = json.loads(z.read("data")) if "data" in names else {}
+            weights = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu",
+                                 weights_only=True)
+    except (zipfile.BadZipFile, OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"model {str(path)!r} cannot be read: {err}") from None
+    except Exception as err:     # torch's refusal of anything but plain tensors, and more
+        raise ValueError(f"model {str(path)!r}: its weights are not plain tensors "
+                         f"({type(err).__name__}); load it with --trust-model only if you "
+                         "trust the file") from None
+    if not isinstance(data, dict) or not isinstance(weights, dict):
+        raise ValueError(f"model {str(path)!r} is not a Stable-Baselines3 model zip")
+    module = data.get("policy_class", {})
+    module = module.get("__module__") if isinstance(module, dict) else None
+    if module is not None and module != _POLICY_MODULES[algo]:
+        other = [a for a, m in _POLICY_MODULES.items() if m == module]
+        raise ValueError(f"model {str(path)!r} is a {other[0] if other else module} model, "
+                         f"not {algo}")
+    kwargs = data.get("policy_kwargs") or {}
+    if not isinstance(kwargs, dict) or ":serialized:" in kwargs \
+            or set(kwargs) - set(_POLICY_KWARGS):
+        raise ValueError(f"model {str(path)!r} has policy keywords this loader does not take "
+                         f"({sorted(kwargs) if isinstance(kwargs, dict) else kwargs!r}); load "
+                         "it with --trust-model only if you trust the file")
+    policy = cls(observation_space, action_space, lambda _: 0.0, **kwargs)
+    want = policy.state_dict()
+    if set(weights) != set(want):
+        raise ValueError(f"model {str(path)!r} is not a {algo} model (its weights are "
+                         f"{sorted(set(weights) ^ set(want))[:3]}...)")
+    for key, w in weights.items():
+        if not isinstance(w, torch.Tensor) or w.shape != want[key].shape:
+            raise ValueError(f"model {str(path)!r} was trained on another task or action set "
+                             f"({key}: {tuple(getattr(w, 'shape', ()))} in the file, "
+                             f"{tuple(want[key].shape)} here)")
+    policy.load_state_dict(weights, strict=True)
+    policy.set_training_mode(False)
+    return policy
+
+
 class RLAgent:
     """A trained comparator of the shared agent interface: ``act(obs, info) -> int``.
 
-    ``model`` is a path to a zip saved by :func:`train` (loaded with SB3's loader: a model
-    zip is code, load only trusted files).
+    ``model`` is a path to a zip saved by :func:`train`, loaded by :func:`load_policy`
+    (weights and plain data: a crafted file cannot run code). ``trusted=True`` loads it
+    with Stable-Baselines3's own loader instead, which unpickles the file: only for files
+    you trust.
     """
 
-    def __init__(self, env, algo: str, model, seed: int | None = None):
+    def __init__(self, env, algo: str, model, seed: int | None = None, trusted: bool = False):
         base = as_touch_env(env)
         cls = _algo_class(algo)
         path = Path(model)
@@ -251,13 +333,18 @@ class RLAgent:
             raise ValueError(f"model file {str(path)!r} does not exist")
         self.algo = algo
         self.env = base
-        self.model = cls.load(path, device="cpu")
         self.wrapper = features(algo, base)
-        if self.model.observation_space.shape != self.wrapper.observation_space.shape \
-                or self.model.action_space.n != base.action_space.n:
-            raise ValueError(f"model {str(path)!r} was trained on another task or action set "
-                             f"(observation {self.model.observation_space.shape}, "
-                             f"{self.model.action_space.n} actions)")
+        if trusted:
+            loaded = cls.load(path, device="cpu")
+            if loaded.observation_space.shape != self.wrapper.observation_space.shape \
+                    or loaded.action_space.n != base.action_space.n:
+                raise ValueError(f"model {str(path)!r} was trained on another task or action "
+                                 f"set (observation {loaded.observation_space.shape}, "
+                                 f"{loaded.action_space.n} actions)")
+            self.policy = loaded.policy
+        else:
+            self.policy = load_policy(algo, path, self.wrapper.observation_space,
+                                      base.action_space)
         self.reset()
 
     def reset(self) -> None:
@@ -276,10 +363,10 @@ class RLAgent:
         if self.algo == "maskable_ppo":
             kwargs["action_masks"] = self.env.action_masks()
         if self.algo == "recurrent_ppo":
-            action, self._state = self.model.predict(feats, state=self._state,
-                                                     episode_start=self._start, **kwargs)
+            action, self._state = self.policy.predict(feats, state=self._state,
+                                                      episode_start=self._start, **kwargs)
             self._start = np.zeros((1,), dtype=bool)
         else:
-            action, _ = self.model.predict(feats, **kwargs)
+            action, _ = self.policy.predict(feats, **kwargs)
         self._last = int(action)
         return self._last

@@ -2,20 +2,26 @@
 
 A configuration's tables take seconds to compute and never change, so they are kept in
 ``~/.cache/nbt_envs`` (or ``$NBT_ENVS_CACHE``; ``off`` disables it) between processes,
-one ``.npz`` per configuration. The file name carries a fingerprint of everything the
-tables depend on: the configuration, the task's spec, its MJCF and the package's, the
-source of every module the precompute imports (found by walking the imports of
-:mod:`nbt_envs.tables`, so a new module is never missed), and the versions of numpy
-and MuJoCo.
+one ``.npz`` per configuration, at most ``$NBT_ENVS_CACHE_MAX_MB`` (1024) megabytes in
+all (the least recently used go first). A file that cannot be read or does not fit its
+configuration is a miss: one warning, recompute, replace. The file name (and the file)
+carry a fingerprint of everything the tables depend on: the configuration, the task's
+spec, its MJCF and the package's, the source of every module the precompute imports
+(found by walking the imports of :mod:`nbt_envs.tables`, so a new module is never
+missed), and the versions of numpy and MuJoCo.
 """
 
 from __future__ import annotations
 
 import ast
+import contextlib
 import functools
 import hashlib
 import inspect
 import os
+import stat
+import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -92,43 +98,137 @@ def fingerprint(key, spec) -> str:
     return h.hexdigest()[:32]
 
 
+MAX_MB_DEFAULT = 1024
+"""Default size cap (MB) of the cache directory (``$NBT_ENVS_CACHE_MAX_MB`` sets it)."""
+STALE_TMP_S = 600
+"""A temporary file older than this (s) was left by a writer that died: removed."""
+
+
 def _path(key, spec) -> Path | None:
     d = cache_dir()
     return None if d is None else d / f"{key[0]}-{fingerprint(key, spec)}.npz"
 
 
-def load(key, spec):
-    """The cached ``(candidates, travel)`` of ``key``, or None."""
+def _miss(path: Path, why: str) -> None:
+    warnings.warn(f"nbt_envs: ignoring the cache file {path} ({why}); recomputing and "
+                  "replacing it", stacklevel=4)
+
+
+def load(key, spec, check=None):
+    """The cached ``(candidates, travel)`` of ``key``, or None.
+
+    Whatever is wrong with the file (not a regular file, unreadable, truncated, another
+    fingerprint inside, wrong dtypes, shapes or values, or ``check(cands, travel)``
+    raising ``ValueError``) makes it a miss with one warning naming the file. Nothing
+    blocks: a FIFO or a device at the path is never opened.
+    """
     path = _path(key, spec)
     if path is None:
         return None
     try:
-        with np.load(path, allow_pickle=False) as z:
+        st = os.stat(path)
+    except OSError:
+        return None                              # not cached yet
+    if not stat.S_ISREG(st.st_mode):
+        _miss(path, "not a regular file")
+        return None
+    try:
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
+            if str(z["fingerprint"]) != path.stem.split("-", 1)[1]:
+                raise ValueError("its fingerprint is another configuration's")
+            travel = z["travel"]
+            if travel.dtype != np.int16 or travel.ndim != 3:
+                raise ValueError(f"travel has dtype {travel.dtype} and {travel.ndim} dims")
+            cols = {k: z[k] for k in ("name", "kind", "surface", "positions", "openings",
+                                      "quat")}
+            if any(len(v) != travel.shape[0] for v in cols.values()):
+                raise ValueError("its arrays have different numbers of candidates")
+            for k in ("positions", "openings", "quat"):
+                if cols[k].dtype != np.float64 or not np.all(np.isfinite(cols[k])):
+                    raise ValueError(f"{k} is not finite float64")
             cands = [TouchAction(name=str(n), kind=str(k), surface=str(s), positions=p,
                                  openings=o, quat=q)
-                     for n, k, s, p, o, q in zip(z["name"], z["kind"], z["surface"],
-                                                 z["positions"], z["openings"], z["quat"],
-                                                 strict=True)]
-            return cands, z["travel"].copy()
-    except (OSError, KeyError, ValueError):
+                     for n, k, s, p, o, q in zip(cols["name"], cols["kind"], cols["surface"],
+                                                 cols["positions"], cols["openings"],
+                                                 cols["quat"], strict=True)]
+            travel = travel.copy()
+        if check is not None:
+            check(cands, travel)
+    except Exception as err:   # any failure of a cache read is a miss
+        _miss(path, f"{type(err).__name__}: {err}")
         return None
+    try:
+        os.utime(path)                            # recently used: evicted last
+    except OSError:
+        pass
+    return cands, travel
 
 
 def store(key, spec, cands, travel) -> None:
-    """Keep ``(cands, travel)`` of ``key`` on disk (atomically; a failure only warns)."""
+    """Keep ``(cands, travel)`` of ``key`` on disk: written to a temporary file of its own
+    (unique per writer, thread or process) and renamed into place, so a reader never sees
+    half a file; then the directory is pruned to its size cap. A failure only warns."""
     path = _path(key, spec)
     if path is None:
         return
+    tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, name=np.array([a.name for a in cands]),
-                 kind=np.array([a.kind for a in cands]),
-                 surface=np.array([a.surface for a in cands]),
-                 positions=np.stack([a.positions for a in cands]),
-                 openings=np.stack([a.openings for a in cands]),
-                 quat=np.stack([a.quat for a in cands]), travel=travel)
-        os.replace(tmp, path)       # atomic: concurrent workers never read half a file
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, fingerprint=np.array(path.stem.split("-", 1)[1]),
+                     name=np.array([a.name for a in cands]),
+                     kind=np.array([a.kind for a in cands]),
+                     surface=np.array([a.surface for a in cands]),
+                     positions=np.stack([a.positions for a in cands]),
+                     openings=np.stack([a.openings for a in cands]),
+                     quat=np.stack([a.quat for a in cands]), travel=travel)
+        os.replace(tmp, path)
+        tmp = None
+        prune(path.parent)
     except OSError as err:
         warnings.warn(f"nbt_envs: could not cache the precompute in {path.parent}: {err}",
                       stacklevel=3)
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+
+def max_bytes() -> int:
+    """The size cap of the cache directory: ``$NBT_ENVS_CACHE_MAX_MB`` (default
+    :data:`MAX_MB_DEFAULT`) megabytes."""
+    text = os.environ.get("NBT_ENVS_CACHE_MAX_MB", str(MAX_MB_DEFAULT))
+    try:
+        mb = float(text)
+    except ValueError:
+        mb = float("nan")
+    if not mb > 0:
+        warnings.warn(f"nbt_envs: NBT_ENVS_CACHE_MAX_MB must be a positive number, got "
+                      f"{text!r}; using {MAX_MB_DEFAULT}", stacklevel=3)
+        mb = MAX_MB_DEFAULT
+    return int(mb * 1e6)
+
+
+def prune(directory: Path) -> None:
+    """Remove the least recently used cache files until the directory is under its cap
+    (:func:`max_bytes`; the newest file always stays), and stale temporary files."""
+    now = time.time()
+    files = []
+    for f in directory.iterdir():
+        try:
+            st = f.stat()
+        except OSError:
+            continue
+        if f.name.endswith(".tmp") and now - st.st_mtime > STALE_TMP_S:
+            with contextlib.suppress(OSError):
+                f.unlink()
+        elif f.suffix == ".npz" and stat.S_ISREG(st.st_mode):
+            files.append((st.st_mtime, st.st_size, f))
+    files.sort(reverse=True)
+    total, cap = 0, max_bytes()
+    for i, (_, size, f) in enumerate(files):
+        total += size
+        if total > cap and i > 0:
+            with contextlib.suppress(OSError):
+                f.unlink()

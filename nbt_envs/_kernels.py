@@ -22,13 +22,14 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from nbt_envs._jit import njit
 
 _BOX, _CYL, _CAP, _SPH, _PLANE = 0, 1, 2, 3, 4
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def _sdf(kind, px, py, pz, s0, s1, s2):
     """Signed distance and outward gradient (local frame) of one primitive."""
     if kind == _BOX:
@@ -77,14 +78,14 @@ def _sdf(kind, px, py, pz, s0, s1, s2):
     return pz, 0.0, 0.0, 1.0
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def _density(d, dx, dy, dz, sp, sn, norm):
     """Eqs. 10-11 log density of a measured contact for a surface at distance ``d`` whose
     normal differs from the measured one by (dx, dy, dz), before the floor."""
     return norm - 0.5 * (d / sp) ** 2 - 0.5 * (dx * dx + dy * dy + dz * dz) / (sn * sn)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def _block_bounds(kind, plane_ax, pos, ext, z, axes, cutoff, lo, hi):
     """The block of cells (lo..hi, exclusive, per axis) where ``z - x`` is within
     ``cutoff`` of a primitive's world box (half-extents ``ext``), or, for a half-space
@@ -105,7 +106,7 @@ def _block_bounds(kind, plane_ax, pos, ext, z, axes, cutoff, lo, hi):
         hi[i] = np.searchsorted(a, hi_x, side="right")
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def bayes_update(log, ll, new_log, p):
     """Eq. 2 in log space: new_log = normalised(log + ll), p = exp(new_log).
     Returns 0, or 1 if no cell has mass left, or 2 if ``ll`` holds NaN or +inf (the
@@ -134,7 +135,7 @@ def bayes_update(log, ll, new_log, p):
     return 0
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out):
     """out *= exp(Eqs. 10-11 log density) per cell, floored (the floor beyond the cutoff),
     for the surface distance ``best`` and normal ``normal`` of each cell."""
@@ -152,7 +153,7 @@ def tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out):
         out[c] *= math.exp(max(_density(d, dx, dy, dz, sp, sn, norm), floor))
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0, ax1, ax2,
                        cutoff, sp, sn, norm, floor, best, normal, out):
     """:func:`tactile_factor` for every model at once: the distance from ``z - x`` to each
@@ -188,7 +189,7 @@ def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0,
     tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def touch_update_q(log, p, q, q_lo, A, B, R, P, use_tactile, new_log, new_p):
     """The belief update of one touch in one pass over quantized travel: the contact
     term of cell c is the table value A[q_c - q_lo] (the window-averaged likelihood of
@@ -230,7 +231,7 @@ def touch_update_q(log, p, q, q_lo, A, B, R, P, use_tactile, new_log, new_p):
     return 0
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def entropy_nats(p, log):
     """-sum p log p over the cells with p > 0 (``log`` = log p)."""
     h = 0.0
@@ -240,7 +241,7 @@ def entropy_nats(p, log):
     return h
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def run_sums(p, starts, ends, offsets, out):
     """out[k] = sum of p over the index runs [starts[r], ends[r]) of row k, the runs of
     row k being offsets[k]:offsets[k + 1]; through one prefix sum of p, so the cost is

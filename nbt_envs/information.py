@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from nbt_envs._jit import njit
 from nbt_envs.belief import Belief
 from nbt_envs.inference import InferenceModel
 from nbt_envs.sensing import contact_log_likelihood, silent_log_likelihood, travel_range
@@ -64,7 +64,7 @@ def _entropy_rows(P: np.ndarray) -> np.ndarray:
 _WAYS = 8   # interleaved sub-histograms: consecutive cells often share a bin
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _histogram(t, q_lo, p, tmp, row):
     """row[q - q_lo] = sum of p[c] over the cells c with t[c] = q."""
     n = p.shape[0]
@@ -84,7 +84,7 @@ def _histogram(t, q_lo, p, tmp, row):
         row[b] = s
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _scores(travel, q_lo, p, k_lo, kw, M, H_rows, hist, out):
     """IG (nats) of every candidate: its q-histogram, the step histogram through the
     sparse step weights (k_lo[a, q] and kw[a, q, :]), p(o) through M, minus the

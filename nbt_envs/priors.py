@@ -12,6 +12,35 @@ from __future__ import annotations
 import numpy as np
 
 PRIOR_KINDS = ("uniform", "gaussian", "array")
+PRIOR_KEYS = {"uniform": ("kind", "half_width", "centre", "model_probabilities"),
+              "gaussian": ("kind", "mean", "std", "model_probabilities"),
+              "array": ("kind", "probabilities")}
+"""The keys each kind of prior takes."""
+TRUE_STATE_KEYS = ("position", "model")
+
+
+def check_keys(where: str, given: dict, allowed) -> None:
+    """A ``ValueError`` naming the keys of ``given`` that are not ``allowed``."""
+    unknown = sorted(str(k) for k in given if k not in allowed)
+    if unknown:
+        raise ValueError(f"unknown keys {unknown} in {where}: allowed are "
+                         f"{', '.join(map(repr, allowed))}")
+
+
+def _array(where: str, value, shape=None) -> np.ndarray:
+    """``value`` as a float array of real numbers (no strings, no bools), or a
+    ``ValueError`` naming ``where``."""
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{where} must be numbers, got {value!r}") from None
+    if a.dtype == object or not (np.issubdtype(a.dtype, np.integer)
+                                 or np.issubdtype(a.dtype, np.floating)):
+        raise ValueError(f"{where} must be real numbers, got {value!r}")
+    a = a.astype(float)
+    if shape is not None and a.shape != shape:
+        raise ValueError(f"{where} must have shape {shape}, got {a.shape}")
+    return a
 
 
 def log_prior(prior, shape: tuple, points: np.ndarray, half_width) -> np.ndarray:
@@ -24,11 +53,12 @@ def log_prior(prior, shape: tuple, points: np.ndarray, half_width) -> np.ndarray
         raise ValueError("options['prior'] must be a dict with a 'kind' of "
                          f"{', '.join(PRIOR_KINDS)}, got {prior!r}")
     kind = prior["kind"]
-    if kind not in PRIOR_KINDS:
+    if not isinstance(kind, str) or kind not in PRIOR_KINDS:
         raise ValueError(f"options['prior']['kind'] must be one of {', '.join(PRIOR_KINDS)},"
                          f" got {kind!r}")
+    check_keys("options['prior']", prior, PRIOR_KEYS[kind])
     if kind == "array":
-        p = np.asarray(prior.get("probabilities"), dtype=float)
+        p = _array("options['prior']['probabilities']", prior.get("probabilities"))
         if p.shape != shape:
             raise ValueError(f"options['prior']['probabilities'] must have shape {shape}, "
                              f"got {p.shape}")
@@ -37,16 +67,17 @@ def log_prior(prior, shape: tuple, points: np.ndarray, half_width) -> np.ndarray
                              "not all zero")
         with np.errstate(divide="ignore"):
             return np.log(p)
-    models = np.asarray(prior.get("model_probabilities", np.full(n_models, 1 / n_models)),
-                        float)
-    if models.shape != (n_models,) or np.any(models < 0) or not models.sum() > 0:
+    models = _array("options['prior']['model_probabilities']",
+                    prior.get("model_probabilities", np.full(n_models, 1 / n_models)))
+    if models.shape != (n_models,) or not np.all(np.isfinite(models)) or np.any(models < 0) \
+            or not models.sum() > 0:
         raise ValueError(f"options['prior']['model_probabilities'] must be {n_models} "
-                         f"non-negative numbers, not all zero, got {models!r}")
+                         f"finite non-negative numbers, not all zero, got {models!r}")
     with np.errstate(divide="ignore"):
         lm = np.log(models / models.sum())
     if kind == "uniform":
-        half = np.asarray(prior.get("half_width", half_width), dtype=float)
-        centre = np.asarray(prior.get("centre", np.zeros(3)), dtype=float)
+        half = _array("options['prior']['half_width']", prior.get("half_width", half_width))
+        centre = _array("options['prior']['centre']", prior.get("centre", np.zeros(3)))
         if half.shape != (3,) or centre.shape != (3,) or np.any(half <= 0) \
                 or not np.all(np.isfinite(np.r_[half, centre])):
             raise ValueError("options['prior'] 'half_width' (3 positive numbers) and "
@@ -57,13 +88,18 @@ def log_prior(prior, shape: tuple, points: np.ndarray, half_width) -> np.ndarray
             raise ValueError("options['prior']: the uniform box contains no grid cell")
         lp = np.where(inside, 0.0, -np.inf)
     else:
-        mean = np.asarray(prior.get("mean", np.zeros(3)), dtype=float)
-        std = np.asarray(prior.get("std"), dtype=float)
+        mean = _array("options['prior']['mean']", prior.get("mean", np.zeros(3)))
+        std = _array("options['prior']['std']", prior.get("std", np.full(3, np.nan)))
         if mean.shape != (3,) or std.shape != (3,) or np.any(~(std > 0)) \
                 or not np.all(np.isfinite(np.r_[mean, std])):
             raise ValueError("options['prior'] of kind 'gaussian' needs 'mean' (3 numbers) "
                              f"and 'std' (3 positive numbers, m), got {mean!r}, {std!r}")
-        lp = -0.5 * (((points - mean) / std) ** 2).sum(axis=1)
+        with np.errstate(over="ignore", divide="ignore"):
+            lp = -0.5 * (((points - mean) / std) ** 2).sum(axis=1)
+        if not np.isfinite(lp.max()):
+            raise ValueError("options['prior']: the gaussian gives no grid cell any mass (its "
+                             f"mean {mean.tolist()} is too far off the grid for its std "
+                             f"{std.tolist()})")
     return (lm[:, None] + lp[None, :]).reshape(shape)
 
 
@@ -83,7 +119,8 @@ def true_state(given, log_p: np.ndarray, axes: list, points: np.ndarray, spacing
     if not isinstance(given, dict) or "position" not in given:
         raise ValueError("options['true_state'] must be a dict with 'position' (3 numbers, "
                          "m, offset from the nominal pose) and optionally 'model'")
-    pos = np.asarray(given["position"], dtype=float)
+    check_keys("options['true_state']", given, TRUE_STATE_KEYS)
+    pos = _array("options['true_state']['position']", given["position"])
     if pos.shape != (3,) or not np.all(np.isfinite(pos)):
         raise ValueError(f"options['true_state']['position'] must be 3 finite numbers, "
                          f"got {given['position']!r}")

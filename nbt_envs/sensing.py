@@ -28,31 +28,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MAX_SIGMA_P = 0.1
+"""Largest contact position noise (m) a sensor model may have."""
+MAX_SIGMA_N = 10.0
+"""Largest contact normal noise (per axis of a unit vector) a sensor model may have."""
+
+
+def _real(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
+
 
 def _check_rate(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a probability in [0, 1), got {value!r}") from None
-    if not (0.0 <= v < 1.0):
+    if not _real(value):
+        raise ValueError(f"{name} must be a probability in [0, 1), got {value!r}")
+    v = float(value)
+    if not (0.0 <= v < 1.0):      # also rejects NaN
         raise ValueError(f"{name} must be in [0, 1), got {value!r}")
     return v
 
 
-def _check_sigma(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}") from None
-    if not (math.isfinite(v) and v >= 0.0):
-        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+def _check_sigma(name: str, value, hi: float) -> float:
+    v = float(value) if _real(value) else math.nan
+    if not (0.0 <= v <= hi):      # also rejects NaN and inf
+        raise ValueError(f"{name} must be finite and >= 0 (in [0, {hi}]), got {value!r}")
     return v
 
 
 @dataclass(frozen=True)
 class SensorNoise:
-    """Noise of the touch sensors: ``alpha``, ``beta`` in [0, 1); ``sigma_p`` (m),
-    ``sigma_n`` (unitless) >= 0. ``SensorNoise()`` is noise-free."""
+    """Noise of the touch sensors: ``alpha``, ``beta`` in [0, 1); ``sigma_p`` in
+    [0, :data:`MAX_SIGMA_P`] m, ``sigma_n`` in [0, :data:`MAX_SIGMA_N`] (real numbers
+    only). ``SensorNoise()`` is noise-free."""
 
     alpha: float = 0.0
     beta: float = 0.0
@@ -62,8 +69,8 @@ class SensorNoise:
     def __post_init__(self):
         object.__setattr__(self, "alpha", _check_rate("alpha", self.alpha))
         object.__setattr__(self, "beta", _check_rate("beta", self.beta))
-        object.__setattr__(self, "sigma_p", _check_sigma("sigma_p", self.sigma_p))
-        object.__setattr__(self, "sigma_n", _check_sigma("sigma_n", self.sigma_n))
+        object.__setattr__(self, "sigma_p", _check_sigma("sigma_p", self.sigma_p, MAX_SIGMA_P))
+        object.__setattr__(self, "sigma_n", _check_sigma("sigma_n", self.sigma_n, MAX_SIGMA_N))
 
     @property
     def is_noise_free(self) -> bool:

@@ -19,8 +19,14 @@ from nbt_envs.geometry import PackedPrimitives, PartMotion, first_contact_travel
 from nbt_envs.hand import HandModel
 from nbt_envs.inference import Tables
 from nbt_envs.scenes import Scene
-from nbt_envs.sensing import quantize_travel
+from nbt_envs.sensing import quantize_travel, travel_range
 
+BYTES_PER_CELL = 56
+"""Memory per joint cell besides the tables: log and probability, the update's outputs,
+the tactile scratch (distance and normal)."""
+K_BOUND = {"paper": 3, "generated": 256}
+"""The most candidates an action set has (the memory estimate's bound; the mug's generated
+set has 253)."""
 COARSE_POINTS = 5
 """Hypotheses per axis of the coarse prior grid a generated start is backed off from."""
 MIN_USABLE = 0.01
@@ -74,6 +80,33 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, points):
 _TABLES: dict = {}
 
 
+REACH = 1.0
+"""Every candidate's palm path lies within this distance (m) of the object's origin."""
+
+
+def _checker(spec, action_set: str, n_cells: int, origin: np.ndarray):
+    """The check a cached ``(candidates, travel)`` must pass to be this configuration's."""
+    names = None
+    if action_set == "paper":
+        names = [a.name for a in spec.paper_actions(origin, np.array(spec.half_width))]
+
+    def check(cands, travel):
+        want = (spec.n_models, n_cells)
+        if not cands or travel.shape != (len(cands), *want):
+            raise ValueError(f"travel has shape {travel.shape}, the configuration needs "
+                             f"({len(cands)}, {want[0]}, {want[1]})")
+        if names is not None and [c.name for c in cands] != names:
+            raise ValueError("the candidates are not the task's paper actions")
+        for c, row in zip(cands, travel, strict=True):
+            lo, hi = travel_range(c.T)
+            if row.min() < lo or row.max() > hi:
+                raise ValueError(f"travel of {c.name!r} leaves [{lo}, {hi}]")
+            if np.abs(c.positions - origin).max() > REACH:
+                raise ValueError(f"candidate {c.name!r} lies more than {REACH} m from the "
+                                 "object")
+    return check
+
+
 def tables_for(spec, spacing: float, action_set: str) -> Tables:
     """The tables of a task configuration: shared in the process, kept on disk
     (:mod:`nbt_envs._cache`) between processes. The geometry is read from the belief's
@@ -88,7 +121,7 @@ def tables_for(spec, spacing: float, action_set: str) -> Tables:
     prims = [object_primitives(s.model, s.data) for s in scenes]
     hand = HandModel.from_model(scenes[0].model)
     origin = scenes[spec.reference_model].nominal_position
-    stored = _cache.load(key, spec)
+    stored = _cache.load(key, spec, _checker(spec, action_set, len(points), origin))
     if stored is not None:
         cands, u = stored
     else:
@@ -99,6 +132,23 @@ def tables_for(spec, spacing: float, action_set: str) -> Tables:
                     _runs(u.reshape(len(cands), -1) <= 0), PackedPrimitives.of(prims))
     _TABLES[key] = tables
     return tables
+
+
+def memory_estimate(spec, spacing: float, action_set: str) -> tuple[int, float]:
+    """(joint cells, bytes) a configuration needs: the int16 first-contact table of every
+    candidate, the float64 first-contact travel of one candidate while it is computed, and
+    :data:`BYTES_PER_CELL` per cell."""
+    cells = spec.n_models * int(np.prod([len(a) for a in grid_axes(spec.half_width, spacing)]))
+    return cells, float(cells) * (BYTES_PER_CELL + 8 + 2 * K_BOUND[action_set])
+
+
+def check_memory(spec, spacing: float, action_set: str, limit_gb: float) -> None:
+    """A ``ValueError`` with the estimate when a configuration needs more than ``limit_gb``."""
+    cells, need = memory_estimate(spec, spacing, action_set)
+    if need > limit_gb * 1e9:
+        raise ValueError(f"grid_spacing={spacing} gives {cells:,} joint cells of "
+                         f"{spec.env_id}, about {need / 1e9:.2f} GB (limit {limit_gb} GB): a "
+                         "coarser grid_spacing, or max_memory_gb above the estimate to allow it")
 
 
 def clear_tables() -> None:

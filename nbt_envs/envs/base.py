@@ -21,16 +21,15 @@ from nbt_envs import priors
 from nbt_envs._checks import check_action, check_choice, check_int, check_number
 from nbt_envs.belief import Belief
 from nbt_envs.envs import _observation
+from nbt_envs.envs._render import SceneRenderer
 from nbt_envs.inference import InferenceModel
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import MeasurementModel, SensorNoise
-from nbt_envs.tables import tables_for
+from nbt_envs.tables import check_memory, tables_for
 from nbt_envs.task import TaskSpec, get
 from nbt_envs.touch import TouchAction, Toucher, TouchReading
 
 ACTION_SETS = ("generated", "paper")
-RENDER_SIZE = (360, 480)      # height, width (pixels) of render()
-RENDER_CELLS = 400            # the most likely belief cells drawn into render()
 _LN2 = math.log(2.0)
 
 
@@ -54,11 +53,11 @@ class TouchEnv(gym.Env):
                  sigma_n: float = 0.05, grid_spacing: float = 0.0025, max_touches: int = 10,
                  gamma: float = 0.0, action_set: str = "generated", render_mode: str | None = None,
                  threshold: float = 0.003, model_threshold: float = 0.95,
-                 task: str | None = None):
+                 max_memory_gb: float = 1.0, task: str | None = None):
         self._kwargs = dict(alpha=alpha, beta=beta, sigma_p=sigma_p, sigma_n=sigma_n,
                             grid_spacing=grid_spacing, max_touches=max_touches, gamma=gamma,
                             action_set=action_set, render_mode=render_mode, threshold=threshold,
-                            model_threshold=model_threshold)
+                            model_threshold=model_threshold, max_memory_gb=max_memory_gb)
         if task is not None:
             self._kwargs["task"] = task
             self.spec_task = get(task)
@@ -77,6 +76,8 @@ class TouchEnv(gym.Env):
                                             lo_open=True)
         spec = self.spec_task
         self.n_models = spec.n_models
+        check_memory(spec, self.grid_spacing, action_set,
+                     check_number("max_memory_gb", max_memory_gb, 0.0, 1e4, lo_open=True))
         self.inference = InferenceModel(tables_for(spec, self.grid_spacing, action_set),
                                         MeasurementModel.for_grid(self.noise, self.grid_spacing),
                                         self.n_models)
@@ -86,7 +87,7 @@ class TouchEnv(gym.Env):
         self.observation_space = _observation.observation_space()
         self._scenes: dict[int, Scene] = {}
         self._touchers: dict[int, Toucher] = {}
-        self._renderer = None
+        self._renderer = SceneRenderer()
         self.belief: Belief | None = None
         self._last_reading: TouchReading | None = None
         self._done = True
@@ -232,31 +233,11 @@ class TouchEnv(gym.Env):
             return None
         if not self._reset_called:
             raise RuntimeError("render() called before reset()")
-        scene = self._scene(self.true_model)
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(scene.model, *RENDER_SIZE)
-        r = self._renderer
-        r.update_scene(scene.data, camera="viewer")
-        p = self.belief.position_marginal().ravel()
-        top = np.argsort(p)[::-1][:RENDER_CELLS]
-        top = top[p[top] > 0]
-        scn = r.scene
-        peak = float(p[top[0]]) if len(top) else 1.0
-        for c in top:
-            if scn.ngeom >= scn.maxgeom:
-                break
-            w = float(p[c]) / peak
-            mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
-                                np.array([0.002, 0, 0]), self.inference.origin
-                                + self.inference.points[c], np.eye(3).ravel(),
-                                np.array([w, 0.2, 1.0 - w, 0.8], dtype=np.float32))
-            scn.ngeom += 1
-        return r.render().copy()
+        return self._renderer.frame(self._scene(self.true_model), self.belief,
+                                    self.inference.origin, self.inference.points)
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()
 
     # --- pickling (MjModel/MjData are rebuilt, never pickled) -----------------------
     def __getstate__(self):

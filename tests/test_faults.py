@@ -1,0 +1,115 @@
+"""Kill faults: a process SIGKILLed at a random point while it writes the cache or a
+command's results never leaves a file that a later run accepts half-written."""
+
+import csv
+import json
+import multiprocessing
+import os
+import signal
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+import nbt_envs  # noqa: F401  (registers the tasks)
+from nbt_envs import _cache, tables, task
+
+TRIALS = 20
+CTX = multiprocessing.get_context("fork")     # the children start warm, in milliseconds
+
+
+def _kill_at_random(target, args, rng, ready, window: float):
+    """Start ``target(*args)`` in a child, wait until it is busy, SIGKILL it after a random
+    delay in [0, window) s."""
+    child = CTX.Process(target=target, args=args, daemon=True)
+    child.start()
+    assert ready.wait(60), "the child never started writing"
+    time.sleep(float(rng.uniform(0.0, window)))
+    os.kill(child.pid, signal.SIGKILL)
+    child.join(10)
+    assert child.exitcode == -signal.SIGKILL
+    ready.clear()
+
+
+def _store_forever(key, spec, cands, travel, ready):
+    ready.set()
+    while True:
+        _cache.store(key, spec, cands, travel)
+
+
+def test_killed_cache_writers_never_leave_a_file_that_is_accepted(tmp_path, monkeypatch):
+    monkeypatch.setenv("NBT_ENVS_CACHE", "off")
+    spec = task.get("door_handle")
+    tables.clear_tables()
+    ref = tables.tables_for(spec, 0.01, "paper")
+    tables.clear_tables()
+    monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path))
+    key = (spec.name, 0.01, "paper")
+    rng = np.random.default_rng(0)
+    ready = CTX.Event()
+    for _ in range(TRIALS):
+        _kill_at_random(_store_forever, (key, spec, ref.candidates, ref.travel, ready), rng,
+                        ready, 0.05)
+        # The next run: whatever the kill left, it reads a whole file or recomputes.
+        tables.clear_tables()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")        # never a half-written file to warn about
+            got = tables.tables_for(spec, 0.01, "paper")
+        np.testing.assert_array_equal(got.travel, ref.travel)
+        assert [c.name for c in got.candidates] == [c.name for c in ref.candidates]
+    assert len(list(tmp_path.glob("*.npz"))) == 1
+
+
+def _run_forever(out, ready):
+    import contextlib
+    import io
+
+    from baselines.cli import main
+    seed = 0
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        while True:
+            ready.set()
+            main(["run", "--env", "DoorHandle-v0", "--agent", "random", "--episodes", "2",
+                  "--action-set", "paper", "--max-touches", "2", "--seed", str(seed),
+                  "--out", str(out)])
+            seed += 1
+
+
+def _one_whole_run(out):
+    """The folder holds exactly the files of one run, and they agree with each other."""
+    assert sorted(p.name for p in out.iterdir()) == ["episodes.csv", "summary.json"]
+    seed = json.loads((out / "summary.json").read_text())["seed"]
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    assert [int(r["seed"]) for r in rows] == [seed, seed + 1]
+    return seed
+
+
+def test_killed_commands_leave_their_results_whole_or_absent(tmp_path):
+    out = tmp_path / "results"
+    rng = np.random.default_rng(1)
+    ready = CTX.Event()
+    from baselines.cli import main
+    for _ in range(TRIALS):
+        _kill_at_random(_run_forever, (out, ready), rng, ready, 0.4)
+        if out.exists():
+            _one_whole_run(out)                   # whole ...
+        # ... or absent; and the next run leaves exactly one run.
+        assert main(["run", "--env", "DoorHandle-v0", "--agent", "random", "--episodes", "2",
+                     "--action-set", "paper", "--max-touches", "2", "--seed", "1000",
+                     "--out", str(out)]) == 0
+        assert _one_whole_run(out) == 1000
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
+
+
+def test_a_staged_output_that_fails_leaves_the_old_one(tmp_path):
+    from baselines.io import StagedOutput
+    out = tmp_path / "r"
+    with StagedOutput(out) as d:
+        (d / "a.txt").write_text("old")
+    for _ in range(3):
+        with pytest.raises(RuntimeError), StagedOutput(out) as d:
+            (d / "a.txt").write_text("new")
+            raise RuntimeError("the command failed")
+    assert (out / "a.txt").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]

@@ -1,0 +1,452 @@
+"""Hostile and careless use: one regression test per problem found from outside, a
+property-based test of every keyword and reset option, and kill faults while writing."""
+
+import base64
+import json
+import os
+import pickle
+import subprocess
+import sys
+import threading
+import warnings
+import zipfile
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import nbt_envs
+from nbt_envs import _cache, tables, task
+
+DOOR = "nbt_envs/DoorHandle-v0"
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class _Marker:
+    """A pickle that, when loaded, creates a file: the shape of an attack."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.path}",))
+
+
+def _evil_zip(tmp_path, marker) -> Path:
+    from baselines.compare import model_path
+    src = zipfile.ZipFile(model_path("ppo", DOOR))
+    out = tmp_path / "evil.zip"
+    payload = base64.b64encode(pickle.dumps(_Marker(marker))).decode()
+    with zipfile.ZipFile(out, "w") as z:
+        for name in src.namelist():
+            data = src.read(name)
+            if name == "data":
+                d = json.loads(data)
+                d["observation_space"] = {":type:": "x", ":serialized:": payload}
+                data = json.dumps(d).encode()
+            z.writestr(name, data)
+    return out
+
+
+def _evil_weights_zip(tmp_path, marker) -> Path:
+    from baselines.compare import model_path
+    src = zipfile.ZipFile(model_path("ppo", DOOR))
+    out = tmp_path / "evil_weights.zip"
+    with zipfile.ZipFile(out, "w") as z:
+        for name in src.namelist():
+            data = pickle.dumps(_Marker(marker)) if name == "policy.pth" else src.read(name)
+            z.writestr(name, data)
+    return out
+
+
+# --- 1. model files cannot run code ----------------------------------------------------
+
+def test_a_crafted_model_file_runs_no_code(tmp_path):
+    pytest.importorskip("sb3_contrib")
+    from baselines.rl import RLAgent
+    marker = tmp_path / "pwned"
+    env = gym.make(DOOR)
+    agent = RLAgent(env, "ppo", _evil_zip(tmp_path, marker))   # its data is never unpickled
+    assert isinstance(agent.act(env.reset(seed=0)[0]), int)
+    with pytest.raises(ValueError, match="not plain tensors"):
+        RLAgent(env, "ppo", _evil_weights_zip(tmp_path, marker))
+    proc = subprocess.run([sys.executable, "-m", "baselines.cli", "run", "--env", DOOR,
+                           "--agent", "ppo", "--episodes", "1", "--model",
+                           str(_evil_weights_zip(tmp_path, marker)), "--out",
+                           str(tmp_path / "r")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert not marker.exists()
+    assert not (tmp_path / "r").exists()
+
+
+def test_the_safe_loader_gives_the_same_policy_as_sb3s_loader():
+    pytest.importorskip("sb3_contrib")
+    from baselines.compare import model_path
+    from baselines.rl import ALGOS, RLAgent
+    from nbt_envs.metrics import run_episode
+    env = gym.make("nbt_envs/MugCup-v0", max_touches=5)
+    for algo in ALGOS:
+        path = model_path(algo, "nbt_envs/MugCup-v0")
+        safe, trusted = RLAgent(env, algo, path), RLAgent(env, algo, path, trusted=True)
+        for seed in range(2):
+            a, b = run_episode(env, safe, seed), run_episode(env, trusted, seed)
+            assert (a.touches, a.error_mm, a.entropy_bits) == (b.touches, b.error_mm,
+                                                               b.entropy_bits)
+
+
+# --- 2, 3, 9. a cache that heals --------------------------------------------------------
+
+def _cache_file(tmp_path, spec, spacing, action_set):
+    key = (spec.name, float(spacing), action_set)
+    return tmp_path / f"{spec.name}-{_cache.fingerprint(key, spec)}.npz"
+
+
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path))
+    monkeypatch.setattr(tables, "_TABLES", {})
+    return tmp_path
+
+
+def _reference(spec, spacing, action_set, monkeypatch):
+    monkeypatch.setenv("NBT_ENVS_CACHE", "off")
+    tables.clear_tables()
+    ref = tables.tables_for(spec, spacing, action_set)
+    tables.clear_tables()
+    return ref
+
+
+def _same_tables(a, b):
+    np.testing.assert_array_equal(a.travel, b.travel)
+    assert [c.name for c in a.candidates] == [c.name for c in b.candidates]
+    for x, y in zip(a.candidates, b.candidates, strict=True):
+        np.testing.assert_array_equal(x.positions, y.positions)
+
+
+def _corruptions(good: bytes, z):
+    """Broken files of every kind: empty, truncated, bit-flipped, and well-formed ones
+    whose contents do not fit the configuration."""
+    flipped = bytearray(good)
+    flipped[len(good) // 2] ^= 0xFF
+    yield "empty", b""
+    yield "truncated", good[: len(good) // 3]
+    yield "bit-flipped", bytes(flipped)
+    arrays = dict(z)
+    import io
+    for name, change in (
+            ("travel's last dim", lambda a: a.update(travel=a["travel"][..., :-5])),
+            ("float travel", lambda a: a.update(travel=a["travel"].astype(np.float64))),
+            ("travel out of range", lambda a: a.update(travel=a["travel"] * 0 + 30000)),
+            ("positions 10 m off", lambda a: a.update(positions=a["positions"] + 10.0)),
+            ("another fingerprint", lambda a: a.update(fingerprint=np.array("0" * 32))),
+            ("no fingerprint", lambda a: a.pop("fingerprint"))):
+        bad = {k: v.copy() for k, v in arrays.items()}
+        change(bad)
+        buf = io.BytesIO()
+        np.savez(buf, **bad)
+        yield name, buf.getvalue()
+
+
+def test_a_broken_cache_file_is_a_miss_that_heals(fresh_cache, monkeypatch):
+    spec = task.get("door_handle")
+    ref = _reference(spec, 0.01, "paper", monkeypatch)
+    monkeypatch.setenv("NBT_ENVS_CACHE", str(fresh_cache))
+    tables.tables_for(spec, 0.01, "paper")
+    path = _cache_file(fresh_cache, spec, 0.01, "paper")
+    good = path.read_bytes()
+    with np.load(path) as z:
+        cases = list(_corruptions(good, z))
+    assert len(cases) == 9
+    for name, data in cases:
+        path.write_bytes(data)
+        tables.clear_tables()
+        with pytest.warns(UserWarning, match=str(path.name)):
+            got = tables.tables_for(spec, 0.01, "paper")
+        _same_tables(got, ref)
+        assert path.read_bytes() != data, name          # replaced by a good file
+        tables.clear_tables()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")                # healed: read back silently
+            _same_tables(tables.tables_for(spec, 0.01, "paper"), ref)
+
+
+def test_a_fifo_at_the_cache_path_never_blocks(fresh_cache, monkeypatch):
+    # In a subprocess with a timeout: a reader that opened the FIFO would hang forever.
+    spec = task.get("door_handle")
+    path = _cache_file(fresh_cache, spec, 0.01, "paper")
+    os.mkfifo(path)
+    code = ("import warnings, nbt_envs\nfrom nbt_envs import tables, task\n"
+            "with warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n"
+            "    t = tables.tables_for(task.get('door_handle'), 0.01, 'paper')\n"
+            "print(len(t.candidates), any('not a regular file' in str(x.message) for x in w))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "NBT_ENVS_CACHE": str(fresh_cache)})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["3", "True"]
+    assert path.is_file()                                 # the FIFO was replaced
+
+
+def test_threads_writing_the_cache_at_once_never_collide(fresh_cache, monkeypatch):
+    spec = task.get("door_handle")
+    ref = _reference(spec, 0.01, "paper", monkeypatch)
+    monkeypatch.setenv("NBT_ENVS_CACHE", str(fresh_cache))
+    key = (spec.name, 0.01, "paper")
+    errors = []
+
+    def write():
+        try:
+            for _ in range(5):
+                _cache.store(key, spec, ref.candidates, ref.travel)
+        except Exception as err:        # any failure is the bug this test looks for
+            errors.append(err)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        threads = [threading.Thread(target=write) for _ in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    assert not errors
+    assert not list(fresh_cache.glob("*.tmp"))
+    _cands, travel = _cache.load(key, spec)
+    np.testing.assert_array_equal(travel, ref.travel)
+
+
+def test_the_cache_is_pruned_to_its_size_cap(fresh_cache, monkeypatch):
+    spec = task.get("door_handle")
+    ref = _reference(spec, 0.01, "paper", monkeypatch)
+    monkeypatch.setenv("NBT_ENVS_CACHE", str(fresh_cache))
+    size = None
+    for i in range(4):
+        key = (spec.name, 0.01 + i * 1e-4, "paper")
+        _cache.store(key, spec, ref.candidates, ref.travel)
+        size = size or next(fresh_cache.glob("*.npz")).stat().st_size
+        os.utime(_cache_file(fresh_cache, spec, 0.01 + i * 1e-4, "paper"), (i, i))
+    assert len(list(fresh_cache.glob("*.npz"))) == 4
+    monkeypatch.setenv("NBT_ENVS_CACHE_MAX_MB", str(2.5 * size / 1e6))
+    _cache.prune(fresh_cache)
+    left = sorted(p.name for p in fresh_cache.glob("*.npz"))
+    want = sorted(_cache_file(fresh_cache, spec, 0.01 + i * 1e-4, "paper").name for i in (2, 3))
+    assert left == want                                   # the two least recently used went
+
+
+# --- 4. the renderer follows the scene ---------------------------------------------------
+
+def test_render_follows_the_model_of_the_episode():
+    pytest.importorskip("mujoco")
+    env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper", render_mode="rgb_array")
+    env.reset(seed=0, options={"true_state": {"position": [0, 0, 0], "model": 0}})
+    env.render()
+    env.reset(seed=0, options={"true_state": {"position": [0, 0, 0], "model": 12}})
+    after = env.render()
+    fresh = gym.make("nbt_envs/Screwdriver-v0", action_set="paper", render_mode="rgb_array")
+    fresh.reset(seed=0, options={"true_state": {"position": [0, 0, 0], "model": 12}})
+    assert np.array_equal(after, fresh.render())
+    env.close()
+    fresh.close()
+
+
+# --- 5, 11. strict options and numbers ---------------------------------------------------
+
+@pytest.mark.parametrize("options, word", [
+    ({"true_state": {"position": [0, 0, 0], "radius": 0.014}}, "radius"),
+    ({"prior": {"kind": "uniform", "model_probabilites": [1.0]}}, "model_probabilites"),
+    ({"prior": {"kind": "uniform", "halfwidth": [0.01] * 3}}, "halfwidth"),
+    ({"prior": {"kind": "gaussian", "mean": [0, 0, 0], "std": [0.01] * 3, "sd": 1}}, "sd"),
+    ({"prior": {"kind": "uniform", "model_probabilities": [np.inf]}}, "model_probabilities"),
+    ({"prior": {"kind": "gaussian", "mean": [0.001, 0, 0], "std": [1e-200] * 3}}, "gaussian"),
+    ({"prior": {"kind": "gaussian", "mean": [1e200, 0, 0], "std": [0.01] * 3}}, "gaussian"),
+    ({"prior": {"kind": "uniform", "half_width": ["a", "b", "c"]}}, "half_width"),
+    ({"true_state": {"position": [True, 0, 0]}}, "position"),
+])
+def test_bad_reset_options_name_the_key(options, word):
+    env = gym.make(DOOR, action_set="paper").unwrapped
+    with pytest.raises(ValueError, match=word):
+        env.reset(seed=0, options=options)
+
+
+@pytest.mark.parametrize("kwargs, word", [
+    ({"sigma_p": 1e200}, "sigma_p"), ({"sigma_n": 1e200}, "sigma_n"),
+    ({"alpha": "0.01"}, "alpha"), ({"alpha": False}, "alpha"), ({"beta": np.nan}, "beta"),
+    ({"grid_spacing": "0.0025"}, "grid_spacing"), ({"gamma": True}, "gamma"),
+    ({"max_memory_gb": 0}, "max_memory_gb"),
+])
+def test_bad_numbers_name_the_argument_and_the_range(kwargs, word):
+    with pytest.raises(ValueError, match=word) as err:
+        gym.make(DOOR, action_set="paper", **kwargs)
+    assert "[" in str(err.value) or "(" in str(err.value) or "number" in str(err.value)
+
+
+def test_a_grid_too_large_is_refused_with_its_estimate():
+    with pytest.raises(ValueError, match=r"2,950,753 joint cells .* 1\.70 GB .*max_memory_gb"):
+        gym.make("nbt_envs/Screwdriver-v0", grid_spacing=0.001)
+
+
+def test_every_keyword_is_valid_or_a_clear_error():
+    pytest.importorskip("hypothesis")
+    from hypothesis import assume, given, settings
+    from hypothesis import strategies as st
+
+    junk = st.one_of(st.none(), st.booleans(), st.text(max_size=4),
+                     st.floats(allow_nan=True, allow_infinity=True), st.integers(-10, 10 ** 6),
+                     st.lists(st.floats(-1, 1), max_size=3))
+    valid = {"alpha": st.floats(0, 0.5), "beta": st.floats(0, 0.5),
+             "sigma_p": st.floats(0, 0.01), "sigma_n": st.floats(0, 0.5),
+             "max_touches": st.integers(1, 20), "gamma": st.floats(0, 10),
+             "threshold": st.floats(1e-4, 0.1), "model_threshold": st.floats(0.01, 1.0),
+             "grid_spacing": st.sampled_from([0.01, 0.02]),
+             "action_set": st.sampled_from(["paper", "generated"]),
+             "render_mode": st.sampled_from([None, "rgb_array"])}
+    keys = sorted(valid)
+
+    @settings(max_examples=150, deadline=None, database=None)
+    @given(st.dictionaries(st.sampled_from(keys), junk, max_size=3),
+           st.fixed_dictionaries({}, optional={k: v for k, v in valid.items()}))
+    def check(bad, good):
+        spacing = bad.get("grid_spacing")
+        # A junk value that happens to be a valid spacing would start a new precompute.
+        assume(not (isinstance(spacing, (int, float)) and not isinstance(spacing, bool)
+                    and 0.001 <= spacing <= 0.02))
+        kwargs = {**good, **bad}
+        try:
+            env = nbt_envs.DoorHandleEnv(**kwargs)        # the constructor itself
+        except (ValueError, TypeError) as err:
+            assert any(k in str(err) for k in bad), (kwargs, err)
+            return
+        env.reset(seed=0)
+
+    check()
+
+
+def test_every_reset_option_is_valid_or_a_clear_error():
+    pytest.importorskip("hypothesis")
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    env = gym.make("nbt_envs/MugCup-v0", action_set="paper", grid_spacing=0.01).unwrapped
+    num = st.floats(allow_nan=True, allow_infinity=True)
+    vec = st.one_of(st.lists(num, min_size=0, max_size=4), num, st.text(max_size=3),
+                    st.lists(st.floats(-0.02, 0.02), min_size=3, max_size=3))
+    prior = st.fixed_dictionaries(
+        {"kind": st.sampled_from(["uniform", "gaussian", "array", "beta", 3])},
+        optional={"half_width": vec, "centre": vec, "mean": vec, "std": vec,
+                  "model_probabilities": vec, "probabilities": vec, "typo": vec})
+    truth = st.fixed_dictionaries({"position": vec}, optional={
+        "model": st.one_of(st.integers(-2, 3), st.sampled_from(["mug", "cup", "pot"]),
+                           st.booleans()), "radius": num})
+    options = st.fixed_dictionaries({}, optional={"prior": st.one_of(prior, st.none(), num),
+                                                  "true_state": st.one_of(truth, st.none()),
+                                                  "seed_typo": num})
+
+    @settings(max_examples=300, deadline=None, database=None)
+    @given(options)
+    def check(opts):
+        try:
+            env.reset(seed=0, options=opts)
+        except (ValueError, TypeError) as err:
+            text = str(err)
+            assert "options" in text or any(k in text for k in opts), (opts, err)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)     # no NaN arithmetic on the way
+        check()
+
+
+# --- 6, 10. the command line: checked outputs, one-line errors ---------------------------
+
+@pytest.mark.parametrize("argv, needle", [
+    (["run", "--env", "DoorHandle-v0", "--seed", "-1"], "--seed: must be an integer"),
+    (["run", "--env", "DoorHandle-v0", "--episodes", "99999999999999999999"], "at most"),
+    (["run", "--env", "DoorHandle-v0", "--out", "{file}"], "is not a folder"),
+    (["run", "--env", "DoorHandle-v0", "--out", "{file}/x"], "a file"),
+    (["compare", "--out", "{file}"], "is not a folder"),
+    (["train", "--algo", "ppo", "--env", "DoorHandle-v0", "--out", "{file}"], "not a folder"),
+    (["figures", "--out", "{file}/y"], "a file"),
+    (["bench", "decide", "--json", "{dir}"], "is a folder"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "nbt", "--model", "x.zip"], "takes no model"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "ppo", "--model", "{dqn}", "--episodes", "1",
+      "--out", "{dir}/r"], "is a dqn model, not ppo"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "nbt", "--trust-model"], "--trust-model"),
+])
+def test_bad_command_lines_fail_fast_with_one_line(argv, needle, tmp_path):
+    from baselines.compare import model_path
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    argv = [a.format(file=afile, dir=tmp_path, dqn=model_path("dqn", DOOR)) for a in argv]
+    proc = subprocess.run([sys.executable, "-m", "baselines.cli", *argv], capture_output=True,
+                          text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], proc.stderr
+    assert afile.read_text() == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]    # nothing left behind
+
+
+# --- 7. results whole or absent -----------------------------------------------------------
+
+def test_an_interrupted_compare_leaves_the_previous_results_whole(tmp_path, monkeypatch):
+    from baselines import compare as cmp
+    from baselines import io
+    from baselines.cli import main
+    out = tmp_path / "results"
+    assert main(["compare", "--quick", "--episodes", "1", "--max-touches", "1", "--out",
+                 str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    calls = []
+
+    def interrupted(path, rows, fieldnames=None):
+        calls.append(path)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return io.write_csv(path, rows, fieldnames)
+
+    monkeypatch.setattr(cmp, "write_csv", interrupted)
+    assert main(["compare", "--quick", "--episodes", "1", "--max-touches", "1", "--seed", "5",
+                 "--out", str(out)]) == 130
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
+
+
+# --- 8. no writable numba cache -----------------------------------------------------------
+
+def test_kernels_compile_without_a_writable_cache():
+    from nbt_envs._jit import njit
+    ns = {}
+    exec("def f(x):\n    return x + 1\n", ns)       # numba finds no cache location for it
+    assert njit(nogil=True)(ns["f"])(41) == 42
+
+
+def test_a_read_only_install_with_an_unwritable_home_imports(tmp_path):
+    # numba's cache locators all refused (as on a read-only install): the package imports
+    # and steps.
+    code = ("import numba.core.caching as c\n"
+            "c.CacheImpl._locator_classes = []\n"
+            "import gymnasium as gym, nbt_envs\n"
+            "e = gym.make('nbt_envs/DoorHandle-v0', action_set='paper', grid_spacing=0.01)\n"
+            "e.reset(seed=0); print(e.step(0)[1] >= 0)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "HOME": str(tmp_path / "nohome")})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "True"
+
+
+# --- 12. training never writes into the package -------------------------------------------
+
+def test_compare_train_writes_models_under_the_output_folder(tmp_path, monkeypatch):
+    pytest.importorskip("sb3_contrib")
+    from baselines import compare as cmp
+    from baselines import rl
+    seen = []
+
+    def fake_train(algo, env_id, steps, seed, out, progress=True, **kw):
+        seen.append(Path(out))
+        raise KeyboardInterrupt        # stop after the first: only the path matters here
+
+    monkeypatch.setattr(rl, "train", fake_train)
+    with pytest.raises(KeyboardInterrupt):
+        cmp.compare(1, 0, tmp_path / "out", train=True, train_steps=10)
+    assert seen and seen[0].is_relative_to(tmp_path / "out" / "models")
+    assert not seen[0].is_relative_to(ROOT / "baselines")
