@@ -78,6 +78,8 @@ class DoorHandleEnv(TouchEnv):
     * ``threshold`` (0.003 m, in (0, 0.1]): position uncertainty that ends the episode.
     * ``model_threshold`` (0.95, in (0, 1]): probability the most likely model must
       reach (the door has one model).
+    * ``max_memory_gb`` (1.0): a grid whose memory estimate passes this is refused (the
+      error gives the estimate).
 
     The belief uses the same noise, with alpha and beta at least 1e-3 and sigma_p,
     sigma_n widened by the cell's extent (:class:`nbt_envs.sensing.MeasurementModel`).

@@ -81,7 +81,7 @@ class ScrewdriverEnv(TouchEnv):
     ## Arguments
     As ``DoorHandle-v0``: ``alpha``, ``beta``, ``sigma_p``, ``sigma_n``, ``grid_spacing``,
     ``max_touches``, ``gamma``, ``action_set``, ``render_mode``, ``threshold``,
-    ``model_threshold``. ``info`` adds ``radius_error_mm`` and ``estimate["radius"]``
+    ``model_threshold``, ``max_memory_gb``. ``info`` adds ``radius_error_mm`` and ``estimate["radius"]``
     (posterior mean radius, m).
 
     ## Version History
