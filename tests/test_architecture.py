@@ -110,8 +110,13 @@ def test_env_modules_stay_short():
 
 
 def test_the_cache_fingerprint_covers_every_module_the_precompute_imports():
+    # By path within the package: the installed copy (CI) or this tree.
+    import nbt_envs
     from nbt_envs import _cache
-    files = {str(p) for p in _cache.module_closure("nbt_envs.tables")}
-    for m in _closure("nbt_envs.tables") | {"nbt_envs.tables"}:
-        assert str(MODULES[m]) in files, m
-    assert str(MODULES["nbt_envs._kernels"]) in files and str(MODULES["nbt_envs.geometry"]) in files
+    installed = Path(nbt_envs.__file__).resolve().parent
+    files = {str(Path(p).resolve().relative_to(installed))
+             for p in _cache.module_closure("nbt_envs.tables")}
+    want = {str(MODULES[m].relative_to(ROOT / "nbt_envs"))
+            for m in _closure("nbt_envs.tables") | {"nbt_envs.tables"}}
+    assert want <= files, want - files
+    assert {"_kernels.py", "geometry.py", "sensing.py", "candidates.py"} <= files
