@@ -2,7 +2,8 @@
 
 Subcommands: ``compare`` (every agent on every task: the main job), ``run`` (one agent,
 one task, N episodes, metrics; ``--video``), ``train`` (an SB3 comparator), ``figures``
-(the papers' results), ``bench touch|scenes|envs|decide`` (speed). Bad arguments exit
+(the papers' results), ``bench touch|scenes|envs|decide`` (speed), ``diagnose
+tactile|truth`` (does the measurement model keep the truth). Bad arguments exit
 non-zero with a one-line message.
 """
 
@@ -268,6 +269,34 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_diagnose(args) -> int:
+    from baselines import diagnose
+
+    if args.json:
+        check_writable_file(args.json)
+    n = args.n or (400 if args.what == "tactile" else 50)
+    desc = "touches" if args.what == "tactile" else "episodes"
+    bar, tick = _progress(n * len(diagnose.task.benchmark_tasks()), desc)
+    rows = diagnose.diagnose(args.what, n, args.seed, progress=tick)
+    bar.close()
+    if args.what == "tactile":
+        cols = [("env", "env", ""), ("touches", "touches", "d"), ("contacts", "real contacts", "d"),
+                ("at_floor", "true cell at the floor", "d"),
+                ("at_floor_share", "share", ".2%"),
+                ("median_log_ratio", "median log(factor / floor)", ".1f")]
+    else:
+        cols = [("env", "env", ""), ("episodes", "NBT episodes", "d"),
+                ("lost", f"true cell below the {diagnose.TAIL:g} quantile", "d"),
+                ("lost_share", "share", ".1%"),
+                ("min_mass_below", "least mass below the true cell", ".2e")]
+    print(_table(rows, cols))
+    print(f"machine: {_machine()}")
+    if args.json:
+        write_file_atomically(args.json, json.dumps({"machine": _machine(), "rows": rows},
+                                                    indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from nbt_envs import task
 
@@ -324,6 +353,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "100k door and mug, 50k screwdriver)")
     c.add_argument("--out", default="results", help="output folder (default results)")
     c.set_defaults(func=cmd_compare)
+    d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")
+    d.add_argument("what", choices=["tactile", "truth"],
+                   help="tactile: share of simulated real contacts whose true cell's tactile "
+                        "factor is at its floor; truth: share of NBT episodes whose true cell "
+                        "ends in the posterior's far tail")
+    d.add_argument("-n", type=_positive_int, default=None,
+                   help="touches per task (tactile, default 400) or episodes (truth, 50)")
+    d.add_argument("--seed", type=_seed, default=0)
+    d.add_argument("--json", help="also write the table as JSON to this path")
+    d.set_defaults(func=cmd_diagnose)
     f = sub.add_parser("figures", help="reproduce the papers' results (PNGs + figures.json)")
     f.add_argument("--out", default="results/figures", help="output folder")
     f.set_defaults(func=cmd_figures)

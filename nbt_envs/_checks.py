@@ -55,3 +55,12 @@ def check_action(action, n: int) -> int:
     if not 0 <= a < n:
         raise ValueError(f"action must be in [0, {n - 1}], got {a}")
     return a
+
+
+def check_diffusion(value, spacing: float) -> tuple[float, float, float]:
+    """Eq. 1's per-touch displacement (m, standard deviation): one number or one per axis,
+    each in [0, spacing / 2] (a small diffusion on the grid), as a 3-tuple."""
+    vals = value if isinstance(value, (tuple, list, np.ndarray)) else (value,) * 3
+    if len(vals) != 3:
+        raise ValueError(f"diffusion must be a number or 3 numbers (m), got {value!r}")
+    return tuple(check_number("diffusion", v, 0.0, spacing / 2) for v in vals)

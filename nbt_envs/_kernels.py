@@ -6,7 +6,8 @@ Each kernel has a plain numpy reference in the module that owns the concept, and
 * :func:`_sdf`: :func:`nbt_envs.geometry.signed_distance` (closed forms per primitive);
 * :func:`_density`: :func:`nbt_envs.sensing.tactile_log_density` (Eqs. 10-11);
 * :func:`_block_bounds`: :func:`nbt_envs.geometry.near_blocks`;
-* :func:`tactile_factor_all`: :func:`nbt_envs.geometry.near_surface_distance` then
+* :func:`_alignment`: :func:`nbt_envs.geometry.surface_alignment`;
+* :func:`tactile_factor_all`: :func:`nbt_envs.geometry.surface_terms` then
   :func:`nbt_envs.sensing.tactile_log_density`;
 * :func:`bayes_update`: :func:`nbt_envs.belief.bayes_reference`;
 * :func:`touch_update_q`: :meth:`nbt_envs.inference.InferenceModel.log_likelihood` (Eq. 9
@@ -79,10 +80,73 @@ def _sdf(kind, px, py, pz, s0, s1, s2):
 
 
 @njit(nogil=True, error_model="numpy")
-def _density(d, dx, dy, dz, sp, sn, norm):
+def _alignment(kind, px, py, pz, s0, s1, s2, gx, gy, gz, nx, ny, nz, sdf, reach, window):
+    """The best alignment (cosine) of the measured normal (nx, ny, nz) with the normals of
+    one primitive's surface near the local point (px, py, pz): the faces within
+    ``|sdf| + reach`` of it and the edges between them (the cone of their normals), a
+    curved side's normals over ``window`` (m) of arc. (gx, gy, gz): the SDF gradient."""
+    ad = abs(sdf) + reach
+    if kind == _BOX:
+        q = (px, py, pz)
+        h = (s0, s1, s2)
+        c = (nx, ny, nz)
+        o0, o1, o2 = max(abs(px) - s0, 0.0), max(abs(py) - s1, 0.0), max(abs(pz) - s2, 0.0)
+        oo = o0 * o0 + o1 * o1 + o2 * o2
+        o = (o0, o1, o2)
+        pos = 0.0
+        mx = -2.0
+        for i in range(3):
+            best = -2.0
+            for sign in (-1.0, 1.0):      # both faces: a thin part's far face may be near
+                a = sign * q[i] - h[i]
+                if math.sqrt(a * a + oo - o[i] * o[i]) <= ad:
+                    best = max(best, sign * c[i])
+            if best > -2.0:
+                mx = max(mx, best)
+                pos += max(best, 0.0) ** 2
+        if mx == -2.0:
+            return gx * nx + gy * ny + gz * nz
+        return math.sqrt(pos) if pos > 0.0 else mx
+    if kind == _CYL:
+        rho = math.sqrt(px * px + py * py)
+        side = math.sqrt((rho - s0) ** 2 + max(abs(pz) - s1, 0.0) ** 2) <= ad
+        out = max(rho - s0, 0.0) ** 2
+        cz = -2.0
+        for sign in (-1.0, 1.0):          # both caps of a short cylinder may be near
+            if math.sqrt((sign * pz - s1) ** 2 + out) <= ad:
+                cz = max(cz, sign * nz)
+        cap = cz > -2.0
+        hn = math.sqrt(nx * nx + ny * ny)
+        r = -2.0
+        if side:
+            if rho > 1e-12 and hn > 0.0:
+                cphi = min(max((nx * px + ny * py) / (rho * hn), -1.0), 1.0)
+                theta = math.asin(min(1.0, window / s0))
+                r = hn * math.cos(max(0.0, math.acos(cphi) - theta))
+            else:
+                r = hn
+        if side and cap:
+            if r > 0.0 or cz > 0.0:
+                return math.sqrt(max(r, 0.0) ** 2 + max(cz, 0.0) ** 2)
+            return max(r, cz)
+        if side:
+            return r
+        if cap:
+            return cz
+        return gx * nx + gy * ny + gz * nz
+    c = min(max(gx * nx + gy * ny + gz * nz, -1.0), 1.0)
+    if kind == _PLANE:
+        return c
+    theta = math.asin(min(1.0, window / s0))          # sphere, capsule: their radius
+    return math.cos(max(0.0, math.acos(c) - theta))
+
+
+@njit(nogil=True, error_model="numpy")
+def _density(d, nterm, sp, sn, norm):
     """Eqs. 10-11 log density of a measured contact for a surface at distance ``d`` whose
-    normal differs from the measured one by (dx, dy, dz), before the floor."""
-    return norm - 0.5 * (d / sp) ** 2 - 0.5 * (dx * dx + dy * dy + dz * dz) / (sn * sn)
+    best-aligned normal differs from the measured one by ``nterm`` (squared), before the
+    floor."""
+    return norm - 0.5 * (d / sp) ** 2 - 0.5 * nterm / (sn * sn)
 
 
 @njit(nogil=True, error_model="numpy")
@@ -136,57 +200,67 @@ def bayes_update(log, ll, new_log, p):
 
 
 @njit(nogil=True, error_model="numpy")
-def tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out):
+def tactile_factor(best, nterm, cutoff, sp, sn, norm, floor, out):
     """out *= exp(Eqs. 10-11 log density) per cell, floored (the floor beyond the cutoff),
-    for the surface distance ``best`` and normal ``normal`` of each cell."""
+    for the surface distance ``best`` and the normal term ``nterm`` (|n_model - n|^2 of
+    the best-aligned model normal) of each cell."""
     flat_b = best.ravel()
-    flat_n = normal.reshape(-1, 3)
+    flat_n = nterm.ravel()
     ef = math.exp(floor)
     for c in range(flat_b.shape[0]):
         d = flat_b[c]
         if abs(d) > cutoff:
             out[c] *= ef
             continue
-        dx = flat_n[c, 0] - n[0]
-        dy = flat_n[c, 1] - n[1]
-        dz = flat_n[c, 2] - n[2]
-        out[c] *= math.exp(max(_density(d, dx, dy, dz, sp, sn, norm), floor))
+        out[c] *= math.exp(max(_density(d, flat_n[c], sp, sn, norm), floor))
 
 
 @njit(nogil=True, error_model="numpy")
 def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0, ax1, ax2,
-                       cutoff, sp, sn, norm, floor, best, normal, out):
-    """:func:`tactile_factor` for every model at once: the distance from ``z - x`` to each
-    model's union of primitives (``owner[p]``: the model of primitive p), evaluated on
-    each primitive's block of cells (within ``cutoff`` of its world box of half-extents
-    ``ext``; for a half-space, ``plane_axis`` = +/-(1 + axis) of its axis-aligned normal,
-    0 if tilted), then out[m, c] *= exp(density) with the floor beyond the cutoff.
-    ``best`` (M, nx, ny, nz) and ``normal`` (M, nx, ny, nz, 3) are scratch."""
+                       cutoff, sp, sn, norm, floor, reach, window, best, nterm, out):
+    """:func:`tactile_factor` for every model at once (``owner[p]``: the model of primitive
+    p), on each primitive's block of cells (:func:`_block_bounds`). Pass 1: the distance
+    from ``z - x`` to each model's union of primitives. Pass 2: the normal term, from the
+    primitives whose surface is within ``reach`` of the union's there (never a face
+    buried in another primitive), each offering the normals of its faces, edges and curved
+    sides near the point (:func:`_alignment`). ``best`` and ``nterm`` (M, nx, ny, nz) are
+    scratch."""
     best[:] = np.inf
+    nterm[:] = np.inf
     axes = (ax0, ax1, ax2)
     lo = np.empty(3, np.int64)
     hi = np.empty(3, np.int64)
-    for p in range(kinds.shape[0]):
-        _block_bounds(kinds[p], plane_axis[p], pos[p], ext[p], z, axes, cutoff, lo, hi)
-        m = owner[p]
-        R = rot[p]
-        for i in range(lo[0], hi[0]):
-            for j in range(lo[1], hi[1]):
-                for k in range(lo[2], hi[2]):
-                    wx = z[0] - ax0[i] - pos[p, 0]
-                    wy = z[1] - ax1[j] - pos[p, 1]
-                    wz = z[2] - ax2[k] - pos[p, 2]
-                    px = wx * R[0, 0] + wy * R[1, 0] + wz * R[2, 0]
-                    py = wx * R[0, 1] + wy * R[1, 1] + wz * R[2, 1]
-                    pz = wx * R[0, 2] + wy * R[1, 2] + wz * R[2, 2]
-                    d, gx, gy, gz = _sdf(kinds[p], px, py, pz, size[p, 0], size[p, 1],
-                                         size[p, 2])
-                    if d < best[m, i, j, k]:
-                        best[m, i, j, k] = d
-                        normal[m, i, j, k, 0] = R[0, 0] * gx + R[0, 1] * gy + R[0, 2] * gz
-                        normal[m, i, j, k, 1] = R[1, 0] * gx + R[1, 1] * gy + R[1, 2] * gz
-                        normal[m, i, j, k, 2] = R[2, 0] * gx + R[2, 1] * gy + R[2, 2] * gz
-    tactile_factor(best, normal, n, cutoff, sp, sn, norm, floor, out)
+    for sweep in range(2):
+        for p in range(kinds.shape[0]):
+            _block_bounds(kinds[p], plane_axis[p], pos[p], ext[p], z, axes, cutoff, lo, hi)
+            m = owner[p]
+            R = rot[p]
+            # The measured normal in the primitive's frame.
+            lnx = n[0] * R[0, 0] + n[1] * R[1, 0] + n[2] * R[2, 0]
+            lny = n[0] * R[0, 1] + n[1] * R[1, 1] + n[2] * R[2, 1]
+            lnz = n[0] * R[0, 2] + n[1] * R[1, 2] + n[2] * R[2, 2]
+            for i in range(lo[0], hi[0]):
+                for j in range(lo[1], hi[1]):
+                    for k in range(lo[2], hi[2]):
+                        wx = z[0] - ax0[i] - pos[p, 0]
+                        wy = z[1] - ax1[j] - pos[p, 1]
+                        wz = z[2] - ax2[k] - pos[p, 2]
+                        px = wx * R[0, 0] + wy * R[1, 0] + wz * R[2, 0]
+                        py = wx * R[0, 1] + wy * R[1, 1] + wz * R[2, 1]
+                        pz = wx * R[0, 2] + wy * R[1, 2] + wz * R[2, 2]
+                        d, gx, gy, gz = _sdf(kinds[p], px, py, pz, size[p, 0], size[p, 1],
+                                             size[p, 2])
+                        if sweep == 0:
+                            if d < best[m, i, j, k]:
+                                best[m, i, j, k] = d
+                        elif d <= best[m, i, j, k] + reach:
+                            c = _alignment(kinds[p], px, py, pz, size[p, 0], size[p, 1],
+                                           size[p, 2], gx, gy, gz, lnx, lny, lnz, d, reach,
+                                           window)
+                            t = max(2.0 - 2.0 * c, 0.0)
+                            if t < nterm[m, i, j, k]:
+                                nterm[m, i, j, k] = t
+    tactile_factor(best, nterm, cutoff, sp, sn, norm, floor, out)
 
 
 @njit(nogil=True, error_model="numpy")

@@ -112,6 +112,30 @@ class Belief:
         p.setflags(write=False)
         self._p = p
 
+    def diffuse(self, steps) -> None:
+        """Eq. 1's prediction for a small random displacement: per axis, a share
+        ``steps[i]`` of each cell's mass moves to each neighbour (the flux of a Gaussian
+        displacement through a cell's faces, :func:`diffusion_share`); the grid's edges
+        reflect, so no mass is lost. ``steps`` (3,) in [0, 1/3]."""
+        w = np.asarray(steps, dtype=float)
+        if w.shape != (3,) or np.any(~(w >= 0)) or np.any(w > 1 / 3):
+            raise ValueError(f"steps must be 3 shares in [0, 1/3], got {steps!r}")
+        if not w.any():
+            return
+        p = np.array(self.probs)
+        for i, share in enumerate(w):
+            if share == 0 or p.shape[i + 1] == 1:
+                continue
+            ax = i + 1
+            lo = np.take(p, [0], axis=ax)
+            hi = np.take(p, [-1], axis=ax)
+            left = np.concatenate([lo, np.take(p, range(p.shape[ax] - 1), axis=ax)], axis=ax)
+            right = np.concatenate([np.take(p, range(1, p.shape[ax]), axis=ax), hi], axis=ax)
+            p = (1.0 - 2.0 * share) * p + share * (left + right)
+        p /= p.sum()
+        with np.errstate(divide="ignore"):
+            self.assign(np.log(p), p)
+
     def probabilities(self) -> np.ndarray:
         """bel(x, m) as probabilities, shape :attr:`shape`, summing to 1 (a copy)."""
         return self.probs.copy()
@@ -196,3 +220,10 @@ def entropy_reference(p: np.ndarray) -> float:
     p = np.asarray(p, dtype=float).ravel()
     live = p > 0
     return float(-(p[live] * np.log(p[live])).sum())
+
+
+def diffusion_share(sigma: float, spacing: float) -> float:
+    """The share of a cell's mass that a Gaussian displacement of standard deviation
+    ``sigma`` carries into one neighbour, the cell's mass uniform within it:
+    sigma / (spacing sqrt(2 pi)) (exact to first order for sigma << spacing)."""
+    return float(sigma) / (float(spacing) * np.sqrt(2.0 * np.pi))

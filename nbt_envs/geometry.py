@@ -45,11 +45,26 @@ from nbt_envs.actions import TouchAction
 from nbt_envs.hand import PARTS, HandModel
 from nbt_envs.sensing import step_index
 
-__all__ = ["PARTS", "HandModel", "PackedPrimitives", "PartMotion", "Primitive",
-           "first_contact_steps", "first_contact_travel", "leading_clearance",
-           "near_blocks", "near_surface_distance", "object_primitives", "plane_axis",
-           "projected_extent",
-           "ray_interval", "signed_distance", "steps_from_travel"]
+__all__ = [
+    "PARTS",
+    "HandModel",
+    "PackedPrimitives",
+    "PartMotion",
+    "Primitive",
+    "first_contact_steps",
+    "first_contact_travel",
+    "leading_clearance",
+    "near_blocks",
+    "near_surface_distance",
+    "object_primitives",
+    "plane_axis",
+    "projected_extent",
+    "ray_interval",
+    "signed_distance",
+    "steps_from_travel",
+    "surface_alignment",
+    "surface_terms",
+]
 
 G = mujoco.mjtGeom
 _SUPPORTED = (G.mjGEOM_PLANE, G.mjGEOM_SPHERE, G.mjGEOM_CAPSULE, G.mjGEOM_CYLINDER, G.mjGEOM_BOX)
@@ -326,6 +341,82 @@ def near_surface_distance(prims: list[Primitive], point, axes, cutoff: float):
     best[far] = np.inf
     normal[far] = 0.0
     return best, normal
+
+
+def surface_alignment(kind, p, size, grad, n, sdf, reach: float, window: float) -> np.ndarray:
+    """The best alignment (cosine) of the measured normal ``n`` (the primitive's frame) with
+    the normals of a primitive's surface near each local point ``p`` (N, 3): the faces within
+    ``|sdf| + reach`` of it and the edges between them (the cone of their normals), a
+    curved side's normals over ``window`` (m) of arc, else the SDF gradient ``grad``.
+    The numpy reference of ``_kernels._alignment``."""
+    s = np.asarray(size, dtype=float)
+    near = np.abs(sdf) + reach
+    g = np.clip(grad @ n, -1.0, 1.0)
+    if kind == G.mjGEOM_BOX:
+        o = np.maximum(np.abs(p) - s[:3], 0.0)
+        oo = (o ** 2).sum(axis=1)
+        pos = np.zeros(len(p))
+        mx = np.full(len(p), -2.0)
+        for i in range(3):
+            best = np.full(len(p), -2.0)
+            for sign in (-1.0, 1.0):      # both faces: a thin part's far face may be near
+                a = sign * p[:, i] - s[i]
+                sel = np.sqrt(a ** 2 + oo - o[:, i] ** 2) <= near
+                best = np.where(sel, np.maximum(best, sign * n[i]), best)
+            found = best > -2.0
+            mx = np.where(found, np.maximum(mx, best), mx)
+            pos = pos + np.where(found, np.maximum(best, 0.0) ** 2, 0.0)
+        return np.where(mx == -2.0, g, np.where(pos > 0, np.sqrt(pos), mx))
+    if kind == G.mjGEOM_CYLINDER:
+        rho = np.hypot(p[:, 0], p[:, 1])
+        az = np.abs(p[:, 2])
+        side = np.sqrt((rho - s[0]) ** 2 + np.maximum(az - s[1], 0.0) ** 2) <= near
+        out = np.maximum(rho - s[0], 0.0) ** 2
+        cz = np.full(len(p), -2.0)
+        for sign in (-1.0, 1.0):          # both caps of a short cylinder may be near
+            sel = np.sqrt((sign * p[:, 2] - s[1]) ** 2 + out) <= near
+            cz = np.where(sel, np.maximum(cz, sign * n[2]), cz)
+        cap = cz > -2.0
+        hn = float(np.hypot(n[0], n[1]))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cphi = np.clip((n[0] * p[:, 0] + n[1] * p[:, 1]) / (rho * hn), -1.0, 1.0)
+        theta = np.arcsin(min(1.0, window / s[0]))
+        r = np.where((rho > 1e-12) & (hn > 0),
+                     hn * np.cos(np.maximum(0.0, np.arccos(np.nan_to_num(cphi)) - theta)), hn)
+        r = np.where(side, r, -2.0)
+        both = np.where((r > 0) | (cz > 0),
+                        np.sqrt(np.maximum(r, 0.0) ** 2 + np.maximum(cz, 0.0) ** 2),
+                        np.maximum(r, cz))
+        return np.where(side & cap, both, np.where(side, r, np.where(cap, cz, g)))
+    if kind == G.mjGEOM_PLANE:
+        return g
+    theta = np.arcsin(min(1.0, window / s[0]))          # sphere, capsule: their radius
+    return np.cos(np.maximum(0.0, np.arccos(g) - theta))
+
+
+def surface_terms(prims: list[Primitive], point, normal, axes, cutoff: float, reach: float,
+                  window: float):
+    """For every offset ``x`` of the grid ``axes``: the signed distance from ``point - x`` to
+    the union of ``prims`` (exact within ``cutoff``, ``inf`` beyond) and the normal term of
+    Eq. 11, the squared difference between the measured ``normal`` and the best-aligned
+    normal of the surface near the point (:func:`surface_alignment`) over the primitives
+    whose own distance is within ``reach`` of the union's (a face buried in another
+    primitive never counts). Shapes (nx, ny, nz) each. The numpy reference of the compiled
+    update's tactile term (``_kernels.tactile_factor_all``)."""
+    z = np.asarray(point, dtype=float)
+    n = np.asarray(normal, dtype=float)
+    best, _ = near_surface_distance(prims, z, axes, cutoff)
+    nterm = np.full(best.shape, np.inf)
+    for prim, lo, hi in near_blocks(prims, z, axes, cutoff):
+        block = tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
+        sub = np.meshgrid(*(a[sl] for a, sl in zip(axes, block, strict=True)), indexing="ij")
+        q = ((z - np.stack([g.ravel() for g in sub], axis=1)) - prim.pos) @ prim.rot
+        d, grad = _sdf_local(prim.kind, q, prim.size)
+        keep = d <= best[block].ravel() + reach
+        c = surface_alignment(prim.kind, q, prim.size, grad, prim.rot.T @ n, d, reach, window)
+        t = np.where(keep, np.maximum(2.0 - 2.0 * c, 0.0), np.inf).reshape(sub[0].shape)
+        nterm[block] = np.minimum(nterm[block], t)
+    return best, nterm
 
 
 _KERNEL_KIND = {G.mjGEOM_BOX: 0, G.mjGEOM_CYLINDER: 1, G.mjGEOM_CAPSULE: 2,

@@ -23,7 +23,7 @@ import numpy as np
 from nbt_envs._kernels import run_sums, tactile_factor_all, touch_update_q
 from nbt_envs.actions import TouchAction
 from nbt_envs.belief import Belief
-from nbt_envs.geometry import PackedPrimitives, near_surface_distance
+from nbt_envs.geometry import PackedPrimitives, surface_terms
 from nbt_envs.sensing import (
     TRAVEL_QUANTUM,
     Measurement,
@@ -173,28 +173,31 @@ class InferenceModel:
 
     def tactile_factor(self, z: Measurement) -> tuple[np.ndarray, float]:
         """Eqs. 10-11 in linear form: (exp(density) per joint cell, exp(false-positive
-        density)) over every flagged surface of ``z``."""
+        density)) over every flagged surface of ``z``; the normal scored against the
+        best-aligned normal of the surfaces near the contact (faces, edges, curved sides
+        over the cell's extent), not the nearest face's alone."""
         mm = self.measurement
         sp, sn = mm.sigma_p, mm.sigma_n
         norm, floor1, cutoff = mm.log_norm, mm.tactile_floor, mm.cutoff
         axes = self.axes
         out = np.ones(self.n_cells)
         if self._scratch is None:
-            self._scratch = (np.empty(self.shape), np.empty((*self.shape, 3)))
-        best, normal = self._scratch
+            self._scratch = (np.empty(self.shape), np.empty(self.shape))
+        best, nterm = self._scratch
         pk = self.tables.packed
         for point, nrm in zip(z.points, z.normals, strict=True):
             tactile_factor_all(pk.kinds, pk.pos, pk.rot, pk.size, pk.ext, pk.plane_axis,
                                pk.owner, point, nrm, axes[0], axes[1], axes[2], cutoff, sp, sn,
-                               norm, floor1, best, normal, out)
+                               norm, floor1, mm.surface_reach, mm.normal_window, best, nterm,
+                               out)
         return out, math.exp(floor1 * len(z.points))
 
     def log_likelihood(self, a: int, z: Measurement) -> np.ndarray:
         """The log-likelihood of ``z`` per joint cell (shape :attr:`shape`) in numpy, the
         reference of :meth:`update`: Eq. 9 integrated over each cell
         (:func:`nbt_envs.sensing.cell_contact_log_likelihood`), the tactile term from the
-        surface distance and normal (:func:`nbt_envs.geometry.near_surface_distance`,
-        :func:`nbt_envs.sensing.tactile_log_density`)."""
+        surface distance and the best-aligned normal (:func:`nbt_envs.geometry.
+        surface_terms`, :func:`nbt_envs.sensing.tactile_log_density`)."""
         cand = self.candidates[a]
         mm = self.measurement
         u = self.travel[a] / TRAVEL_QUANTUM                 # (models, cells), in steps
@@ -212,6 +215,7 @@ class InferenceModel:
         out = np.zeros(self.shape)
         for point, nrm in zip(z.points, z.normals, strict=True):
             for m, prims in enumerate(self.tables.prims):
-                d, model_normal = near_surface_distance(prims, point, self.axes, mm.cutoff)
-                out[m] += tactile_log_density(d, model_normal, nrm, mm)
+                d, nterm = surface_terms(prims, point, nrm, self.axes, mm.cutoff,
+                                         mm.surface_reach, mm.normal_window)
+                out[m] += tactile_log_density(d, nterm, mm)
         return out.reshape(self.n_models, -1), mm.tactile_floor * len(z.points)

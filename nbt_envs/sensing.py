@@ -276,6 +276,9 @@ NORMAL_SLACK = 0.05
 """Spread added (in quadrature) to sigma_n: the model's normals are those of its faces."""
 CONTACT_SLACK = 5e-4
 """Model slack (m) added to the half-cell spread of a cell's first contact."""
+SURFACE_REACH_SIGMAS = 2.0
+"""The surfaces (faces, edges) within this many sigma_p of the nearest one count as near
+the contact: a measured normal is scored against the best-aligned of them."""
 FLOOR_SIGMAS = 3.0
 """The tactile density is floored at that of a reading this many sigma off in both
 position and normal: a reading the model cannot explain never zeroes a cell."""
@@ -289,7 +292,10 @@ class MeasurementModel:
     ``sigma_n``: the tactile spreads, widened by the cell's own extent (a cell stands for
     every state within it, uniform per axis: variance spacing^2 / 12) and the model's
     normal slack; ``contact_spread`` (m): the half-width of the window over which a cell's
-    first contact varies along the motion (half a cell plus :data:`CONTACT_SLACK`).
+    first contact varies along the motion (half a cell plus :data:`CONTACT_SLACK`);
+    ``normal_window`` (m): how far a contact may lie from the cell centre's across a
+    surface (half the cell's diagonal in a plane), over which a curved side's normals
+    count as the model's; ``surface_reach`` (m): :data:`SURFACE_REACH_SIGMAS` sigma_p.
     """
 
     alpha: float
@@ -297,14 +303,18 @@ class MeasurementModel:
     sigma_p: float
     sigma_n: float
     contact_spread: float
+    normal_window: float = 0.0
+    surface_reach: float = 0.0
 
     @classmethod
     def for_grid(cls, noise: SensorNoise, grid_spacing: float) -> "MeasurementModel":
         """The belief's model of sensors with ``noise`` on a grid of ``grid_spacing`` (m)."""
+        sigma_p = math.sqrt(noise.sigma_p ** 2 + grid_spacing ** 2 / 12)
         return cls(alpha=max(noise.alpha, RATE_FLOOR), beta=max(noise.beta, RATE_FLOOR),
-                   sigma_p=math.sqrt(noise.sigma_p ** 2 + grid_spacing ** 2 / 12),
-                   sigma_n=math.sqrt(noise.sigma_n ** 2 + NORMAL_SLACK ** 2),
-                   contact_spread=0.5 * grid_spacing + CONTACT_SLACK)
+                   sigma_p=sigma_p, sigma_n=math.sqrt(noise.sigma_n ** 2 + NORMAL_SLACK ** 2),
+                   contact_spread=0.5 * grid_spacing + CONTACT_SLACK,
+                   normal_window=0.5 * math.sqrt(2.0) * grid_spacing,
+                   surface_reach=SURFACE_REACH_SIGMAS * sigma_p)
 
     @property
     def log_norm(self) -> float:
@@ -336,15 +346,16 @@ class Measurement:
     normals: np.ndarray
 
 
-def tactile_log_density(distance, model_normal, measured_normal, model: MeasurementModel):
-    """Eqs. 10-11: the log density of a measured contact (normal ``measured_normal``) for
-    a surface at ``distance`` (m) from the measured point with normal ``model_normal``
-    (..., 3), floored at :attr:`MeasurementModel.tactile_floor`; at the floor beyond the
-    cutoff. The compiled update (``_kernels._density``) is tested against it."""
+def tactile_log_density(distance, normal_term, model: MeasurementModel):
+    """Eqs. 10-11: the log density of a measured contact for a surface at ``distance`` (m)
+    from the measured point whose best-aligned normal differs from the measured one by
+    ``normal_term`` (the squared norm of the difference), floored at
+    :attr:`MeasurementModel.tactile_floor`; at the floor beyond the cutoff. The compiled
+    update (``_kernels._density``) is tested against it."""
     d = np.asarray(distance, dtype=float)
-    dn = np.asarray(model_normal, dtype=float) - np.asarray(measured_normal, dtype=float)
+    t = np.asarray(normal_term, dtype=float)
     sp, sn = model.sigma_p, model.sigma_n
     with np.errstate(invalid="ignore", over="ignore"):
-        ll = model.log_norm - 0.5 * (d / sp) ** 2 - 0.5 * (dn * dn).sum(axis=-1) / (sn * sn)
+        ll = model.log_norm - 0.5 * (d / sp) ** 2 - 0.5 * t / (sn * sn)
     return np.where(np.abs(d) > model.cutoff, model.tactile_floor,
-                    np.maximum(ll, model.tactile_floor))
+                    np.maximum(np.nan_to_num(ll, nan=-np.inf), model.tactile_floor))

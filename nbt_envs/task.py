@@ -53,6 +53,8 @@ class TaskSpec:
       budget, with ``train_steps_longer`` per algorithm where a curve still rose),
       ``top`` and ``top_roll`` (a point on the object's top, offset from its nominal
       origin, and the fingertip roll of ``nbt-bench bench touch``'s typical poke).
+    * ``diffusion``: the default of Eq. 1's per-touch displacement (m, per axis), calibrated
+      from the object's measured displacement per touch (0 for a fixed object).
     * ``entry_point``: ``module:Class`` of the env (None: the generic
       :class:`nbt_envs.envs.base.TouchEnv` with ``task=name``).
     """
@@ -76,6 +78,7 @@ class TaskSpec:
     train_steps_longer: tuple = ()
     top: tuple = (0.0, 0.0, 0.0)
     top_roll: float = 0.0
+    diffusion: tuple = (0.0, 0.0, 0.0)
     entry_point: str | None = None
 
     def __post_init__(self):

@@ -149,3 +149,34 @@ def test_cell_likelihood_is_the_average_of_the_point_likelihood_over_the_cell(sp
                 want = np.mean(np.exp(contact_log_likelihood(k.astype(int), stop, stopped, T,
                                                              alpha, beta)))
                 assert g == pytest.approx(want, rel=2e-3, abs=1e-12)
+
+
+def test_diffusion_spreads_a_point_mass_by_its_closed_form_variance():
+    # Eq. 1 on the grid: a share p to each neighbour per axis adds 2 p h^2 of variance
+    # per axis and conserves the mass; a mass at the edge is reflected, not lost.
+    from nbt_envs.belief import diffusion_share
+    h = 0.0025
+    axes = [np.arange(-5, 6) * h] * 3
+    prior = np.full((1, 11, 11, 11), -np.inf)
+    prior[0, 5, 5, 5] = 0.0
+    b = Belief(axes, 1, prior)
+    shares = [0.02, 0.1, 0.0]
+    b.diffuse(shares)
+    var = np.diag(b.covariance())
+    np.testing.assert_allclose(var, [2 * s * h ** 2 for s in shares], rtol=1e-9, atol=1e-18)
+    assert b.probabilities().sum() == pytest.approx(1.0, abs=1e-12)
+    edge = np.full((1, 11, 11, 11), -np.inf)
+    edge[0, 0, 5, 5] = 0.0
+    e = Belief(axes, 1, edge)
+    e.diffuse([0.1, 0.0, 0.0])
+    assert e.probabilities()[0, 0, 5, 5] == pytest.approx(0.9)     # 0.1 came back
+    assert e.probabilities()[0, 1, 5, 5] == pytest.approx(0.1)
+    # A Gaussian displacement of sigma carries sigma / (h sqrt(2 pi)) into a neighbour.
+    rng = np.random.default_rng(0)
+    sigma = 0.0004
+    x = rng.uniform(0, h, 200_000) + rng.normal(0, sigma, 200_000)
+    moved = np.mean(x > h)
+    se = math.sqrt(moved * (1 - moved) / len(x))
+    assert abs(moved - diffusion_share(sigma, h)) < 4 * se + 2e-3
+    with pytest.raises(ValueError, match="steps"):
+        b.diffuse([0.5, 0, 0])

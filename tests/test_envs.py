@@ -245,7 +245,7 @@ def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id)
     # The env's compiled one-pass update against the numpy reference: the contact and
     # tactile terms of InferenceModel.log_likelihood, Bayes' rule in log space.
     from nbt_envs.belief import Belief, bayes_reference
-    env = gym.make(env_id, action_set="paper").unwrapped
+    env = gym.make(env_id, action_set="paper", diffusion=0.0).unwrapped     # the update alone
     env.reset(seed=4)
     for a in (0, 2, 1, 0):
         if not env.action_masks()[a]:
@@ -296,3 +296,37 @@ def test_entropy_reward_telescopes_to_the_entropy_reduction():
     assert total == pytest.approx(h0 - info["entropy_bits"] - 0.5 * steps, abs=1e-9)
     with pytest.raises(ValueError, match="touch_cost"):
         EntropyReward(gym.make(DOOR, action_set="paper"), touch_cost=-1)
+
+
+def test_the_true_state_follows_the_object_when_a_touch_moves_it():
+    # Random touches on the screwdriver (it rolls when pushed sideways): the reported true
+    # position is the object's actual offset from its nominal pose after every touch.
+    env = gym.make("nbt_envs/Screwdriver-v0", max_touches=30).unwrapped
+    rng = np.random.default_rng(0)
+    moved = 0.0
+    for ep in range(6):
+        _, info = env.reset(seed=ep)
+        scene = env._scenes[env.true_model]
+        start = scene.object_position() - info["true_state"]["position"]
+        done = False
+        while not done:
+            a = int(rng.choice(np.flatnonzero(info["action_mask"])))
+            _, _, term, trunc, info = env.step(a)
+            done = term or trunc
+            np.testing.assert_allclose(info["true_state"]["position"],
+                                       scene.object_position() - start, atol=1e-12)
+            moved = max(moved, float(np.linalg.norm(info["true_state"]["position"]
+                                                    - env._placed[0])))
+            assert info["error_mm"] == pytest.approx(
+                1000 * np.linalg.norm(info["estimate"]["mean"] - info["true_state"]["position"]))
+    assert moved > 1e-4                   # some touch did move it: the test means something
+
+
+def test_diffusion_is_a_checked_keyword_with_a_calibrated_default():
+    assert gym.make("nbt_envs/Screwdriver-v0", action_set="paper").unwrapped.diffusion[1] > 0
+    assert gym.make(DOOR, action_set="paper").unwrapped.diffusion == (0.0, 0.0, 0.0)
+    env = gym.make(DOOR, action_set="paper", diffusion=0.001).unwrapped
+    assert env.diffusion == (0.001, 0.001, 0.001)
+    for bad in (0.01, -1e-4, "0.001", (0.001, 0.001)):
+        with pytest.raises(ValueError, match="diffusion"):
+            gym.make(DOOR, action_set="paper", diffusion=bad)

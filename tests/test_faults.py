@@ -6,6 +6,8 @@ import json
 import multiprocessing
 import os
 import signal
+import subprocess
+import sys
 import time
 import warnings
 
@@ -61,19 +63,18 @@ def test_killed_cache_writers_never_leave_a_file_that_is_accepted(tmp_path, monk
     assert len(list(tmp_path.glob("*.npz"))) == 1
 
 
-def _run_forever(out, ready):
-    import contextlib
-    import io
-
-    from baselines.cli import main
-    seed = 0
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        while True:
-            ready.set()
-            main(["run", "--env", "DoorHandle-v0", "--agent", "random", "--episodes", "2",
-                  "--action-set", "paper", "--max-touches", "2", "--seed", str(seed),
-                  "--out", str(out)])
-            seed += 1
+_RUN_FOREVER = """
+import contextlib, io, sys
+from baselines.cli import main
+seed = 0
+while True:
+    with contextlib.redirect_stdout(io.StringIO()):
+        main(["run", "--env", "DoorHandle-v0", "--agent", "random", "--episodes", "2",
+              "--action-set", "paper", "--max-touches", "2", "--seed", str(seed),
+              "--out", sys.argv[1]])
+    print("ran", flush=True)
+    seed += 1
+"""
 
 
 def _one_whole_run(out):
@@ -86,12 +87,18 @@ def _one_whole_run(out):
 
 
 def test_killed_commands_leave_their_results_whole_or_absent(tmp_path):
+    # Real processes (a forked child would share tqdm's lock and could die holding it).
     out = tmp_path / "results"
     rng = np.random.default_rng(1)
-    ready = CTX.Event()
     from baselines.cli import main
     for _ in range(TRIALS):
-        _kill_at_random(_run_forever, (out, ready), rng, ready, 0.4)
+        child = subprocess.Popen([sys.executable, "-c", _RUN_FOREVER, str(out)],
+                                 stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        assert child.stdout.readline().strip() == "ran"      # warm: it writes in a loop now
+        time.sleep(float(rng.uniform(0.0, 0.3)))
+        child.send_signal(signal.SIGKILL)
+        child.wait(10)
+        child.stdout.close()
         if out.exists():
             _one_whole_run(out)                   # whole ...
         # ... or absent; and the next run leaves exactly one run.

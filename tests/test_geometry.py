@@ -140,16 +140,16 @@ def test_an_action_the_model_cannot_represent_is_refused():
 
 
 def near_surface_distance_fast(prims, z, axes, cutoff):
-    # The compiled distance of the belief update (its scratch arrays), for one model.
+    # The compiled distance of the belief update (its scratch array), for one model.
     from nbt_envs._kernels import tactile_factor_all
     from nbt_envs.geometry import PackedPrimitives
     pk = PackedPrimitives.of([prims])
     shape = (1, *(len(a) for a in axes))
-    best, normal, out = np.empty(shape), np.empty((*shape, 3)), np.ones(int(np.prod(shape)))
+    best, nterm, out = np.empty(shape), np.empty(shape), np.ones(int(np.prod(shape)))
     tactile_factor_all(pk.kinds, pk.pos, pk.rot, pk.size, pk.ext, pk.plane_axis, pk.owner,
                        np.asarray(z, float), np.array([0.0, 0.0, 1.0]), *axes, cutoff, 1e-3,
-                       0.05, 0.0, -9.0, best, normal, out)
-    return best[0], normal[0]
+                       0.05, 0.0, -9.0, 2e-3, 1.8e-3, best, nterm, out)
+    return best[0]
 
 
 @pytest.mark.parametrize("name", ["door_handle", "mug", "screwdriver"])
@@ -169,12 +169,12 @@ def test_near_surface_distance_equals_the_full_evaluation_within_the_cutoff(name
             p = prims[0]
         z = p.pos + rng.normal(0, 0.02, 3)
         d, n = near_surface_distance(prims, z, axes, cutoff)
-        fast, fast_n = near_surface_distance_fast(prims, z, axes, cutoff)
+        fast = near_surface_distance_fast(prims, z, axes, cutoff)
         full, full_n = signed_distance(prims, z - grid)
         near = np.abs(full) <= cutoff
-        for dd, nn in ((d, n), (fast, fast_n)):
+        for dd in (d, fast):
             np.testing.assert_allclose(dd.ravel()[near], full[near], atol=1e-12)
-            np.testing.assert_allclose(nn.reshape(-1, 3)[near], full_n[near], atol=1e-12)
+        np.testing.assert_allclose(n.reshape(-1, 3)[near], full_n[near], atol=1e-12)
         assert np.all(np.isinf(d.ravel()[~near]))
         assert np.all(np.abs(fast.ravel()[~near]) > cutoff)
         hits += near.sum()

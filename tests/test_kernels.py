@@ -15,8 +15,9 @@ from nbt_envs.geometry import (
     PackedPrimitives,
     _sdf_local,
     near_blocks,
-    near_surface_distance,
     object_primitives,
+    surface_alignment,
+    surface_terms,
 )
 from nbt_envs.inference import blocked_mass_reference
 from nbt_envs.scenes import Scene
@@ -45,16 +46,63 @@ def test_density_kernel_equals_eqs_10_11():
     rng = np.random.default_rng(0)
     for _ in range(200):
         d = rng.normal(0.0, 2 * mm.sigma_p)
-        n_model, n_meas = rng.normal(size=3), rng.normal(size=3)
-        n_model /= np.linalg.norm(n_model)
-        n_meas /= np.linalg.norm(n_meas)
-        dx, dy, dz = n_model - n_meas
-        got = max(K._density(d, dx, dy, dz, mm.sigma_p, mm.sigma_n, mm.log_norm),
-                  mm.tactile_floor)
-        want = tactile_log_density(d, n_model, n_meas, mm)
+        t = rng.uniform(0.0, 0.2)
+        got = max(K._density(d, t, mm.sigma_p, mm.sigma_n, mm.log_norm), mm.tactile_floor)
+        want = tactile_log_density(d, t, mm)
         if abs(d) <= mm.cutoff:
             assert got == pytest.approx(float(want), abs=1e-9)
-    assert tactile_log_density(2 * mm.cutoff, [0, 0, 1], [0, 0, 1], mm) == mm.tactile_floor
+    assert tactile_log_density(2 * mm.cutoff, 0.0, mm) == mm.tactile_floor
+
+
+@pytest.mark.parametrize("kind, size", KINDS)
+def test_alignment_kernel_equals_its_numpy_reference(kind, size):
+    rng = np.random.default_rng(10 + int(kind))
+    p = rng.normal(0.0, 0.02, (400, 3))
+    s = np.array(size, float)
+    d, grad = _sdf_local(kind, p, s)
+    for _ in range(3):
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        want = surface_alignment(kind, p, s, grad, n, d, 0.002, 0.0018)
+        for i in range(len(p)):
+            got = K._alignment(_KERNEL_KIND[kind], *p[i], *s, *grad[i], *n, d[i], 0.002, 0.0018)
+            assert got == pytest.approx(want[i], abs=1e-12)
+        assert np.all(want <= 1 + 1e-12) and np.all(want >= -1 - 1e-12)
+
+
+def test_the_best_aligned_normal_covers_edges_and_thin_parts():
+    # A box edge: a measured normal between the two faces' normals is explained
+    # (alignment 1); the nearest face's normal alone would be 45 degrees off.
+    box = np.array([0.02, 0.01, 0.03])
+    p = np.array([[0.0201, 0.0101, 0.0]])                    # just outside the +x/+y edge
+    d, grad = _sdf_local(G.mjGEOM_BOX, p, box)
+    n = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)
+    assert surface_alignment(G.mjGEOM_BOX, p, box, grad, n, d, 0.002, 0.0)[0] == \
+        pytest.approx(1.0)
+    # The far face of a 4 mm wall, 2 mm away from a point on its mid-plane, is near.
+    wall = np.array([0.002, 0.03, 0.03])
+    p = np.array([[0.0002, 0.0, 0.0]])
+    d, grad = _sdf_local(G.mjGEOM_BOX, p, wall)
+    for nx in (1.0, -1.0):
+        n = np.array([nx, 0.0, 0.0])
+        assert surface_alignment(G.mjGEOM_BOX, p, wall, grad, n, d, 0.0025, 0.0)[0] == \
+            pytest.approx(1.0)
+    # A face far from the point offers nothing: a flat face's normal stays sharp.
+    p = np.array([[0.0, 0.0, 0.0301]])
+    d, grad = _sdf_local(G.mjGEOM_BOX, p, box)
+    n = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)
+    assert surface_alignment(G.mjGEOM_BOX, p, box, grad, n, d, 0.002, 0.0)[0] == \
+        pytest.approx(n[2])
+    # A thin cylinder's normals vary over the cell: within the window they all count.
+    cyl = np.array([0.003, 0.05, 0.0])
+    p = np.array([[0.0031, 0.0, 0.0]])
+    d, grad = _sdf_local(G.mjGEOM_CYLINDER, p, cyl)
+    n = np.array([np.cos(0.5), np.sin(0.5), 0.0])            # 29 degrees round the axis
+    window = 0.003 * np.sin(0.6)
+    assert surface_alignment(G.mjGEOM_CYLINDER, p, cyl, grad, n, d, 0.002, window)[0] == \
+        pytest.approx(1.0)
+    assert surface_alignment(G.mjGEOM_CYLINDER, p, cyl, grad, n, d, 0.002, 0.0)[0] == \
+        pytest.approx(np.cos(0.5))
 
 
 @pytest.mark.parametrize("name", ["door_handle", "mug", "screwdriver"])
@@ -80,13 +128,16 @@ def test_block_bounds_and_tactile_factor_equal_the_numpy_path(name):
                 assert want_blocks.pop(p.name) == (lo.tolist(), hi.tolist())
         assert not want_blocks
         shape = (1, 13, 13, 13)
-        best, normal, out = np.empty(shape), np.empty((*shape, 3)), np.ones(13 ** 3)
+        best, nterm, out = np.empty(shape), np.empty(shape), np.ones(13 ** 3)
         K.tactile_factor_all(pk.kinds, pk.pos, pk.rot, pk.size, pk.ext, pk.plane_axis,
                              pk.owner, z, n, *axes, mm.cutoff, mm.sigma_p, mm.sigma_n,
-                             mm.log_norm, mm.tactile_floor, best, normal, out)
-        d, nrm = near_surface_distance(prims, z, axes, mm.cutoff)
-        want = np.exp(tactile_log_density(d, nrm, n, mm)).ravel()
+                             mm.log_norm, mm.tactile_floor, mm.surface_reach,
+                             mm.normal_window, best, nterm, out)
+        d, t = surface_terms(prims, z, n, axes, mm.cutoff, mm.surface_reach, mm.normal_window)
+        want = np.exp(tactile_log_density(d, t, mm)).ravel()
         np.testing.assert_allclose(out, want, rtol=1e-9, atol=0.0)
+        near = np.isfinite(d)
+        np.testing.assert_allclose(nterm[0][near], t[near], atol=1e-12)
 
 
 def test_bayes_update_kernel_equals_the_log_space_reference():

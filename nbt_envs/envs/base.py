@@ -18,8 +18,14 @@ import numpy as np
 from gymnasium import spaces
 
 from nbt_envs import priors
-from nbt_envs._checks import check_action, check_choice, check_int, check_number
-from nbt_envs.belief import Belief
+from nbt_envs._checks import (
+    check_action,
+    check_choice,
+    check_diffusion,
+    check_int,
+    check_number,
+)
+from nbt_envs.belief import Belief, diffusion_share
 from nbt_envs.envs import _observation
 from nbt_envs.envs._render import SceneRenderer
 from nbt_envs.inference import InferenceModel
@@ -53,11 +59,12 @@ class TouchEnv(gym.Env):
                  sigma_n: float = 0.05, grid_spacing: float = 0.0025, max_touches: int = 10,
                  gamma: float = 0.0, action_set: str = "generated", render_mode: str | None = None,
                  threshold: float = 0.003, model_threshold: float = 0.95,
-                 max_memory_gb: float = 1.0, task: str | None = None):
+                 max_memory_gb: float = 1.0, diffusion=None, task: str | None = None):
         self._kwargs = dict(alpha=alpha, beta=beta, sigma_p=sigma_p, sigma_n=sigma_n,
                             grid_spacing=grid_spacing, max_touches=max_touches, gamma=gamma,
                             action_set=action_set, render_mode=render_mode, threshold=threshold,
-                            model_threshold=model_threshold, max_memory_gb=max_memory_gb)
+                            model_threshold=model_threshold, max_memory_gb=max_memory_gb,
+                            diffusion=diffusion)
         if task is not None:
             self._kwargs["task"] = task
             self.spec_task = get(task)
@@ -81,6 +88,9 @@ class TouchEnv(gym.Env):
         self.inference = InferenceModel(tables_for(spec, self.grid_spacing, action_set),
                                         MeasurementModel.for_grid(self.noise, self.grid_spacing),
                                         self.n_models)
+        self.diffusion = check_diffusion(spec.diffusion if diffusion is None else diffusion,
+                                         self.grid_spacing)
+        self._shares = [diffusion_share(d, self.grid_spacing) for d in self.diffusion]
         self.candidates: list[TouchAction] = self.inference.candidates
         self.costs = np.array([a.path_length for a in self.candidates])
         self.action_space = spaces.Discrete(len(self.candidates))
@@ -128,6 +138,7 @@ class TouchEnv(gym.Env):
         scene.set_object_offset(self.true_position)
         self._touchers[self.true_model].hand.park(scene.data)
         mujoco.mj_forward(scene.model, scene.data)
+        self._placed = (self.true_position.copy(), scene.object_position())
         self.touches = 0
         self.steps = 0
         self.path_length = 0.0
@@ -151,7 +162,12 @@ class TouchEnv(gym.Env):
             return (self._observation(self._last_reading), 0.0, False, truncated,
                     self._info(ig=0.0, valid=False, cost=0.0))
         cand = self.candidates[a]
+        if self.touches > 0:
+            self.belief.diffuse(self._shares)   # Eq. 1: the last touch may have moved it
         reading = self._touchers[self.true_model].execute(cand, self.noise, self.np_random)
+        # The object's actual pose now (a touch may nudge a free object).
+        offset, at = self._placed
+        self.true_position = offset + (self._scenes[self.true_model].object_position() - at)
         before = self.belief.log.copy()
         self.inference.update(self.belief, a, reading.measurement())
         self._mask = self.inference.masks(self.belief)
@@ -249,7 +265,8 @@ class TouchEnv(gym.Env):
             mujoco.mj_getState(scene.model, scene.data, sim, kind)
             state.update(
                 rng=self.np_random.bit_generator.state, true_model=self.true_model,
-                true_position=self.true_position, belief=self.belief.log.copy(),
+                true_position=self.true_position, placed=self._placed,
+                belief=self.belief.log.copy(),
                 probs=np.array(self.belief.probs), touches=self.touches, steps=self.steps,
                 path_length=self.path_length, done=self._done, reading=self._last_reading,
                 sim=sim)
@@ -262,7 +279,7 @@ class TouchEnv(gym.Env):
         self.reset()
         self.np_random.bit_generator.state = state["rng"]
         self.true_model = state["true_model"]
-        self.true_position = state["true_position"]
+        self.true_position, self._placed = state["true_position"], state["placed"]
         self.belief.assign(state["belief"].copy(), state["probs"].copy())
         self._mask = self.inference.masks(self.belief)
         self.touches, self.steps = state["touches"], state["steps"]

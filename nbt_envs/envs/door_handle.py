@@ -80,9 +80,17 @@ class DoorHandleEnv(TouchEnv):
       reach (the door has one model).
     * ``max_memory_gb`` (1.0): a grid whose memory estimate passes this is refused (the
       error gives the estimate).
+    * ``diffusion`` (None: the task's default, 0 here: the door does not move): Eq. 1's
+      per-touch displacement (m, one number or one per axis, at most half a cell), a small
+      diffusion of the belief before each touch after the first; 0 disables it.
+
+    ``info["true_state"]`` is the object's actual pose at that moment (a touch may nudge a
+    free object); ``error_mm`` and success use it.
 
     The belief uses the same noise, with alpha and beta at least 1e-3 and sigma_p,
-    sigma_n widened by the cell's extent (:class:`nbt_envs.sensing.MeasurementModel`).
+    sigma_n widened by the cell's extent (:class:`nbt_envs.sensing.MeasurementModel`); a
+    measured normal is scored against the best-aligned normal of the surfaces near the
+    contact (faces, the edges between them, a curved side over the cell's extent).
 
     ## Version History
     * v0: initial version.

@@ -52,7 +52,8 @@ class MugCupEnv(TouchEnv):
     reaches ``model_threshold``; truncated after ``max_touches``.
 
     ## Arguments
-    As ``DoorHandle-v0``. ``estimate["model"]`` is the more likely class.
+    As ``DoorHandle-v0`` (``diffusion`` defaults to 0: touches move the vessel by less
+    than 0.05 mm). ``estimate["model"]`` is the more likely class.
 
     ## Version History
     * v0: initial version.

@@ -18,6 +18,9 @@ RADII = tuple(round(0.008 + 0.001 * i, 3) for i in range(13))
 """The radius bins (m) of the belief: 8..20 mm in 1 mm steps."""
 TABLE = 0.75
 """Height (m) of the table top at the nominal pose."""
+DIFFUSION = (0.00005, 0.00045, 0.00005)
+"""Eq. 1's default per-touch displacement (m, per axis): the RMS displacement per touch
+measured under random and NBT touches (it rolls sideways, along y)."""
 CAGE_CLEARANCE = 0.04
 """The paper's cage starts this far (m) above the top of the prior's table range."""
 
@@ -81,7 +84,10 @@ class ScrewdriverEnv(TouchEnv):
     ## Arguments
     As ``DoorHandle-v0``: ``alpha``, ``beta``, ``sigma_p``, ``sigma_n``, ``grid_spacing``,
     ``max_touches``, ``gamma``, ``action_set``, ``render_mode``, ``threshold``,
-    ``model_threshold``, ``max_memory_gb``. ``info`` adds ``radius_error_mm`` and ``estimate["radius"]``
+    ``model_threshold``, ``max_memory_gb``, ``diffusion`` (default (0.05, 0.45, 0.05) mm
+    per touch: the screwdriver rolls when pushed sideways, and this is its measured RMS
+    displacement per touch). ``info`` adds ``radius_error_mm`` and
+    ``estimate["radius"]``
     (posterior mean radius, m).
 
     ## Version History
@@ -97,4 +103,5 @@ class ScrewdriverEnv(TouchEnv):
         generator_model=len(RADII) // 2, clearance_model=len(RADII) - 1, benchmark=True,
         probes=((0, 0, -1), (0, 1, 0), (0, -1, 0), (1, 0, -1), (-1, 0, -1)),
         train_steps=50_000, top=(0.0, 0.0, NOMINAL_RADIUS), top_roll=np.pi / 2,
+        diffusion=DIFFUSION,
         entry_point="nbt_envs.envs.screwdriver:ScrewdriverEnv"))

@@ -1,0 +1,99 @@
+"""``nbt-bench diagnose``: does the belief's measurement model keep the truth?
+
+* ``tactile``: over simulated touches from random states of the prior, the share of
+  real contacts (a flagged surface touching the object) where the true cell's tactile
+  factor (Eqs. 10-11) is at its floor: the model could not explain a reading the
+  simulator produced.
+* ``truth``: over NBT episodes, the share whose true cell ends in the posterior's far
+  tail (less mass below it than a small quantile): the belief is confident and wrong.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from nbt_envs import task
+from nbt_envs.envs.base import as_touch_env
+from nbt_envs.sensing import Measurement
+
+TAIL = 1e-6
+"""The posterior quantile below which a true cell counts as lost."""
+
+
+def true_cell(env) -> int:
+    """The flat joint index of the cell holding the true state."""
+    base = as_touch_env(env)
+    inf = base.inference
+    idx = [int(np.argmin(np.abs(a - v))) for a, v in zip(inf.axes, base.true_position,
+                                                          strict=True)]
+    return int(np.ravel_multi_index((base.true_model, *idx), inf.shape))
+
+
+def tactile_floor_share(env_id: str, touches: int = 300, seed: int = 0,
+                        progress=None) -> dict:
+    """Random unmasked touches from random prior states (a new state every few touches):
+    per real contact of a flagged surface, whether the true cell's tactile factor is at
+    the floor (within a relative 1e-9)."""
+    env = gym.make(env_id).unwrapped
+    rng = np.random.default_rng(seed)
+    floor = np.exp(env.inference.measurement.tactile_floor)
+    contacts = at_floor = 0
+    log_ratio = []
+    _, info = env.reset(seed=seed)
+    done = 0
+    while done < touches:
+        allowed = np.flatnonzero(info["action_mask"])
+        a = int(rng.choice(allowed))
+        _, _, term, trunc, info = env.step(a)
+        done += 1
+        if progress is not None:
+            progress(1)
+        r = env.last_reading
+        if r.stopped and not r.start_blocked:
+            z = r.measurement()
+            c = true_cell(env)
+            flagged = np.flatnonzero(r.contact)
+            for j, s in enumerate(flagged):
+                if r.touched_geoms[s] < 0:
+                    continue            # a false positive: no surface to explain
+                one = Measurement(z.stop_index, True, z.points[j:j + 1], z.normals[j:j + 1])
+                R, _ = env.inference.tactile_factor(one)
+                contacts += 1
+                at_floor += bool(R[c] <= floor * (1 + 1e-9))
+                log_ratio.append(float(np.log(R[c] / floor)))
+        if term or trunc or done % 4 == 0:
+            _, info = env.reset(seed=int(rng.integers(1 << 31)))
+    return {"env": env_id, "touches": touches, "contacts": contacts,
+            "at_floor": at_floor, "at_floor_share": at_floor / max(contacts, 1),
+            "median_log_ratio": float(np.median(log_ratio)) if log_ratio else float("nan")}
+
+
+def truth_in_tail_share(env_id: str, episodes: int = 50, seed: int = 0,
+                        progress=None) -> dict:
+    """NBT episodes (seeds ``seed``...): the share whose true cell ends with less posterior
+    mass below its own probability than :data:`TAIL`."""
+    from baselines.nbt import NBTAgent
+    from nbt_envs.metrics import run_episode
+
+    env = gym.make(env_id)
+    base = env.unwrapped
+    agent = NBTAgent(env)
+    lost = 0
+    masses = []
+    for i in range(episodes):
+        run_episode(env, agent, seed + i)
+        p = base.belief.probs.ravel()
+        below = float(p[p < p[true_cell(env)]].sum())
+        masses.append(below)
+        lost += below < TAIL
+        if progress is not None:
+            progress(1)
+    return {"env": env_id, "episodes": episodes, "lost": lost, "lost_share": lost / episodes,
+            "min_mass_below": float(min(masses))}
+
+
+def diagnose(what: str, n: int, seed: int = 0, progress=None) -> list[dict]:
+    """One row per benchmark task."""
+    fn = tactile_floor_share if what == "tactile" else truth_in_tail_share
+    return [fn(t.id, n, seed, progress) for t in task.benchmark_tasks()]
