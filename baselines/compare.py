@@ -37,7 +37,16 @@ def shipped_steps(algo: str, env_id: str) -> int:
     return task.get(env_id).steps_for(algo)
 
 
-SUMMARY_COLUMNS = ("task", "agent", "metric", "mean", "median", "ci95_low", "ci95_high", "n")
+SUMMARY_COLUMNS = ("task", "agent", "metric", "mean", "median", "ci95_low", "ci95_high", "n",
+                   "stale")
+
+
+def trained_revision(model: Path) -> int:
+    """The env revision a model was trained on (its ``training.json``; 1 if it has none)."""
+    record = model.parent / "training.json"
+    if record.is_file():
+        return int(json.loads(record.read_text()).get("env_revision", 1))
+    return 1
 
 
 def model_path(algo: str, env_id: str, root: Path = MODELS) -> Path:
@@ -66,7 +75,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                 if progress is not None:
                     progress(0)
     kwargs = {} if max_touches is None else {"max_touches": max_touches}
-    episodes_all, summary, skipped = [], [], []
+    episodes_all, summary, skipped, stale_models = [], [], [], []
     for env_id in task_ids():
         env = gym.make(env_id, **kwargs)
         for name in (*SIMPLE, *LEARNED):
@@ -78,6 +87,12 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                     if progress is not None:
                         progress(episodes)
                     continue
+            stale = ""
+            if model is not None and trained_revision(model) != task.ENV_REVISION:
+                stale = "yes"
+                stale_models.append(f"{name} on {env_id}: trained on env revision "
+                                    f"{trained_revision(model)}, the env is at "
+                                    f"{task.ENV_REVISION}")
             agent = make_agent(name, env, seed, None if model is None else str(model))
             eps = []
             for i in range(episodes):
@@ -86,13 +101,17 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                     progress(1)
             episodes_all.extend(eps)
             for row in summarize(eps, seed):
-                summary.append({"task": env_id.split("/")[1], "agent": name, **row})
+                summary.append({"task": env_id.split("/")[1], "agent": name, **row,
+                                "stale": stale})
     for s in skipped:
         log(f"skipped {s} (train it with nbt-bench train or compare --train)")
+    for s in stale_models:
+        log(f"STALE: {s}; its rows are marked stale (retrain with compare --train)")
     write_csv(out / "summary.csv", summary, SUMMARY_COLUMNS)
     write_csv(out / "episodes.csv", [e.row() for e in episodes_all])
     (out / "summary.json").write_text(json.dumps({
         "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
+        "stale": stale_models, "env_revision": task.ENV_REVISION,
         "summary": summary, "entropy_bits": [
             {"task": e.env, "agent": e.agent, "seed": e.seed, "entropy_bits": e.entropy_bits}
             for e in episodes_all]}, indent=1))
@@ -102,7 +121,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
         write_csv(out / "training.csv", training, TRAINING_COLUMNS)
         files.append("training.csv")
         files.extend(_curves_plot(models, out))
-    return {"summary": summary, "files": files, "skipped": skipped, "training": training}
+    return {"summary": summary, "files": files, "skipped": skipped, "training": training,
+            "stale": stale_models}
 
 
 TRAINING_COLUMNS = ("task", "agent", "steps", "episodes", "wall_s", "last_reward",
@@ -202,7 +222,8 @@ def table(summary: list[dict]) -> str:
         rad = f"{m['radius_error_mm']['mean']:.2f}" if "radius_error_mm" in m else "-"
         cls = f"{100 * m['model_correct']['mean']:.0f}%" if task.get(name).n_models > 1 \
             else "-"
-        lines.append(f"| {name} | {agent} | {m['touches']['median']:.0f} "
+        mark = " (stale)" if m["touches"].get("stale") else ""
+        lines.append(f"| {name} | {agent}{mark} | {m['touches']['median']:.0f} "
                      f"({m['touches']['mean']:.2f}) | {ci(m['success'], 100, '.0f')}% | "
                      f"{ci(m['error_mm'])} | {cls} | {rad} |")
     return "\n".join(lines)

@@ -27,6 +27,7 @@ import numpy as np
 import nbt_envs  # registers the ids
 from baselines.io import moving_mean, save_figure, write_csv
 from nbt_envs.envs.base import as_touch_env
+from nbt_envs.task import ENV_REVISION
 from nbt_envs.wrappers import BeliefFeatures, EntropyReward, TouchHistory
 
 ALGOS: tuple[str, ...] = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
@@ -208,6 +209,7 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
     import stable_baselines3
     record = {"algo": algo, "env": env_id, "steps": int(steps), "seed": int(seed),
               "env_kwargs": env_kwargs, "policy": policy, "hyperparameters": hyper,
+              "env_revision": ENV_REVISION,
               "touch_cost": TOUCH_COST, "episodes": len(curve), "wall_s": round(wall, 1),
               "steps_per_s": round(steps / wall, 1),
               "versions": {"stable_baselines3": stable_baselines3.__version__,

@@ -32,6 +32,8 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     data = json.loads((out / "summary.json").read_text())
     assert data["summary"] and data["entropy_bits"]
     assert "| DoorHandle-v0 | nbt |" in cmp.table(res["summary"])
+    # The freshly trained model is of this env revision: not stale.
+    assert not res["stale"] and all(r["stale"] == "" for r in rows)
     # The learned comparator's training budget and learning-curve verdict.
     assert (out / "learning_curves.png").is_file()
     train_rows = list(csv.DictReader(open(out / "training.csv")))
@@ -46,9 +48,18 @@ def test_shipped_comparators_match_their_documented_training():
     # Each shipped model's training record agrees with the documented budget and
     # command, and the model loads for its task (spaces checked by RLAgent).
     pytest.importorskip("sb3_contrib")
+    import warnings
+
     import gymnasium as gym
 
     from baselines.rl import RLAgent
+    from nbt_envs.task import ENV_REVISION
+    stale = [str(cmp.model_path(a, e)) for e in cmp.task_ids() for a in cmp.LEARNED
+             if cmp.trained_revision(cmp.model_path(a, e)) != ENV_REVISION]
+    if stale:
+        warnings.warn(f"{len(stale)} shipped comparators were trained on an earlier env "
+                      f"revision than {ENV_REVISION}: nbt-bench compare marks them stale; "
+                      "retrain them", stacklevel=1)
     for env_id in cmp.task_ids():
         env = gym.make(env_id)
         for algo in cmp.LEARNED:

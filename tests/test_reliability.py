@@ -2,6 +2,7 @@
 property-based test of every keyword and reset option, and kill faults while writing."""
 
 import base64
+import csv
 import json
 import os
 import pickle
@@ -395,6 +396,13 @@ def test_an_interrupted_compare_leaves_the_previous_results_whole(tmp_path, monk
     assert main(["compare", "--quick", "--episodes", "1", "--max-touches", "1", "--out",
                  str(out)]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
+    # Learned comparators trained on another env revision are marked, not silently scored.
+    from nbt_envs.task import ENV_REVISION
+    for row in csv.DictReader(open(out / "summary.csv")):
+        if row["agent"] in cmp.LEARNED:
+            model = cmp.model_path(row["agent"], f"nbt_envs/{row['task']}")
+            assert row["stale"] == ("yes" if cmp.trained_revision(model) != ENV_REVISION
+                                    else "")
     calls = []
 
     def interrupted(path, rows, fieldnames=None):
