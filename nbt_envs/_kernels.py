@@ -242,6 +242,8 @@ def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0,
             for i in range(lo[0], hi[0]):
                 for j in range(lo[1], hi[1]):
                     for k in range(lo[2], hi[2]):
+                        if sweep == 1 and abs(best[m, i, j, k]) > cutoff:
+                            continue          # at the floor whatever the normal
                         wx = z[0] - ax0[i] - pos[p, 0]
                         wy = z[1] - ax1[j] - pos[p, 1]
                         wz = z[2] - ax2[k] - pos[p, 2]

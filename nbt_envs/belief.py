@@ -9,6 +9,7 @@ never underflow to an all-zero or NaN belief.
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 from nbt_envs._kernels import bayes_update, entropy_nats
 
@@ -124,14 +125,10 @@ class Belief:
             return
         p = np.array(self.probs)
         for i, share in enumerate(w):
-            if share == 0 or p.shape[i + 1] == 1:
-                continue
-            ax = i + 1
-            lo = np.take(p, [0], axis=ax)
-            hi = np.take(p, [-1], axis=ax)
-            left = np.concatenate([lo, np.take(p, range(p.shape[ax] - 1), axis=ax)], axis=ax)
-            right = np.concatenate([np.take(p, range(1, p.shape[ax]), axis=ax), hi], axis=ax)
-            p = (1.0 - 2.0 * share) * p + share * (left + right)
+            if share > 0 and p.shape[i + 1] > 1:
+                # mode "nearest": the share an edge cell sends off the grid comes back.
+                p = ndimage.convolve1d(p, [share, 1.0 - 2.0 * share, share], axis=i + 1,
+                                       mode="nearest")
         p /= p.sum()
         with np.errstate(divide="ignore"):
             self.assign(np.log(p), p)
