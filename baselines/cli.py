@@ -83,6 +83,16 @@ def _progress(total: int, desc: str):
     return bar, bar.update
 
 
+def _report(rows: list[dict], cols, json_path: str | None) -> int:
+    """Print a benchmark's table and the machine; also write them as JSON if asked."""
+    print(_table(rows, cols))
+    print(f"machine: {_machine()}")
+    if json_path:
+        write_file_atomically(json_path, json.dumps({"machine": _machine(), "rows": rows},
+                                                    indent=2))
+    return 0
+
+
 def cmd_bench(args) -> int:
     from baselines import bench
 
@@ -116,12 +126,7 @@ def cmd_bench(args) -> int:
     else:
         rows = bench.bench_scenes()
         cols = [("composer", "composition", ""), ("ms_per_variant", "ms", ".1f")]
-    print(_table(rows, cols))
-    print(f"machine: {_machine()}")
-    if args.json:
-        write_file_atomically(args.json, json.dumps({"machine": _machine(), "rows": rows},
-                                                    indent=2))
-    return 0
+    return _report(rows, cols, args.json)
 
 
 def _env_id(text: str) -> str:
@@ -289,12 +294,7 @@ def cmd_diagnose(args) -> int:
                 ("lost", f"true cell below the {diagnose.TAIL:g} quantile", "d"),
                 ("lost_share", "share", ".1%"),
                 ("min_mass_below", "least mass below the true cell", ".2e")]
-    print(_table(rows, cols))
-    print(f"machine: {_machine()}")
-    if args.json:
-        write_file_atomically(args.json, json.dumps({"machine": _machine(), "rows": rows},
-                                                    indent=2))
-    return 0
+    return _report(rows, cols, args.json)
 
 
 def build_parser() -> argparse.ArgumentParser:
