@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from tqdm import tqdm
 
 from nbt_envs import _cache
 from nbt_envs.candidates import backed_off, generated
@@ -68,8 +69,13 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, points):
         cands = generated(prims[spec.generator_model], origin, half, spec.table,
                           approach=spec.approach, hand=hand)
         cands = [backed_off(a, prims[spec.clearance_model], hand, coarse) for a in cands]
+    # The first env of a configuration waits for this (seconds to half a minute): show it
+    # at a terminal (tqdm stays silent where stderr is not one).
+    bar = tqdm(cands, desc=f"nbt_envs: first contact of {spec.env_id}'s {action_set} "
+                           f"candidates ({len(prims)} models x {len(points):,} cells, once)",
+               unit="candidate", leave=False, disable=None)
     u = np.stack([np.stack([quantize_travel(first_contact_travel(p, hand, a, points), a.T)
-                            for p in prims]) for a in cands])
+                            for p in prims]) for a in bar])
     if action_set == "generated":
         usable = (u > 0).mean(axis=(1, 2)) > MIN_USABLE
         cands = [a for a, ok in zip(cands, usable, strict=True) if ok]
