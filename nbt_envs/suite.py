@@ -1,0 +1,111 @@
+"""dm_control's interface to the touch tasks: ``nbt_envs.suite.load("door_handle")``.
+
+Mirrors ``dm_control.suite.load``: :func:`load` returns a ``dm_env.Environment`` whose
+``observation_spec()`` and ``action_spec()`` are ``dm_env.specs`` (the candidate index as
+a ``DiscreteArray``), whose ``reset()`` / ``step()`` return ``TimeStep`` s (discount 0 when
+the belief is resolved, 1 when the touch budget ends it), and whose ``physics`` is a
+``dm_control.mujoco.Physics`` of the episode's scene (the live model and data: its
+``render`` and ``named`` views show the simulation as it is). A step after the last one
+starts a new episode, as dm_env asks. Needs ``pip install "nbt-envs[dm]"``.
+"""
+
+from __future__ import annotations
+
+import dm_env
+import gymnasium as gym
+import numpy as np
+from dm_env import specs
+from gymnasium import spaces
+
+from nbt_envs import task
+from nbt_envs.envs.base import as_touch_env
+
+
+def task_names() -> tuple[str, ...]:
+    """The names :func:`load` takes: every registered task's ``name``."""
+    return tuple(t.name for t in task.tasks())
+
+
+def load(task_name: str, seed: int | None = None, **env_kwargs) -> TouchEnvironment:
+    """The task ``task_name`` (e.g. ``"door_handle"``, ``"screwdriver"``, ``"mug_cup"``) as
+    a ``dm_env.Environment``; ``seed`` seeds its first episode (later ones continue the
+    same random stream), ``env_kwargs`` are the Gymnasium env's keywords."""
+    if task_name not in task_names():
+        raise ValueError(f"unknown task {task_name!r}: choose from {', '.join(task_names())}")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                             or seed < 0):
+        raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+    return TouchEnvironment(gym.make(task.get(task_name).id, **env_kwargs), seed)
+
+
+def _spec(name: str, space) -> specs.Array:
+    if isinstance(space, spaces.MultiBinary):
+        return specs.BoundedArray(space.shape, space.dtype, 0, 1, name=name)
+    if np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high)):
+        return specs.BoundedArray(space.shape, space.dtype, space.low, space.high, name=name)
+    return specs.Array(space.shape, space.dtype, name=name)
+
+
+class TouchEnvironment(dm_env.Environment):
+    """A touch task (a Gymnasium env of :mod:`nbt_envs`) behind dm_env's interface."""
+
+    def __init__(self, env: gym.Env, seed: int | None = None):
+        self._env = env
+        self._base = as_touch_env(env)
+        self._seed = seed
+        self._last = None                 # the step type of the last TimeStep
+        self._physics = {}
+        self._obs_spec = {k: _spec(k, s) for k, s in env.observation_space.spaces.items()}
+
+    @property
+    def gym_env(self) -> gym.Env:
+        """The Gymnasium env underneath (its ``unwrapped`` has the belief, the candidates)."""
+        return self._env
+
+    @property
+    def physics(self):
+        """A ``dm_control.mujoco.Physics`` of the episode's scene (the live model and data)."""
+        from dm_control import mujoco as dm_mujoco
+        from dm_control.mujoco import wrapper
+
+        if self._last is None:
+            raise RuntimeError("physics before reset(): call reset() first")
+        m = self._base.true_model
+        if m not in self._physics:
+            self._physics[m] = dm_mujoco.Physics(wrapper.MjData(self._base._scene(m).data))
+        return self._physics[m]
+
+    def reset(self) -> dm_env.TimeStep:
+        seed, self._seed = self._seed, None
+        obs, _ = self._env.reset(seed=seed)
+        self._last = dm_env.StepType.FIRST
+        return dm_env.restart(obs)
+
+    def step(self, action) -> dm_env.TimeStep:
+        if self._last is None or self._last == dm_env.StepType.LAST:
+            return self.reset()
+        obs, reward, terminated, truncated, _ = self._env.step(int(np.asarray(action)))
+        if terminated:
+            self._last = dm_env.StepType.LAST
+            return dm_env.termination(float(reward), obs)
+        if truncated:
+            self._last = dm_env.StepType.LAST
+            return dm_env.truncation(float(reward), obs)
+        self._last = dm_env.StepType.MID
+        return dm_env.transition(float(reward), obs)
+
+    def observation_spec(self) -> dict:
+        return dict(self._obs_spec)
+
+    def action_spec(self) -> specs.DiscreteArray:
+        return specs.DiscreteArray(int(self._env.action_space.n), dtype=np.int64,
+                                   name="candidate")
+
+    def reward_spec(self) -> specs.Array:
+        return specs.Array((), np.float64, name="reward")
+
+    def discount_spec(self) -> specs.BoundedArray:
+        return specs.BoundedArray((), np.float64, 0.0, 1.0, name="discount")
+
+    def close(self) -> None:
+        self._env.close()
