@@ -20,7 +20,8 @@ ENV_REVISION = 2
 """The revision of what a trained policy depends on (the candidates, the belief's model,
 the dynamics): a learned model records the revision it was trained on, and
 ``nbt-bench compare`` marks one trained on another as stale. 1: the first release;
-2: Eq. 11 against the best-aligned normal near the contact, Eq. 1's diffusion."""
+2: Eq. 11 against the best-aligned normal near the contact, Eq. 1's diffusion, the
+entropy reduction as the default reward."""
 
 
 @dataclass(frozen=True)

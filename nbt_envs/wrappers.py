@@ -102,11 +102,12 @@ class TouchHistory(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 class EntropyReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Reward = entropy reduction of the belief (bits) - ``touch_cost`` per step.
 
-    The env's own reward, the KL divergence of each posterior from its prior, does not
-    telescope: a belief that swings back and forth earns it again and again, so a
-    learner can profit from long episodes. The entropy reduction sums to H(prior) -
-    H(final) over an episode, so only ending sure (and early, with the touch cost) pays.
-    Used to train the learned comparators; the evaluation metrics are the same for all.
+    The env's default reward is the entropy reduction too, less ``gamma`` times the hand's
+    path length; this wrapper charges a fixed cost per touch instead, which is what the
+    benchmark scores (touches). Both telescope: an episode's return is H(prior) - H(final)
+    less the costs, so only ending sure (and early) pays. (The KL form, ``reward="kl"``,
+    does not: a belief that swings back and forth earns it again and again.) Used to train
+    the learned comparators; the evaluation metrics are the same for all.
     """
 
     def __init__(self, env: gym.Env, touch_cost: float = 0.5):

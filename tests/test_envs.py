@@ -330,3 +330,27 @@ def test_diffusion_is_a_checked_keyword_with_a_calibrated_default():
     for bad in (0.01, -1e-4, "0.001", (0.001, 0.001)):
         with pytest.raises(ValueError, match="diffusion"):
             gym.make(DOOR, action_set="paper", diffusion=bad)
+
+
+@pytest.mark.parametrize("env_id", ["nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0"])
+def test_the_default_reward_telescopes_and_kl_is_an_option(env_id):
+    # Default: return == H(start) - H(end) - gamma x path, exactly (the screwdriver's
+    # diffusion between touches included); masked no-ops earn 0.
+    env = gym.make(env_id, gamma=2.0, max_touches=6)
+    rng = np.random.default_rng(4)
+    for ep in range(3):
+        _, info = env.reset(seed=ep)
+        h0, total, path, done = info["entropy_bits"], 0.0, 0.0, False
+        while not done:
+            a = int(rng.integers(env.action_space.n))
+            _, r, term, trunc, info = env.step(a)
+            total += r
+            path += info["cost"]
+            done = term or trunc
+        assert total == pytest.approx(h0 - info["entropy_bits"] - 2.0 * path, abs=1e-9)
+    kl = gym.make(env_id, gamma=2.0, reward="kl")
+    _, info = kl.reset(seed=0)
+    _, r, *_, info = kl.step(int(np.flatnonzero(info["action_mask"])[0]))
+    assert r == pytest.approx(info["ig_bits"] - 2.0 * info["cost"], abs=1e-12)
+    with pytest.raises(ValueError, match="reward"):
+        gym.make(env_id, reward="bits")

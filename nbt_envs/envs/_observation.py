@@ -1,6 +1,9 @@
-"""The observation of the touch tasks: the readings after a touch, as a Gymnasium Dict."""
+"""The observation of the touch tasks (the readings after a touch, as a Gymnasium Dict)
+and their ``info`` (the belief's estimate against the true state)."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from gymnasium import spaces
@@ -45,3 +48,36 @@ def of_reading(r) -> dict:
         "travel": np.array([r.tau], dtype=np.float32),
         "hand_pose": np.concatenate([r.palm_pos, r.palm_quat]).astype(np.float32),
     }
+
+
+def info(belief, spec, true_model: int, true_position: np.ndarray, touches: int,
+         action_mask: np.ndarray, ig: float, valid: bool, cost: float) -> dict:
+    """A step's ``info``: the true state, the belief's estimate, its error and spread,
+    entropy, the touch's information gain, the mask, whether the action ran, its cost."""
+    mean = belief.mean()
+    _, x_map = belief.map()
+    pm = belief.model_probabilities()
+    cov = belief.covariance()
+    estimate = {"mean": mean, "map": x_map, "model_probabilities": pm,
+                "model": spec.labels[int(np.argmax(pm))]}
+    true_state = {"position": true_position.copy(), "model": true_model,
+                  "label": spec.labels[true_model]}
+    out = {
+        "true_state": true_state,
+        "estimate": estimate,
+        "error_mm": float(1000 * np.linalg.norm(mean - true_position)),
+        "position_std_mm": float(1000 * math.sqrt(max(float(np.trace(cov)), 0.0))),
+        "entropy_bits": belief.entropy_bits(),
+        "ig_bits": float(ig),
+        "touches": int(touches),
+        "action_mask": action_mask,
+        "action_valid": bool(valid),
+        "cost": float(cost),
+    }
+    if spec.parameter is not None:
+        name, values = spec.parameter.name, spec.parameter.values
+        value = float(pm @ np.array(values))
+        estimate[name] = value
+        true_state[name] = values[true_model]
+        out[f"{name}_error_mm"] = float(1000 * abs(value - values[true_model]))
+    return out

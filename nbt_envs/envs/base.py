@@ -36,6 +36,7 @@ from nbt_envs.task import TaskSpec, get
 from nbt_envs.touch import TouchAction, Toucher, TouchReading
 
 ACTION_SETS = ("generated", "paper")
+REWARDS = ("entropy", "kl")
 _LN2 = math.log(2.0)
 
 
@@ -59,12 +60,13 @@ class TouchEnv(gym.Env):
                  sigma_n: float = 0.05, grid_spacing: float = 0.0025, max_touches: int = 10,
                  gamma: float = 0.0, action_set: str = "generated", render_mode: str | None = None,
                  threshold: float = 0.003, model_threshold: float = 0.95,
-                 max_memory_gb: float = 1.0, diffusion=None, task: str | None = None):
+                 max_memory_gb: float = 1.0, diffusion=None, reward: str = "entropy",
+                 task: str | None = None):
         self._kwargs = dict(alpha=alpha, beta=beta, sigma_p=sigma_p, sigma_n=sigma_n,
                             grid_spacing=grid_spacing, max_touches=max_touches, gamma=gamma,
                             action_set=action_set, render_mode=render_mode, threshold=threshold,
                             model_threshold=model_threshold, max_memory_gb=max_memory_gb,
-                            diffusion=diffusion)
+                            diffusion=diffusion, reward=reward)
         if task is not None:
             self._kwargs["task"] = task
             self.spec_task = get(task)
@@ -75,6 +77,7 @@ class TouchEnv(gym.Env):
         self.max_touches = check_int("max_touches", max_touches, 1, 1000)
         self.gamma = check_number("gamma", gamma, 0.0, 1e6)
         self.action_set = check_choice("action_set", action_set, ACTION_SETS)
+        self.reward = check_choice("reward", reward, REWARDS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -110,10 +113,8 @@ class TouchEnv(gym.Env):
             self._touchers[m] = Toucher(self._scenes[m])
         return self._scenes[m]
 
-    @property
-    def last_reading(self) -> TouchReading | None:
-        """The readings of the last executed touch (None before the first)."""
-        return self._last_reading
+    last_reading = property(lambda self: self._last_reading,
+                            doc="The readings of the last executed touch (None before one).")
 
     # --- Gymnasium API --------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -133,6 +134,7 @@ class TouchEnv(gym.Env):
             self.spec_task.labels, self.np_random)
         self.belief = inf.new_belief(log_prior)
         self._mask = inf.masks(self.belief)
+        self._entropy = self.belief.entropy_bits()
         scene = self._scene(self.true_model)
         mujoco.mj_resetData(scene.model, scene.data)
         scene.set_object_offset(self.true_position)
@@ -178,7 +180,11 @@ class TouchEnv(gym.Env):
         self.touches += 1
         self.path_length += cand.path_length
         self._last_reading = reading
-        reward = ig - self.gamma * cand.path_length
+        # "entropy": H(last step's posterior) - H(this one), so an episode's return is the
+        # information gained less the cost and cannot be farmed; "kl": the touch's IG.
+        gain = self._entropy - self.belief.entropy_bits() if self.reward == "entropy" else ig
+        self._entropy = self.belief.entropy_bits()
+        reward = gain - self.gamma * cand.path_length
         terminated = self._resolved()
         truncated = (not terminated) and self.steps >= self.max_touches
         self._done = terminated or truncated
@@ -213,35 +219,9 @@ class TouchEnv(gym.Env):
         return _observation.before_touching(*hand.palm_pose(self._scene(self.true_model).data))
 
     def _info(self, ig: float, valid: bool, cost: float) -> dict:
-        b = self.belief
-        mean = b.mean()
-        _, x_map = b.map()
-        pm = b.model_probabilities()
-        cov = b.covariance()
-        spec = self.spec_task
-        estimate = {"mean": mean, "map": x_map, "model_probabilities": pm,
-                    "model": spec.labels[int(np.argmax(pm))]}
-        true_state = {"position": self.true_position.copy(), "model": self.true_model,
-                      "label": spec.labels[self.true_model]}
-        info = {
-            "true_state": true_state,
-            "estimate": estimate,
-            "error_mm": float(1000 * np.linalg.norm(mean - self.true_position)),
-            "position_std_mm": float(1000 * math.sqrt(max(float(np.trace(cov)), 0.0))),
-            "entropy_bits": b.entropy_bits(),
-            "ig_bits": float(ig),
-            "touches": int(self.touches),
-            "action_mask": self.action_masks(),
-            "action_valid": bool(valid),
-            "cost": float(cost),
-        }
-        if spec.parameter is not None:
-            name, values = spec.parameter.name, spec.parameter.values
-            value = float(pm @ np.array(values))
-            estimate[name] = value
-            true_state[name] = values[self.true_model]
-            info[f"{name}_error_mm"] = float(1000 * abs(value - values[self.true_model]))
-        return info
+        return _observation.info(self.belief, self.spec_task, self.true_model,
+                                 self.true_position, self.touches, self.action_masks(),
+                                 ig=ig, valid=valid, cost=cost)
 
     # --- rendering ------------------------------------------------------------------
     def render(self):
@@ -269,6 +249,7 @@ class TouchEnv(gym.Env):
                 belief=self.belief.log.copy(),
                 probs=np.array(self.belief.probs), touches=self.touches, steps=self.steps,
                 path_length=self.path_length, done=self._done, reading=self._last_reading,
+                entropy=self._entropy,
                 sim=sim)
         return state
 
@@ -282,6 +263,7 @@ class TouchEnv(gym.Env):
         self.true_position, self._placed = state["true_position"], state["placed"]
         self.belief.assign(state["belief"].copy(), state["probs"].copy())
         self._mask = self.inference.masks(self.belief)
+        self._entropy = state["entropy"]
         self.touches, self.steps = state["touches"], state["steps"]
         self.path_length, self._done = state["path_length"], state["done"]
         self._last_reading = state["reading"]

@@ -52,8 +52,11 @@ class DoorHandleEnv(TouchEnv):
     Readings carry the sensor noise (``alpha``, ``beta``, ``sigma_p``, ``sigma_n``).
 
     ## Rewards
-    The information gain of the env's belief from the touch (KL divergence of
-    posterior from prior, bits) minus ``gamma`` times the hand's path length (m).
+    The entropy reduction of the env's belief (bits) since the last step minus ``gamma``
+    times the hand's path length (m): an episode's return is the information gained less
+    the cost, so it cannot be farmed by stretching episodes. ``reward="kl"``: the touch's
+    information gain (KL divergence of posterior from prior, bits) instead, the paper's
+    Eq. 4 (it does not telescope). ``info["ig_bits"]`` is that KL either way.
 
     ## Starting State
     The true offset is drawn from the prior (a cell by its mass, uniform within
@@ -75,6 +78,7 @@ class DoorHandleEnv(TouchEnv):
     * ``grid_spacing`` (0.0025 m, in [0.001, 0.02]): belief grid pitch.
     * ``max_touches`` (10, in [1, 1000]); ``gamma`` (0, >= 0): action-cost weight.
     * ``action_set`` ("generated" or "paper"); ``render_mode`` (None or "rgb_array").
+    * ``reward`` ("entropy" or "kl", see Rewards).
     * ``threshold`` (0.003 m, in (0, 0.1]): position uncertainty that ends the episode.
     * ``model_threshold`` (0.95, in (0, 1]): probability the most likely model must
       reach (the door has one model).

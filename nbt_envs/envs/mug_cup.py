@@ -40,7 +40,7 @@ class MugCupEnv(TouchEnv):
     As in ``DoorHandle-v0``.
 
     ## Rewards
-    Information gain of the joint belief bel(x, M) (bits) minus ``gamma`` x path length.
+    As ``DoorHandle-v0``, of the joint belief bel(x, M) (entropy reduction by default).
 
     ## Starting State
     Offset uniform over +/-30 mm per axis (2.5 mm grid), P(mug) = P(cup) = 0.5;

@@ -67,7 +67,7 @@ class ScrewdriverEnv(TouchEnv):
     As in ``DoorHandle-v0`` (contact, force, tactile, taxels, travel, hand_pose).
 
     ## Rewards
-    Information gain of the joint belief bel(x, r) (bits) minus ``gamma`` x path length.
+    As ``DoorHandle-v0``, of the joint belief bel(x, r) (entropy reduction by default).
 
     ## Starting State
     Offset uniform over +/-30 mm per axis (2.5 mm grid, 25^3 cells) and r uniform
