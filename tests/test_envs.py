@@ -354,3 +354,16 @@ def test_the_default_reward_telescopes_and_kl_is_an_option(env_id):
     assert r == pytest.approx(info["ig_bits"] - 2.0 * info["cost"], abs=1e-12)
     with pytest.raises(ValueError, match="reward"):
         gym.make(env_id, reward="bits")
+
+
+def test_the_spec_says_when_the_env_truncates():
+    from gymnasium.wrappers import TimeLimit
+    for n in (3, 10, 25):
+        env = gym.make(DOOR, action_set="paper", max_touches=n)
+        assert env.spec.max_episode_steps == n == env.unwrapped.spec.max_episode_steps
+        w = env
+        while isinstance(w, gym.Wrapper):
+            assert not isinstance(w, TimeLimit)      # the env truncates itself, at n
+            w = w.env
+        again = gym.make(env.spec)                   # a spec re-made keeps its limit
+        assert again.spec.max_episode_steps == n and again.unwrapped.max_touches == n

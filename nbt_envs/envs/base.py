@@ -9,6 +9,7 @@ MJCF), never with the simulation's state. What a task is comes from its
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import ClassVar
 
@@ -115,6 +116,17 @@ class TouchEnv(gym.Env):
 
     last_reading = property(lambda self: self._last_reading,
                             doc="The readings of the last executed touch (None before one).")
+
+    @property
+    def spec(self):
+        """The registered ``EnvSpec``, with ``max_episode_steps`` = ``max_touches``: the
+        env truncates there itself, so no ``TimeLimit`` is registered."""
+        s = self.__dict__.get("_registered_spec")
+        return None if s is None else dataclasses.replace(s, max_episode_steps=self.max_touches)
+
+    @spec.setter
+    def spec(self, value) -> None:
+        self.__dict__["_registered_spec"] = value
 
     # --- Gymnasium API --------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
