@@ -88,11 +88,11 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                         progress(episodes)
                     continue
             stale = ""
-            if model is not None and trained_revision(model) != task.ENV_REVISION:
+            revision = None if model is None else trained_revision(model)
+            if revision is not None and revision != task.ENV_REVISION:
                 stale = "yes"
                 stale_models.append(f"{name} on {env_id}: trained on env revision "
-                                    f"{trained_revision(model)}, the env is at "
-                                    f"{task.ENV_REVISION}")
+                                    f"{revision}, the env is at {task.ENV_REVISION}")
             agent = make_agent(name, env, seed, None if model is None else str(model))
             eps = []
             for i in range(episodes):

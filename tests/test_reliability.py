@@ -98,6 +98,14 @@ def test_the_safe_loader_gives_the_same_policy_as_sb3s_loader():
 
 # --- 2, 3, 9. a cache that heals --------------------------------------------------------
 
+def _python(code: str, timeout: float, **env) -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh interpreter with ``env`` added; it must exit 0."""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=timeout, env={**os.environ, **env})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc
+
+
 def _cache_file(tmp_path, spec, spacing, action_set):
     key = (spec.name, float(spacing), action_set)
     return tmp_path / f"{spec.name}-{_cache.fingerprint(key, spec)}.npz"
@@ -182,9 +190,7 @@ def test_a_fifo_at_the_cache_path_never_blocks(fresh_cache, monkeypatch):
             "    warnings.simplefilter('always')\n"
             "    t = tables.tables_for(task.get('door_handle'), 0.01, 'paper')\n"
             "print(len(t.candidates), any('not a regular file' in str(x.message) for x in w))")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120, env={**os.environ, "NBT_ENVS_CACHE": str(fresh_cache)})
-    assert proc.returncode == 0, proc.stderr
+    proc = _python(code, timeout=120, NBT_ENVS_CACHE=str(fresh_cache))
     assert proc.stdout.split() == ["3", "True"]
     assert path.is_file()                                 # the FIFO was replaced
 
@@ -435,9 +441,7 @@ def test_a_read_only_install_with_an_unwritable_home_imports(tmp_path):
             "import gymnasium as gym, nbt_envs\n"
             "e = gym.make('nbt_envs/DoorHandle-v0', action_set='paper', grid_spacing=0.01)\n"
             "e.reset(seed=0); print(e.step(0)[1] >= 0)")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=300, env={**os.environ, "HOME": str(tmp_path / "nohome")})
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = _python(code, timeout=300, HOME=str(tmp_path / "nohome"))
     assert proc.stdout.strip() == "True"
 
 
