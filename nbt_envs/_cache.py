@@ -115,10 +115,10 @@ def _miss(path: Path, why: str) -> None:
 
 
 def load(key, spec, check=None):
-    """The cached ``(candidates, travel)`` of ``key``, or None.
+    """The cached ``(candidates, travel, extent)`` of ``key``, or None.
 
     Whatever is wrong with the file (not a regular file, unreadable, truncated, another
-    fingerprint inside, wrong dtypes, shapes or values, or ``check(cands, travel)``
+    fingerprint inside, wrong dtypes, shapes or values, or ``check(cands, travel, extent)``
     raising ``ValueError``) makes it a miss with one warning naming the file. Nothing
     blocks: a FIFO or a device at the path is never opened.
     """
@@ -136,12 +136,14 @@ def load(key, spec, check=None):
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             if str(z["fingerprint"]) != path.stem.split("-", 1)[1]:
                 raise ValueError("its fingerprint is another configuration's")
-            travel = z["travel"]
-            if travel.dtype != np.int16 or travel.ndim != 3:
+            travel, extent = z["travel"], z["extent"]
+            if travel.dtype != np.int16 or travel.ndim != 1:
                 raise ValueError(f"travel has dtype {travel.dtype} and {travel.ndim} dims")
+            if extent.dtype != np.int64 or extent.ndim != 2 or np.any(extent < 0):
+                raise ValueError(f"extent has dtype {extent.dtype} and {extent.ndim} dims")
             cols = {k: z[k] for k in ("name", "kind", "surface", "positions", "openings",
                                       "quat")}
-            if any(len(v) != travel.shape[0] for v in cols.values()):
+            if any(len(v) != extent.shape[0] for v in cols.values()):
                 raise ValueError("its arrays have different numbers of candidates")
             for k in ("positions", "openings", "quat"):
                 if cols[k].dtype != np.float64 or not np.all(np.isfinite(cols[k])):
@@ -151,9 +153,9 @@ def load(key, spec, check=None):
                      for n, k, s, p, o, q in zip(cols["name"], cols["kind"], cols["surface"],
                                                  cols["positions"], cols["openings"],
                                                  cols["quat"], strict=True)]
-            travel = travel.copy()
+            travel, extent = travel.copy(), extent.copy()
         if check is not None:
-            check(cands, travel)
+            check(cands, travel, extent)
     except Exception as err:   # any failure of a cache read is a miss
         _miss(path, f"{type(err).__name__}: {err}")
         return None
@@ -161,11 +163,11 @@ def load(key, spec, check=None):
         os.utime(path)                            # recently used: evicted last
     except OSError:
         pass
-    return cands, travel
+    return cands, travel, extent
 
 
-def store(key, spec, cands, travel) -> None:
-    """Keep ``(cands, travel)`` of ``key`` on disk: written to a temporary file of its own
+def store(key, spec, cands, travel, extent) -> None:
+    """Keep ``(cands, travel, extent)`` of ``key`` on disk: written to a temporary file of its own
     (unique per writer, thread or process) and renamed into place, so a reader never sees
     half a file; then the directory is pruned to its size cap. A failure only warns."""
     path = _path(key, spec)
@@ -182,7 +184,8 @@ def store(key, spec, cands, travel) -> None:
                      surface=np.array([a.surface for a in cands]),
                      positions=np.stack([a.positions for a in cands]),
                      openings=np.stack([a.openings for a in cands]),
-                     quat=np.stack([a.quat for a in cands]), travel=travel)
+                     quat=np.stack([a.quat for a in cands]), travel=travel,
+                     extent=np.asarray(extent, dtype=np.int64))
         os.replace(tmp, path)
         tmp = None
         prune(path.parent)

@@ -35,6 +35,13 @@ def check_int(name: str, value, lo: int, hi: int) -> int:
     return int(value)
 
 
+def check_bool(name: str, value) -> bool:
+    """``value`` if it is a bool, else a ``ValueError`` naming it."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
 def check_choice(name: str, value, choices) -> str:
     """``value`` if it is one of ``choices``, else a ``ValueError`` listing them."""
     if value not in choices:

@@ -106,6 +106,14 @@ class TouchAction:
         """Length (m) of the palm's path."""
         return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
 
+    def translated(self, offset) -> "TouchAction":
+        """The same action moved by ``offset`` (world, m): a template re-aimed."""
+        d = _as_array("offset", offset, (3,))
+        if not np.any(d):
+            return self
+        return TouchAction(name=self.name, kind=self.kind, surface=self.surface,
+                           positions=self.positions + d, openings=self.openings, quat=self.quat)
+
     @classmethod
     def line(cls, name: str, kind: str, surface: str, start, end, quat, opening, T: int = 40,
              opening_end=None) -> "TouchAction":

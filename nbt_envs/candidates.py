@@ -13,6 +13,12 @@ the prior box is swept. Pinch and cage actions come from the object's principal
 horizontal axes. :func:`backed_off` moves a start back until it is clear of the object
 for the prior; the inference model masks a candidate whose start pose is in contact
 for more than a small part of the belief.
+
+The generated (or paper) actions are *templates*: at every step the inference model
+re-aims each at the current belief (:func:`reaim_shift`), translating it by the whole
+grid vector nearest the posterior mean's offset across its direction (a poke or cage
+keeps its travel along the direction; a pinch re-centres in all three axes), within
+:func:`reaim_extent` cells of the nominal aim.
 """
 
 from __future__ import annotations
@@ -48,12 +54,22 @@ SIDE_LIMIT = -0.3
 side (or, with a table, the vertical) for the face to be touched."""
 HORIZONTAL = 0.3
 """|normal_z| below this: a horizontal face, also approached 45 degrees from above."""
+REAIM_REACH = 1.0
+"""A template that re-aims along two grid axes (an axis-aligned poke) reaches this share of
+the prior's half-width from its nominal aim: the posterior mean anywhere in the box."""
+OBLIQUE_REACH = 0.5
+"""A template that re-aims along all three axes (an oblique poke, a pinch) reaches this
+share: its extended table grows with the cube of the reach, not the square."""
+FREE_AXIS = 1e-6
+"""A grid axis is free for a template (it re-aims along it) when its component across the
+template's direction is longer than this."""
 CLEARANCE = 0.005
 """A backed-off start keeps the hand this far (m) from the object for every hypothesis."""
 BACK_OFF_LIMIT = 0.15
 """The longest back-off (m)."""
 PINCH_HEIGHT = 0.005
-"""A pinch closes this far (m) above the top of the prior's table range."""
+"""A pinch closes this far (m) above the table (re-aimed: above the highest table the
+belief holds, :func:`reaim_shift`)."""
 
 
 @dataclass(frozen=True)
@@ -200,8 +216,48 @@ def generated(prims: list[Primitive], origin, half_width, table: bool,
         up = np.array([[0.0, 0.0, 1.0]])
         top = max(p.pos[2] + projected_extent(p, up)[0] for p in body)
         for axis, label in ((np.array([1.0, 0.0, 0.0]), "x"), (np.array([0.0, 1.0, 0.0]), "y")):
-            z = table_z + half[2] + PINCH_HEIGHT
+            z = table_z + PINCH_HEIGHT            # re-aimed above the belief's highest table
             out.append(pinch(f"pinch_{label}", [centre[0], centre[1], z], axis))
             out.append(cage(f"cage_{label}", [centre[0], centre[1], table_z], axis, half,
                             top - table_z + half[2]))
     return out
+
+
+def reaim_projection(action: TouchAction) -> np.ndarray:
+    """(3, 3): the part of an offset a template re-aims by. A poke or a cage keeps its
+    travel along its direction (the offset across it); a pinch re-centres fully."""
+    if action.kind == "pinch":
+        return np.eye(3)
+    d = action.direction
+    return np.eye(3) - np.outer(d, d)
+
+
+def reaim_extent(action: TouchAction, n_cells) -> np.ndarray:
+    """Cells (3,) the template may be shifted by along each grid axis: 0 along an axis
+    its re-aiming never moves (the direction of an axis-aligned poke), else
+    :data:`REAIM_REACH` (two free axes) or :data:`OBLIQUE_REACH` (three) of the grid's
+    half-width (``n_cells`` per axis)."""
+    free = np.linalg.norm(reaim_projection(action), axis=0) > FREE_AXIS
+    half = (np.asarray(n_cells, dtype=np.int64) - 1) // 2
+    reach = REAIM_REACH if free.sum() < 3 or action.kind == "pinch" else OBLIQUE_REACH
+    return np.where(free, np.floor(reach * half).astype(np.int64), 0)
+
+
+def reaim_shift(projections: np.ndarray, extents: np.ndarray, mean_offset,
+                spacing: float, lifted=None, top: float = 0.0) -> np.ndarray:
+    """(K, 3) int: the grid vector each template is translated by for a belief whose mean
+    offset from the nominal pose is ``mean_offset`` (m): the projection of the mean
+    (:func:`reaim_projection`, stacked (K, 3, 3)) rounded to whole cells and limited to
+    each template's :func:`reaim_extent` (beyond it, the nearest aim the tables hold).
+    ``lifted`` (K,) bool, optional: templates that close just above the table (pinches)
+    take their height from ``top``, the highest offset in z the belief holds (m), so they
+    start clear of the table for its whole support and come down as z is learned."""
+    g = np.rint(projections @ np.asarray(mean_offset, dtype=float) / spacing)
+    if lifted is not None:
+        g[np.asarray(lifted, dtype=bool), 2] = np.ceil(top / spacing - 1e-9)
+    return np.clip(g, -extents, extents).astype(np.int64)
+
+
+LIFT_QUANTILE = 0.995
+"""A pinch closes above this quantile of the belief's z (its support, less the tail the
+masks allow: :data:`nbt_envs.inference.MAX_BLOCKED`)."""

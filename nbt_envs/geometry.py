@@ -513,7 +513,8 @@ class PartMotion:
 
 
 def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchAction,
-                         offsets: np.ndarray, resolution: float = 5e-4) -> np.ndarray:
+                         offsets: np.ndarray, resolution: float = 5e-4,
+                         memo: dict | None = None) -> np.ndarray:
     """Where along ``action`` (in steps, continuous: step k is reached at k) the hand
     first touches the object displaced by each offset: <= 0 if it starts in contact,
     ``inf`` if it never does. float64 (N,).
@@ -521,6 +522,10 @@ def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchA
     Each part is a box moving along one of its axes (or not at all: then only a
     contact at the start counts). The action must keep the hand's orientation
     (one quat) and change the opening only where the palm stands still.
+
+    ``memo``: a dict shared by calls for the same action and offsets over several models
+    (the mug and the cup, the radii of the screwdriver): a primitive they share has its
+    ray lattice computed once.
     """
     x = np.asarray(offsets, dtype=float).reshape(-1, 3)
     if not (isinstance(resolution, (int, float)) and 0 < resolution <= 0.005):
@@ -537,13 +542,15 @@ def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchA
     lengths = mo.lengths
     u = np.full(len(x), np.inf)
     for (i, sign), parts in mo.sweeps.items():
-        s = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x, resolution)
+        s = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x, resolution,
+                                  memo)
         for p, j in enumerate(parts):
             u = np.minimum(u, s[p] / float(lengths[j]) * (T - 1))
     for j in mo.static:
         # A part at rest (the palm during a pinch) touches only if it starts in contact:
         # probe along the palm normal whether the object enters the box's depth.
-        s = _leading_displacement(prims, hand, mo.R, 2, -1.0, [j], mo.start, x, resolution)[0]
+        s = _leading_displacement(prims, hand, mo.R, 2, -1.0, [j], mo.start, x, resolution,
+                                  memo)[0]
         depth = 2.0 * hand.half[j, 2]
         u = np.where((s <= 0) & (s >= -depth), np.minimum(u, 0.0), u)
     return u
@@ -562,9 +569,10 @@ def leading_clearance(prims: list[Primitive], hand: HandModel, action: TouchActi
     return best
 
 
-def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution):
+def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution, memo=None):
     """Per part in ``parts``: displacement along hand axis ``sign * e_i`` at which its
-    leading face first meets the object displaced by each of ``x``, (len(parts), N)."""
+    leading face first meets the object displaced by each of ``x``, (len(parts), N).
+    ``memo`` (see :func:`first_contact_travel`) keeps each primitive's lattice block."""
     a = sign * R[:, i]
     others = [ax for ax in range(3) if ax != i]
     e = R[:, others].T                                  # (2, 3)
@@ -577,6 +585,9 @@ def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution):
     # Lattice of the plane covering every footprint of every hypothesis.
     lo = (centre[:, None, :] - xp[None]).min(axis=(0, 1)) - half_plane.max(axis=0) - 2 * resolution
     hi = (centre[:, None, :] - xp[None]).max(axis=(0, 1)) + half_plane.max(axis=0) + 2 * resolution
+    # On the global lattice of the plane (multiples of the resolution), so calls over
+    # different hypotheses (a re-aimed template's table) sample the same points.
+    lo = np.floor(lo / resolution) * resolution
     n = np.ceil((hi - lo) / resolution).astype(int) + 1
     u = lo[0] + resolution * np.arange(n[0])
     v = lo[1] + resolution * np.arange(n[1])
@@ -585,23 +596,18 @@ def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution):
     # reached by the forward motion: drop it.
     behind = back.min() - xa.max()
     for prim in prims:
-        if prim.kind != G.mjGEOM_PLANE:
-            c = prim.pos @ e.T
-            r = projected_extent(prim, e) + resolution
-            i0 = np.searchsorted(u, c[0] - r[0])
-            i1 = np.searchsorted(u, c[0] + r[0], side="right")
-            j0 = np.searchsorted(v, c[1] - r[1])
-            j1 = np.searchsorted(v, c[1] + r[1], side="right")
-            if i0 >= i1 or j0 >= j1:
-                continue
-        else:
-            i0, i1, j0, j1 = 0, n[0], 0, n[1]
-        uu, vv = np.meshgrid(u[i0:i1], v[j0:j1], indexing="ij")
-        origins = uu.reshape(-1, 1) * e[0] + vv.reshape(-1, 1) * e[1]
-        t_in, t_out = ray_interval(prim, origins, a)
-        t_in = np.where((t_in <= t_out) & (t_out >= behind), t_in, np.inf)
+        key = (i, sign, tuple(parts), prim.kind, prim.pos.tobytes(), prim.rot.tobytes(),
+               prim.size.tobytes())
+        hit = None if memo is None else memo.get(key)
+        if hit is None:
+            hit = _entry_block(prim, e, a, u, v, n, behind, resolution)
+            if memo is not None:
+                memo[key] = hit
+        if hit[0] is None:
+            continue
+        (i0, i1, j0, j1), t_in = hit
         block = entry[i0:i1, j0:j1]
-        np.minimum(block, t_in.reshape(block.shape), out=block)
+        np.minimum(block, t_in, out=block)
     out = np.empty((len(parts), len(x)))
     for p in range(len(parts)):
         r = np.rint(half_plane[p] / resolution).astype(int)
@@ -612,3 +618,25 @@ def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution):
         iv = np.rint((q[:, 1] - lo[1]) / resolution).astype(int)
         out[p] = reach[iu, iv] + xa - front[p]
     return out
+
+
+def _entry_block(prim, e, a, u, v, n, behind, resolution):
+    """Where the lines ``q + t a`` (q on the lattice ``u`` x ``v`` of the plane spanned by
+    ``e``) enter ``prim``: ((i0, i1, j0, j1), t_in over that block), or (None, None) if
+    the primitive's shadow misses the lattice. Entries wholly behind ``behind`` are inf."""
+    if prim.kind != G.mjGEOM_PLANE:
+        c = prim.pos @ e.T
+        r = projected_extent(prim, e) + resolution
+        i0 = np.searchsorted(u, c[0] - r[0])
+        i1 = np.searchsorted(u, c[0] + r[0], side="right")
+        j0 = np.searchsorted(v, c[1] - r[1])
+        j1 = np.searchsorted(v, c[1] + r[1], side="right")
+        if i0 >= i1 or j0 >= j1:
+            return None, None
+    else:
+        i0, i1, j0, j1 = 0, n[0], 0, n[1]
+    uu, vv = np.meshgrid(u[i0:i1], v[j0:j1], indexing="ij")
+    origins = uu.reshape(-1, 1) * e[0] + vv.reshape(-1, 1) * e[1]
+    t_in, t_out = ray_interval(prim, origins, a)
+    t_in = np.where((t_in <= t_out) & (t_out >= behind), t_in, np.inf)
+    return (i0, i1, j0, j1), t_in.reshape(i1 - i0, j1 - j0)

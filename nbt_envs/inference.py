@@ -23,6 +23,7 @@ import numpy as np
 from nbt_envs._kernels import run_sums, tactile_factor_all, touch_update_q
 from nbt_envs.actions import TouchAction
 from nbt_envs.belief import Belief
+from nbt_envs.candidates import LIFT_QUANTILE, reaim_projection, reaim_shift
 from nbt_envs.geometry import PackedPrimitives, surface_terms
 from nbt_envs.sensing import (
     TRAVEL_QUANTUM,
@@ -44,15 +45,49 @@ class Tables:
     """What a configuration shares across envs and episodes (computed once)."""
 
     axes: list                    # three 1-D arrays of cell centres (m, offsets)
+    spacing: float                # the grid spacing (m)
     points: np.ndarray            # (cells, 3) offsets
     prims: list                   # the object primitives of each model (nominal pose)
     origin: np.ndarray            # nominal object origin (world)
-    candidates: list
-    travel: np.ndarray            # (K, models, cells) int16: first contact, in step quanta
+    candidates: list              # the templates, at the nominal aim
+    travel: np.ndarray            # flat int16: first contact (step quanta) of every template
+                                  # over its extended grid (:meth:`table`), concatenated
+    extent: np.ndarray            # (K, 3) int: cells each template may re-aim by, per axis
     step_length: np.ndarray       # (K,): travel (m) of the leading part per step
-    blocked: tuple                # runs of joint cells whose start is in contact, per K
     packed: PackedPrimitives      # the primitives of every model, for the compiled kernels
     weights: dict = field(default_factory=dict)   # per candidate: step weights (on demand)
+    starts: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        n = np.array([len(a) for a in self.axes])
+        sizes = [len(self.prims) * int(np.prod(n + 2 * e)) for e in self.extent]
+        self.starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        if self.starts[-1] != len(self.travel):
+            raise ValueError(f"travel has {len(self.travel)} entries, the extents need "
+                             f"{self.starts[-1]}")
+
+    def table(self, a: int, shift=(0, 0, 0)) -> np.ndarray:
+        """(models, cells) int16: the first-contact travel of template ``a`` translated by
+        the grid vector ``shift`` (|shift| <= :attr:`extent`), over the grid (a view)."""
+        e = self.extent[a]
+        g = np.asarray(shift, dtype=np.int64)
+        if np.any(np.abs(g) > e):
+            raise ValueError(f"shift {g.tolist()} of candidate {a} exceeds its extent "
+                             f"{e.tolist()}")
+        n = [len(x) for x in self.axes]
+        full = self.travel[self.starts[a]:self.starts[a + 1]].reshape(
+            len(self.prims), *(np.asarray(n) + 2 * e))
+        lo = e - g
+        return full[:, lo[0]:lo[0] + n[0], lo[1]:lo[1] + n[1], lo[2]:lo[2] + n[2]]
+
+
+def _runs(row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The True entries of a flat bool array as index runs (starts, ends). Blocked cells
+    come in long runs (contiguous in z), so summing over them is a few contiguous passes."""
+    b = np.zeros(len(row) + 2, dtype=np.int8)
+    b[1:-1] = row
+    d = np.diff(b)
+    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
 def blocked_mass_reference(travel: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -70,7 +105,8 @@ class InferenceModel:
     docstring). ``tables`` from :func:`nbt_envs.tables.tables_for`; ``measurement`` the belief's
     :class:`~nbt_envs.sensing.MeasurementModel`; ``n_models`` the discrete models."""
 
-    def __init__(self, tables: Tables, measurement: MeasurementModel, n_models: int):
+    def __init__(self, tables: Tables, measurement: MeasurementModel, n_models: int,
+                 reaim: bool = True):
         if not isinstance(measurement, MeasurementModel):
             raise ValueError(f"measurement must be a MeasurementModel, got "
                              f"{type(measurement).__name__}")
@@ -78,7 +114,18 @@ class InferenceModel:
         self.measurement = measurement
         self.n_models = int(n_models)
         self.shape = (self.n_models, *(len(a) for a in tables.axes))
+        self.reaims = bool(reaim)
         self._scratch = None
+        K = len(tables.candidates)
+        self._proj = np.stack([reaim_projection(c) for c in tables.candidates])
+        self._lifted = np.array([c.kind == "pinch" for c in tables.candidates])
+        self._travel = np.empty((K, self.n_models, int(np.prod(self.shape[1:]))), np.int16)
+        self._cands = list(tables.candidates)
+        self._blocked = [None] * K
+        self.shifts = np.zeros((K, 3), dtype=np.int64)
+        for a in range(K):
+            self._aim(a, self.shifts[a])
+        self._pack_blocked()
 
     # --- the grid and the candidates ------------------------------------------------------
     @property
@@ -98,12 +145,63 @@ class InferenceModel:
 
     @property
     def candidates(self) -> list[TouchAction]:
+        """The candidates at their current aim (the templates translated by :attr:`shifts`
+        grid cells)."""
+        return self._cands
+
+    @property
+    def templates(self) -> list[TouchAction]:
+        """The candidates at their nominal aim (the prior's mean)."""
         return self.tables.candidates
 
     @property
     def travel(self) -> np.ndarray:
-        """(K, models, cells) int16: each candidate's first contact, in 1/16 steps."""
-        return self.tables.travel
+        """(K, models, cells) int16: each candidate's first contact at its current aim, in
+        1/16 steps (read-only)."""
+        return self._travel
+
+    # --- re-aiming (paper Section III-C, at every step) -------------------------------------
+    def reaim(self, belief: Belief) -> np.ndarray:
+        """Aim every candidate at ``belief``: translate template k by the grid vector
+        nearest the posterior mean's offset across its direction
+        (:func:`nbt_envs.candidates.reaim_shift`); its table becomes a slice of the
+        extended table (:meth:`Tables.table`). Returns the indices that moved. A model
+        built with ``reaim=False`` keeps the nominal aim."""
+        if not self.reaims:
+            return np.zeros(0, dtype=np.int64)
+        shifts = reaim_shift(self._proj, self.tables.extent, belief.mean(),
+                             self.tables.spacing, self._lifted, self._top(belief))
+        moved = np.flatnonzero(np.any(shifts != self.shifts, axis=1))
+        for a in moved:
+            self._aim(a, shifts[a])
+        if len(moved):
+            self._pack_blocked()
+        return moved
+
+    def _top(self, belief: Belief) -> float:
+        """The z offset (m) below which :data:`nbt_envs.candidates.LIFT_QUANTILE` of the
+        belief lies (the pinches close above it)."""
+        if not self._lifted.any():
+            return 0.0
+        pz = belief.position_marginal().sum(axis=(0, 1))
+        i = int(np.searchsorted(np.cumsum(pz), LIFT_QUANTILE * pz.sum()))
+        return float(self.axes[2][min(i, len(pz) - 1)])
+
+    def _aim(self, a: int, shift: np.ndarray) -> None:
+        t = self.tables
+        self._travel.setflags(write=True)
+        self._travel[a] = t.table(a, shift).reshape(self.n_models, -1)
+        self._travel.setflags(write=False)
+        self._cands[a] = t.candidates[a].translated(shift * t.spacing)
+        self.shifts[a] = shift
+        self._blocked[a] = _runs(self._travel[a].reshape(-1) <= 0)
+
+    def _pack_blocked(self) -> None:
+        runs = self._blocked
+        offsets = np.zeros(len(runs) + 1, dtype=np.int64)
+        np.cumsum([len(r[0]) for r in runs], out=offsets[1:])
+        self._runs = (np.concatenate([r[0] for r in runs]).astype(np.int64),
+                      np.concatenate([r[1] for r in runs]).astype(np.int64), offsets)
 
     @property
     def n_cells(self) -> int:
@@ -119,7 +217,7 @@ class InferenceModel:
         """(K,): the belief mass whose start pose is in contact, per candidate (runs of
         blocked cells through one prefix sum)."""
         mass = np.empty(len(self.candidates))
-        run_sums(belief.probs.ravel(), *self.tables.blocked, mass)
+        run_sums(belief.probs.ravel(), *self._runs, mass)
         return mass
 
     def masks(self, belief: Belief) -> np.ndarray:
@@ -192,15 +290,17 @@ class InferenceModel:
                                out)
         return out, math.exp(floor1 * len(z.points))
 
-    def log_likelihood(self, a: int, z: Measurement) -> np.ndarray:
+    def log_likelihood(self, a: int, z: Measurement, shift=None) -> np.ndarray:
         """The log-likelihood of ``z`` per joint cell (shape :attr:`shape`) in numpy, the
         reference of :meth:`update`: Eq. 9 integrated over each cell
         (:func:`nbt_envs.sensing.cell_contact_log_likelihood`), the tactile term from the
         surface distance and the best-aligned normal (:func:`nbt_envs.geometry.
-        surface_terms`, :func:`nbt_envs.sensing.tactile_log_density`)."""
+        surface_terms`, :func:`nbt_envs.sensing.tactile_log_density`). ``shift``: the
+        aim (grid cells) candidate ``a`` was executed at (default: its current aim)."""
         cand = self.candidates[a]
         mm = self.measurement
-        u = self.travel[a] / TRAVEL_QUANTUM                 # (models, cells), in steps
+        table = self.travel[a] if shift is None else self.tables.table(a, shift)
+        u = table.reshape(self.n_models, -1) / TRAVEL_QUANTUM     # (models, cells), steps
         tactile = self.tactile_log_likelihood(z) if z.stopped else None
         ll = cell_contact_log_likelihood(u, self.spread(a), z.stop_index, z.stopped, cand.T,
                                          mm.alpha, mm.beta, tactile)

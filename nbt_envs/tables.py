@@ -1,9 +1,13 @@
 """The precompute of a task configuration: the inference tables, from the task's MJCF.
 
-The grid, the candidates (the paper's, or the generated set backed off from the prior)
-and the first-contact travel of every candidate for every cell and model, predicted by
-:mod:`nbt_envs.geometry` from the belief's own compiled copies of the task's scenes
-(never from a simulation). Computed once per configuration, shared in the process and
+The grid, the candidate templates (the paper's, or the generated set backed off from the
+prior) and the first-contact travel of every template for every model over a grid
+*extended* beyond the prior box across the directions it re-aims in
+(:func:`nbt_envs.candidates.reaim_extent`), predicted by :mod:`nbt_envs.geometry` from
+the belief's own compiled copies of the task's scenes (never from a simulation).
+Translating a template by a whole grid vector ``g`` shifts its table over the grid
+(``u'(x) = u(x - g)``), so re-aiming at the current belief is a slice of the extended
+table (:meth:`Tables.table`). Computed once per configuration, shared in the process and
 kept on disk (:mod:`nbt_envs._cache`).
 """
 
@@ -15,7 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from nbt_envs import _cache
-from nbt_envs.candidates import backed_off, generated
+from nbt_envs.candidates import backed_off, generated, reaim_extent
 from nbt_envs.geometry import PackedPrimitives, PartMotion, first_contact_travel, object_primitives
 from nbt_envs.hand import HandModel
 from nbt_envs.inference import Tables
@@ -44,22 +48,25 @@ def grid_axes(half_width, spacing: float) -> list:
     return axes
 
 
-def _runs(rows: np.ndarray) -> tuple:
-    """The True entries of each row of a bool (K, n) array as index runs: (starts, ends,
-    offsets), row k's runs being offsets[k]:offsets[k + 1]. Blocked cells come in long
-    runs (contiguous in z), so summing over them is a few contiguous passes."""
-    b = np.zeros((rows.shape[0], rows.shape[1] + 2), dtype=np.int8)
-    b[:, 1:-1] = rows
-    d = np.diff(b, axis=1)
-    ks, starts = np.nonzero(d == 1)
-    _, ends = np.nonzero(d == -1)
-    offsets = np.zeros(rows.shape[0] + 1, dtype=np.int64)
-    np.cumsum(np.bincount(ks, minlength=rows.shape[0]), out=offsets[1:])
-    return starts.astype(np.int64), ends.astype(np.int64), offsets
+def extended_axes(axes: list, extent) -> list:
+    """The cell centres of the grid ``axes`` extended by ``extent[i]`` cells on both sides
+    of axis i (same spacing)."""
+    out = []
+    for a, e in zip(axes, extent, strict=True):
+        step = float(a[1] - a[0]) if len(a) > 1 else 0.0
+        out.append(np.concatenate([a[0] - step * np.arange(e, 0, -1), a,
+                                   a[-1] + step * np.arange(1, e + 1)]))
+    return out
 
 
-def _candidates_and_travel(spec, action_set, prims, hand, origin, points):
-    """The candidates and their first-contact travel per model and cell (the costly part)."""
+def _points(axes: list) -> np.ndarray:
+    grids = np.meshgrid(*axes, indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
+
+
+def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
+    """The templates, their re-aiming extents and their first-contact travel per model
+    over their extended grids, flat (the costly part)."""
     half = np.array(spec.half_width)
     c = [np.linspace(-h, h, COARSE_POINTS) for h in half]
     coarse = np.stack(np.meshgrid(*c, indexing="ij"), -1).reshape(-1, 3)
@@ -69,18 +76,41 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, points):
         cands = generated(prims[spec.generator_model], origin, half, spec.table,
                           approach=spec.approach, hand=hand)
         cands = [backed_off(a, prims[spec.clearance_model], hand, coarse) for a in cands]
+    n = [len(a) for a in axes]
+    cells = int(np.prod(n)) * len(prims)
     # The first env of a configuration waits for this (seconds to half a minute): show it
     # at a terminal (tqdm stays silent where stderr is not one).
     bar = tqdm(cands, desc=f"nbt_envs: first contact of {spec.env_id}'s {action_set} "
-                           f"candidates ({len(prims)} models x {len(points):,} cells, once)",
+                           f"candidates ({len(prims)} models x {cells // len(prims):,} cells "
+                           "and their re-aimed shifts, once)",
                unit="candidate", leave=False, disable=None)
-    u = np.stack([np.stack([quantize_travel(first_contact_travel(p, hand, a, points), a.T)
-                            for p in prims]) for a in bar])
+    rows, extents = [], []
+    for a in bar:
+        e = reaim_extent(a, n)
+        pts = _points(extended_axes(axes, e))
+        memo: dict = {}             # the models share most primitives (and the table)
+        rows.append(np.stack([quantize_travel(first_contact_travel(p, hand, a, pts,
+                                                                   memo=memo), a.T)
+                              for p in prims]).ravel())
+        extents.append(e)
+    extent = np.array(extents, dtype=np.int64)
     if action_set == "generated":
-        usable = (u > 0).mean(axis=(1, 2)) > MIN_USABLE
+        usable = [(_slice(u, e, n, len(prims), np.zeros(3, dtype=np.int64)) > 0).mean()
+                  > MIN_USABLE for u, e in zip(rows, extent, strict=True)]
         cands = [a for a, ok in zip(cands, usable, strict=True) if ok]
-        u = u[usable]
-    return cands, u
+        rows = [u for u, ok in zip(rows, usable, strict=True) if ok]
+        extent = extent[np.array(usable, dtype=bool)]
+    return cands, np.concatenate(rows), extent
+
+
+def _slice(flat: np.ndarray, extent, n, n_models: int, shift) -> np.ndarray:
+    """(models, cells): the travel over the grid of a template translated by the grid
+    vector ``shift`` (|shift| <= extent), read from its flat extended table."""
+    e = np.asarray(extent)
+    table = flat.reshape(n_models, *(np.asarray(n) + 2 * e))
+    lo = e - np.asarray(shift)
+    return table[:, lo[0]:lo[0] + n[0], lo[1]:lo[1] + n[1], lo[2]:lo[2] + n[2]].reshape(
+        n_models, -1)
 
 
 _TABLES: dict = {}
@@ -90,21 +120,31 @@ REACH = 1.0
 """Every candidate's palm path lies within this distance (m) of the object's origin."""
 
 
-def _checker(spec, action_set: str, n_cells: int, origin: np.ndarray):
-    """The check a cached ``(candidates, travel)`` must pass to be this configuration's."""
+def _checker(spec, action_set: str, n: list, origin: np.ndarray):
+    """The check a cached ``(candidates, travel, extent)`` must pass to be this
+    configuration's."""
     names = None
     if action_set == "paper":
         names = [a.name for a in spec.paper_actions(origin, np.array(spec.half_width))]
 
-    def check(cands, travel):
-        want = (spec.n_models, n_cells)
-        if not cands or travel.shape != (len(cands), *want):
+    def check(cands, travel, extent):
+        if not cands or extent.shape != (len(cands), 3):
+            raise ValueError(f"extent has shape {extent.shape}, the configuration needs "
+                             f"({len(cands)}, 3)")
+        want = [reaim_extent(c, n) for c in cands]
+        if not np.array_equal(extent, np.array(want)):
+            raise ValueError("the re-aiming extents are not the configuration's")
+        sizes = [spec.n_models * int(np.prod(np.asarray(n) + 2 * e)) for e in extent]
+        if travel.ndim != 1 or len(travel) != sum(sizes):
             raise ValueError(f"travel has shape {travel.shape}, the configuration needs "
-                             f"({len(cands)}, {want[0]}, {want[1]})")
+                             f"({sum(sizes)},)")
         if names is not None and [c.name for c in cands] != names:
             raise ValueError("the candidates are not the task's paper actions")
-        for c, row in zip(cands, travel, strict=True):
+        start = 0
+        for c, size in zip(cands, sizes, strict=True):
             lo, hi = travel_range(c.T)
+            row = travel[start:start + size]
+            start += size
             if row.min() < lo or row.max() > hi:
                 raise ValueError(f"travel of {c.name!r} leaves [{lo}, {hi}]")
             if np.abs(c.positions - origin).max() > REACH:
@@ -121,31 +161,37 @@ def tables_for(spec, spacing: float, action_set: str) -> Tables:
     if key in _TABLES:
         return _TABLES[key]
     axes = grid_axes(spec.half_width, spacing)
-    grids = np.meshgrid(*axes, indexing="ij")
-    points = np.stack([g.ravel() for g in grids], axis=1)
-    scenes = [Scene.build(n, r) for n, r in spec.scenes]
+    n = [len(a) for a in axes]
+    points = _points(axes)
+    scenes = [Scene.build(name, r) for name, r in spec.scenes]
     prims = [object_primitives(s.model, s.data) for s in scenes]
     hand = HandModel.from_model(scenes[0].model)
     origin = scenes[spec.reference_model].nominal_position
-    stored = _cache.load(key, spec, _checker(spec, action_set, len(points), origin))
+    stored = _cache.load(key, spec, _checker(spec, action_set, n, origin))
     if stored is not None:
-        cands, u = stored
+        cands, u, extent = stored
     else:
-        cands, u = _candidates_and_travel(spec, action_set, prims, hand, origin, points)
-        _cache.store(key, spec, cands, u)
+        cands, u, extent = _candidates_and_travel(spec, action_set, prims, hand, origin, axes)
+        _cache.store(key, spec, cands, u, extent)
     steps = [float(PartMotion.of(hand, a).lengths.max()) / (a.T - 1) for a in cands]
-    tables = Tables(axes, points, prims, origin, cands, u, np.array(steps),
-                    _runs(u.reshape(len(cands), -1) <= 0), PackedPrimitives.of(prims))
+    tables = Tables(axes, float(spacing), points, prims, origin, cands, u, extent, np.array(steps),
+                    PackedPrimitives.of(prims))
     _TABLES[key] = tables
     return tables
 
 
+EXTENT_BOUND = 4
+"""The most cells a template's extended table has per grid cell (two free axes at full
+reach: 2 x 2; three at half reach: 1.5 ** 3)."""
+
+
 def memory_estimate(spec, spacing: float, action_set: str) -> tuple[int, float]:
-    """(joint cells, bytes) a configuration needs: the int16 first-contact table of every
-    candidate, the float64 first-contact travel of one candidate while it is computed, and
-    :data:`BYTES_PER_CELL` per cell."""
+    """(joint cells, bytes) a configuration needs: the int16 extended first-contact table
+    of every template and the env's re-aimed copy, the float64 first-contact travel of one
+    template while it is computed, and :data:`BYTES_PER_CELL` per cell."""
     cells = spec.n_models * int(np.prod([len(a) for a in grid_axes(spec.half_width, spacing)]))
-    return cells, float(cells) * (BYTES_PER_CELL + 8 + 2 * K_BOUND[action_set])
+    per_cell = BYTES_PER_CELL + 8 * EXTENT_BOUND + 2 * K_BOUND[action_set] * (EXTENT_BOUND + 1)
+    return cells, float(cells) * per_cell
 
 
 def check_memory(spec, spacing: float, action_set: str, limit_gb: float) -> None:

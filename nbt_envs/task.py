@@ -16,12 +16,13 @@ from pathlib import Path
 
 NAMESPACE = "nbt_envs"
 """Gymnasium namespace of the ids: ``nbt_envs/<env_id>``."""
-ENV_REVISION = 2
+ENV_REVISION = 3
 """The revision of what a trained policy depends on (the candidates, the belief's model,
 the dynamics): a learned model records the revision it was trained on, and
 ``nbt-bench compare`` marks one trained on another as stale. 1: the first release;
 2: Eq. 11 against the best-aligned normal near the contact, Eq. 1's diffusion, the
-entropy reduction as the default reward."""
+entropy reduction as the default reward; 3: the candidates re-aimed at the belief after
+every touch."""
 
 
 @dataclass(frozen=True)

@@ -166,9 +166,9 @@ def test_masks_equal_the_blocked_mass_summed_cell_by_cell(env_id):
     env = gym.make(env_id).unwrapped
     env.reset(seed=3)
     inf = env.inference
-    blocked = inf.travel.reshape(len(env.candidates), -1) <= 0
     rng = np.random.default_rng(3)
     for _ in range(4):
+        blocked = inf.travel.reshape(len(env.candidates), -1) <= 0     # at the current aim
         p = env.belief.probabilities().ravel()
         mass = np.array([math.fsum(p[row]) for row in blocked])
         far = np.abs(mass - 0.01) > 1e-9
@@ -251,9 +251,10 @@ def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id)
         if not env.action_masks()[a]:
             continue
         ref = Belief(env.inference.axes, env.n_models, env.belief.log.copy())
+        aim = env.inference.shifts[a].copy()          # the step re-aims after the update
         *_, term, trunc, _ = env.step(a)
         ref_log = bayes_reference(ref.log, env.inference.log_likelihood(
-            a, env.last_reading.measurement()))
+            a, env.last_reading.measurement(), shift=aim))
         ref.update(ref_log - ref.log)
         p, q = env.belief.probabilities(), ref.probabilities()
         np.testing.assert_allclose(p, q, rtol=1e-9, atol=1e-12 * p.max())

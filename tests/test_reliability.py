@@ -128,6 +128,7 @@ def _reference(spec, spacing, action_set, monkeypatch):
 
 def _same_tables(a, b):
     np.testing.assert_array_equal(a.travel, b.travel)
+    np.testing.assert_array_equal(a.extent, b.extent)
     assert [c.name for c in a.candidates] == [c.name for c in b.candidates]
     for x, y in zip(a.candidates, b.candidates, strict=True):
         np.testing.assert_array_equal(x.positions, y.positions)
@@ -145,6 +146,8 @@ def _corruptions(good: bytes, z):
     import io
     for name, change in (
             ("travel's last dim", lambda a: a.update(travel=a["travel"][..., :-5])),
+            ("another extent", lambda a: a.update(extent=a["extent"] + 1)),
+            ("no extent", lambda a: a.pop("extent")),
             ("float travel", lambda a: a.update(travel=a["travel"].astype(np.float64))),
             ("travel out of range", lambda a: a.update(travel=a["travel"] * 0 + 30000)),
             ("positions 10 m off", lambda a: a.update(positions=a["positions"] + 10.0)),
@@ -166,7 +169,7 @@ def test_a_broken_cache_file_is_a_miss_that_heals(fresh_cache, monkeypatch):
     good = path.read_bytes()
     with np.load(path) as z:
         cases = list(_corruptions(good, z))
-    assert len(cases) == 9
+    assert len(cases) == 11
     for name, data in cases:
         path.write_bytes(data)
         tables.clear_tables()
@@ -205,7 +208,7 @@ def test_threads_writing_the_cache_at_once_never_collide(fresh_cache, monkeypatc
     def write():
         try:
             for _ in range(5):
-                _cache.store(key, spec, ref.candidates, ref.travel)
+                _cache.store(key, spec, ref.candidates, ref.travel, ref.extent)
         except Exception as err:        # any failure is the bug this test looks for
             errors.append(err)
 
@@ -218,8 +221,9 @@ def test_threads_writing_the_cache_at_once_never_collide(fresh_cache, monkeypatc
             t.join()
     assert not errors
     assert not list(fresh_cache.glob("*.tmp"))
-    _cands, travel = _cache.load(key, spec)
+    _cands, travel, extent = _cache.load(key, spec)
     np.testing.assert_array_equal(travel, ref.travel)
+    np.testing.assert_array_equal(extent, ref.extent)
 
 
 def test_the_cache_is_pruned_to_its_size_cap(fresh_cache, monkeypatch):
@@ -229,7 +233,7 @@ def test_the_cache_is_pruned_to_its_size_cap(fresh_cache, monkeypatch):
     size = None
     for i in range(4):
         key = (spec.name, 0.01 + i * 1e-4, "paper")
-        _cache.store(key, spec, ref.candidates, ref.travel)
+        _cache.store(key, spec, ref.candidates, ref.travel, ref.extent)
         size = size or next(fresh_cache.glob("*.npz")).stat().st_size
         os.utime(_cache_file(fresh_cache, spec, 0.01 + i * 1e-4, "paper"), (i, i))
     assert len(list(fresh_cache.glob("*.npz"))) == 4
@@ -288,7 +292,7 @@ def test_bad_numbers_name_the_argument_and_the_range(kwargs, word):
 
 
 def test_a_grid_too_large_is_refused_with_its_estimate():
-    with pytest.raises(ValueError, match=r"2,950,753 joint cells .* 1\.70 GB .*max_memory_gb"):
+    with pytest.raises(ValueError, match=r"2,950,753 joint cells .* 7\.81 GB .*max_memory_gb"):
         gym.make("nbt_envs/Screwdriver-v0", grid_spacing=0.001)
 
 

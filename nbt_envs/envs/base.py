@@ -21,6 +21,7 @@ from gymnasium import spaces
 from nbt_envs import priors
 from nbt_envs._checks import (
     check_action,
+    check_bool,
     check_choice,
     check_diffusion,
     check_int,
@@ -62,12 +63,12 @@ class TouchEnv(gym.Env):
                  gamma: float = 0.0, action_set: str = "generated", render_mode: str | None = None,
                  threshold: float = 0.003, model_threshold: float = 0.95,
                  max_memory_gb: float = 1.0, diffusion=None, reward: str = "entropy",
-                 task: str | None = None):
+                 reaim: bool = True, task: str | None = None):
         self._kwargs = dict(alpha=alpha, beta=beta, sigma_p=sigma_p, sigma_n=sigma_n,
                             grid_spacing=grid_spacing, max_touches=max_touches, gamma=gamma,
                             action_set=action_set, render_mode=render_mode, threshold=threshold,
                             model_threshold=model_threshold, max_memory_gb=max_memory_gb,
-                            diffusion=diffusion, reward=reward)
+                            diffusion=diffusion, reward=reward, reaim=reaim)
         if task is not None:
             self._kwargs["task"] = task
             self.spec_task = get(task)
@@ -91,11 +92,10 @@ class TouchEnv(gym.Env):
                      check_number("max_memory_gb", max_memory_gb, 0.0, 1e4, lo_open=True))
         self.inference = InferenceModel(tables_for(spec, self.grid_spacing, action_set),
                                         MeasurementModel.for_grid(self.noise, self.grid_spacing),
-                                        self.n_models)
+                                        self.n_models, reaim=check_bool("reaim", reaim))
         self.diffusion = check_diffusion(spec.diffusion if diffusion is None else diffusion,
                                          self.grid_spacing)
         self._shares = [diffusion_share(d, self.grid_spacing) for d in self.diffusion]
-        self.candidates: list[TouchAction] = self.inference.candidates
         self.costs = np.array([a.path_length for a in self.candidates])
         self.action_space = spaces.Discrete(len(self.candidates))
         self.observation_space = _observation.observation_space()
@@ -114,6 +114,9 @@ class TouchEnv(gym.Env):
             self._touchers[m] = Toucher(self._scenes[m])
         return self._scenes[m]
 
+    candidates = property(lambda self: self.inference.candidates,
+                          doc="The candidates (TouchActions) at their current aim: slot k is "
+                              "template k re-aimed at the belief after every touch.")
     last_reading = property(lambda self: self._last_reading,
                             doc="The readings of the last executed touch (None before one).")
 
@@ -145,6 +148,7 @@ class TouchEnv(gym.Env):
             options.get("true_state"), log_prior, inf.axes, inf.points, self.grid_spacing,
             self.spec_task.labels, self.np_random)
         self.belief = inf.new_belief(log_prior)
+        inf.reaim(self.belief)
         self._mask = inf.masks(self.belief)
         self._entropy = self.belief.entropy_bits()
         scene = self._scene(self.true_model)
@@ -184,6 +188,7 @@ class TouchEnv(gym.Env):
         self.true_position = offset + (self._scenes[self.true_model].object_position() - at)
         before = self.belief.log.copy()
         self.inference.update(self.belief, a, reading.measurement())
+        self.inference.reaim(self.belief)       # paper III-C: the next candidates aim here
         self._mask = self.inference.masks(self.belief)
         post = self.belief.probs
         live = post > 0        # cells the prior excludes stay at -inf: no 0 * nan
@@ -274,6 +279,7 @@ class TouchEnv(gym.Env):
         self.true_model = state["true_model"]
         self.true_position, self._placed = state["true_position"], state["placed"]
         self.belief.assign(state["belief"].copy(), state["probs"].copy())
+        self.inference.reaim(self.belief)
         self._mask = self.inference.masks(self.belief)
         self._entropy = state["entropy"]
         self.touches, self.steps = state["touches"], state["steps"]

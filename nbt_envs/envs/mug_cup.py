@@ -12,12 +12,14 @@ HALF_WIDTH = (0.03, 0.03, 0.03)
 
 
 def paper_actions(origin, half):
-    """Fig. 10: touch near the handle; touch the side; touch the top."""
+    """Fig. 10: touch near the handle; touch the side; touch the top. The horizontal
+    touches are made 70 mm above the table, high enough that the hand clears the table
+    for every hypothesis of the default prior (z within 30 mm), so all three start clear."""
     o = np.asarray(origin)
     return [
-        poke("handle", "tips", o + [0.0, 0.071, 0.05], [0, -1, 0], half,
+        poke("handle", "tips", o + [0.0, 0.071, 0.07], [0, -1, 0], half,
              roll=level_roll("tips", [0, -1, 0])),
-        poke("side", "tips", o + [-0.04, 0.0, 0.05], [1, 0, 0], half,
+        poke("side", "tips", o + [-0.04, 0.0, 0.07], [1, 0, 0], half,
              roll=level_roll("tips", [1, 0, 0])),
         poke("top", "tips", o + [0.038, 0.0, 0.095], [0, 0, -1], half, roll=np.pi / 2),
     ]
