@@ -131,7 +131,7 @@ def test_every_paper_action_is_feasible_at_reset_under_the_default_prior(name):
     env = gym.make(f"nbt_envs/{task.get(name).env_id}", action_set="paper").unwrapped
     env.reset(seed=0)
     mass = env.inference.blocked_mass(env.belief)
-    assert env.action_masks().all(), dict(zip([c.name for c in env.candidates], mass))
+    assert env.action_masks().all(), dict(zip([c.name for c in env.candidates], mass, strict=True))
     assert mass.max() == 0.0                # clear for the whole prior, not just 99% of it
 
 

@@ -35,7 +35,7 @@ from nbt_envs.scenes import Scene
 from nbt_envs.sensing import MeasurementModel, SensorNoise
 from nbt_envs.tables import check_memory, tables_for
 from nbt_envs.task import TaskSpec, get
-from nbt_envs.touch import TouchAction, Toucher, TouchReading
+from nbt_envs.touch import Toucher, TouchReading
 
 ACTION_SETS = ("generated", "paper")
 REWARDS = ("entropy", "kl")
