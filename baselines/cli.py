@@ -279,9 +279,10 @@ def cmd_diagnose(args) -> int:
 
     if args.json:
         check_writable_file(args.json)
-    n = args.n or (400 if args.what == "tactile" else 50)
+    n = args.n or {"tactile": 400, "truth": 50, "motion": 30}[args.what]
     desc = "touches" if args.what == "tactile" else "episodes"
-    bar, tick = _progress(n * len(diagnose.task.benchmark_tasks()), desc)
+    per_task = 2 * n if args.what == "motion" else n
+    bar, tick = _progress(per_task * len(diagnose.task.benchmark_tasks()), desc)
     rows = diagnose.diagnose(args.what, n, args.seed, progress=tick)
     bar.close()
     if args.what == "tactile":
@@ -289,6 +290,11 @@ def cmd_diagnose(args) -> int:
                 ("at_floor", "true cell at the floor", "d"),
                 ("at_floor_share", "share", ".2%"),
                 ("median_log_ratio", "median log(factor / floor)", ".1f")]
+    elif args.what == "motion":
+        cols = [("env", "env", ""), ("agent", "agent", ""), ("touches", "touches", "d"),
+                ("median_mm", "median mm", ".3f"), ("p99_mm", "p99 mm", ".2f"),
+                ("max_mm", "max mm", ".2f"),
+                ("over_limit", f"over {diagnose.MOTION_LIMIT_MM:g} mm", "d")]
     else:
         cols = [("env", "env", ""), ("episodes", "NBT episodes", "d"),
                 ("lost", f"true cell below the {diagnose.TAIL:g} quantile", "d"),
@@ -354,12 +360,14 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="results", help="output folder (default results)")
     c.set_defaults(func=cmd_compare)
     d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")
-    d.add_argument("what", choices=["tactile", "truth"],
+    d.add_argument("what", choices=["tactile", "truth", "motion"],
                    help="tactile: share of simulated real contacts whose true cell's tactile "
                         "factor is at its floor; truth: share of NBT episodes whose true cell "
-                        "ends in the posterior's far tail")
+                        "ends in the posterior's far tail; motion: how far each touch moves "
+                        "the object, NBT and random touches")
     d.add_argument("-n", type=_positive_int, default=None,
-                   help="touches per task (tactile, default 400) or episodes (truth, 50)")
+                   help="touches per task (tactile, default 400) or episodes (truth, 50; "
+                        "motion, 30 per agent)")
     d.add_argument("--seed", type=_seed, default=0)
     d.add_argument("--json", help="also write the table as JSON to this path")
     d.set_defaults(func=cmd_diagnose)

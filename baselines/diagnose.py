@@ -6,6 +6,8 @@
   simulator produced.
 * ``truth``: over NBT episodes, the share whose true cell ends in the posterior's far
   tail (less mass below it than a small quantile): the belief is confident and wrong.
+* ``motion``: how far each touch moves the object (its actual pose, before and after),
+  under NBT and under random touches: DESIGN.md's limit is 1 mm.
 """
 
 from __future__ import annotations
@@ -93,7 +95,47 @@ def truth_in_tail_share(env_id: str, episodes: int = 50, seed: int = 0,
             "min_mass_below": float(min(masses))}
 
 
+MOTION_LIMIT_MM = 1.0
+"""DESIGN.md section 2: a touch must not displace a free object by more than this."""
+
+
+def touch_motion(env_id: str, episodes: int = 50, seed: int = 0, progress=None) -> list[dict]:
+    """Per agent (NBT, random): how far (mm) each touch moved the object, over
+    ``episodes`` episodes (seeds ``seed``...; random touches run to ``max_touches``)."""
+    from baselines.nbt import NBTAgent
+
+    env = gym.make(env_id)
+    base = env.unwrapped
+    rows = []
+    for name in ("nbt", "random"):
+        rng = np.random.default_rng(seed)
+        agent = NBTAgent(env) if name == "nbt" else None
+        moved = []
+        for i in range(episodes):
+            obs, info = env.reset(seed=seed + i)
+            done = False
+            while not done:
+                a = (agent.act(obs, info) if agent is not None
+                     else int(rng.choice(np.flatnonzero(info["action_mask"]))))
+                before = info["true_state"]["position"].copy()
+                obs, _, term, trunc, info = env.step(a)
+                done = term or trunc
+                if info["action_valid"]:
+                    moved.append(1e3 * float(np.linalg.norm(info["true_state"]["position"]
+                                                            - before)))
+            if progress is not None:
+                progress(1)
+        m = np.array(moved)
+        rows.append({"env": env_id, "agent": name, "touches": len(m),
+                     "median_mm": float(np.median(m)), "p99_mm": float(np.percentile(m, 99)),
+                     "max_mm": float(m.max()), "over_limit": int((m > MOTION_LIMIT_MM).sum())})
+    base.close()
+    return rows
+
+
 def diagnose(what: str, n: int, seed: int = 0, progress=None) -> list[dict]:
-    """One row per benchmark task."""
+    """One row per benchmark task (two for ``motion``: NBT and random)."""
+    if what == "motion":
+        return [r for t in task.benchmark_tasks() for r in touch_motion(t.id, n, seed, progress)]
     fn = tactile_floor_share if what == "tactile" else truth_in_tail_share
     return [fn(t.id, n, seed, progress) for t in task.benchmark_tasks()]

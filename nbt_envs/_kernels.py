@@ -14,7 +14,8 @@ Each kernel has a plain numpy reference in the module that owns the concept, and
   integrated over each cell, :func:`nbt_envs.sensing.cell_contact_log_likelihood`) and
   :func:`nbt_envs.belief.bayes_reference`;
 * :func:`entropy_nats`: the direct sum :func:`nbt_envs.belief.entropy_reference`;
-* :func:`run_sums`: :func:`nbt_envs.inference.blocked_mass_reference`.
+* :func:`shifted_run_sums`: :func:`nbt_envs.inference.blocked_mass_reference` over the
+  re-aimed tables.
 
 One pass over the cells each, instead of a few dozen numpy passes.
 """
@@ -28,6 +29,9 @@ import numpy as np
 from nbt_envs._jit import njit
 
 _BOX, _CYL, _CAP, _SPH, _PLANE = 0, 1, 2, 3, 4
+SKIPPED_MASS = 1e-15
+"""The passes over re-aimed tables skip the z-rows of the belief that together hold less
+than this mass (of 1): after a few touches most of the grid holds almost none."""
 
 
 @njit(nogil=True, error_model="numpy")
@@ -318,19 +322,64 @@ def entropy_nats(p, log):
 
 
 @njit(nogil=True, error_model="numpy")
-def run_sums(p, starts, ends, offsets, out):
-    """out[k] = sum of p over the index runs [starts[r], ends[r]) of row k, the runs of
-    row k being offsets[k]:offsets[k + 1]; through one prefix sum of p, so the cost is
-    one pass over p plus one subtraction per run. The result differs from a direct sum
-    by at most about len(p) * eps * sum(p) (p >= 0)."""
-    c = np.empty(p.size + 1)
-    c[0] = 0.0
-    acc = 0.0
-    for i in range(p.size):
-        acc += p[i]
-        c[i + 1] = acc
-    for k in range(out.size):
+def shifted_run_sums(p, dims, lo, row_base, row_ptr, z0s, z1s, out):
+    """out[a] = the mass of ``p`` (models, nx, ny, nz) on the cells where template a,
+    re-aimed, starts in contact. Its blocked cells are runs along z of its extended table
+    (z-row r = row_base[a] + (m X + X') Y + Y' of the (models, X, Y, Z) = dims[a] table
+    has the runs row_ptr[r]:row_ptr[r + 1] over [z0s, z1s)); the grid reads the table
+    from offset ``lo[a]`` = extent - shift. Through one prefix sum of p along z: one
+    subtraction per run inside the window, and none for the z-rows of the belief that
+    together hold less than SKIPPED_MASS (the cost follows the belief's support).
+    Differs from a direct sum by at most SKIPPED_MASS plus about nz * eps * sum(p)."""
+    M, nx, ny, nz = p.shape
+    c = np.empty((M * nx * ny, nz + 1))
+    live = np.empty((M * nx * ny, 3), dtype=np.int64)
+    floor = SKIPPED_MASS / (M * nx * ny)
+    n_live = 0
+    for m in range(M):
+        for i in range(nx):
+            for j in range(ny):
+                acc = 0.0
+                t = n_live
+                c[t, 0] = 0.0
+                for k in range(nz):
+                    acc += p[m, i, j, k]
+                    c[t, k + 1] = acc
+                if acc > floor:
+                    live[t, 0] = m
+                    live[t, 1] = i
+                    live[t, 2] = j
+                    n_live += 1
+    for a in range(out.size):
+        X, Y = dims[a, 0], dims[a, 1]
+        l0, l1, l2 = lo[a, 0], lo[a, 1], lo[a, 2]
+        base = row_base[a]
         s = 0.0
-        for r in range(offsets[k], offsets[k + 1]):
-            s += c[ends[r]] - c[starts[r]]
-        out[k] = s
+        for t in range(n_live):
+            r = base + (live[t, 0] * X + live[t, 1] + l0) * Y + live[t, 2] + l1
+            for q in range(row_ptr[r], row_ptr[r + 1]):
+                z0 = max(z0s[q] - l2, 0)
+                z1 = min(z1s[q] - l2, nz)
+                if z0 < z1:
+                    s += c[t, z1] - c[t, z0]
+        out[a] = s
+
+
+@njit(nogil=True)
+def shifted_histogram(flat, start, X, Y, Z, l0, l1, l2, q_lo, p, live, row):
+    """row[q - q_lo] = the mass of ``p`` (models, nx, ny, nz) per quantized travel of one
+    re-aimed template, read from its extended table (``flat[start:]``, (models, X, Y, Z))
+    at offset (l0, l1, l2): the same as a histogram over the sliced table. ``live``
+    (models, nx, ny) marks the z-rows holding mass (the others are skipped)."""
+    M, nx, ny, nz = p.shape
+    row[:] = 0.0
+    for m in range(M):
+        for i in range(nx):
+            for j in range(ny):
+                if live[m, i, j] == 0:
+                    continue
+                o = start + ((m * X + i + l0) * Y + j + l1) * Z + l2
+                for k in range(nz):
+                    w = p[m, i, j, k]
+                    if w != 0.0:
+                        row[flat[o + k] - q_lo] += w

@@ -111,8 +111,14 @@ class TouchAction:
         d = _as_array("offset", offset, (3,))
         if not np.any(d):
             return self
-        return TouchAction(name=self.name, kind=self.kind, surface=self.surface,
-                           positions=self.positions + d, openings=self.openings, quat=self.quat)
+        # Everything but the positions is this (validated) action's: no re-validation.
+        moved = object.__new__(TouchAction)
+        for f in ("name", "kind", "surface", "openings", "quat"):
+            object.__setattr__(moved, f, getattr(self, f))
+        pos = self.positions + d
+        pos.setflags(write=False)
+        object.__setattr__(moved, "positions", pos)
+        return moved
 
     @classmethod
     def line(cls, name: str, kind: str, surface: str, start, end, quat, opening, T: int = 40,

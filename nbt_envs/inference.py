@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nbt_envs._kernels import run_sums, tactile_factor_all, touch_update_q
+from nbt_envs._kernels import shifted_run_sums, tactile_factor_all, touch_update_q
 from nbt_envs.actions import TouchAction
 from nbt_envs.belief import Belief
 from nbt_envs.candidates import LIFT_QUANTILE, reaim_projection, reaim_shift
@@ -58,13 +58,46 @@ class Tables:
     weights: dict = field(default_factory=dict)   # per candidate: step weights (on demand)
     starts: np.ndarray = field(init=False)
 
+    dims: np.ndarray = field(init=False)
+    _z_runs: tuple | None = field(init=False, default=None)
+
     def __post_init__(self):
         n = np.array([len(a) for a in self.axes])
-        sizes = [len(self.prims) * int(np.prod(n + 2 * e)) for e in self.extent]
+        self.dims = (n[None, :] + 2 * np.asarray(self.extent)).astype(np.int64)   # (K, 3)
+        sizes = [len(self.prims) * int(np.prod(d)) for d in self.dims]
         self.starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         if self.starts[-1] != len(self.travel):
             raise ValueError(f"travel has {len(self.travel)} entries, the extents need "
                              f"{self.starts[-1]}")
+
+    def z_runs(self) -> tuple:
+        """The blocked cells (travel <= 0) of every extended table as runs along z:
+        (row_base (K,), row_ptr, z0s, z1s): z-row r = row_base[a] + (m X + X') Y + Y' of
+        template a's (models, X, Y, Z) table has the runs row_ptr[r]:row_ptr[r + 1], each
+        over [z0, z1). For :func:`nbt_envs._kernels.shifted_run_sums`; computed once per
+        configuration, on first use."""
+        if self._z_runs is None:
+            bases, counts, z0s, z1s = [], [], [], []
+            rows = 0
+            for a in range(len(self.candidates)):
+                Z = self.dims[a, 2]
+                flat = self.travel[self.starts[a]:self.starts[a + 1]].reshape(-1, Z)
+                b = np.zeros((len(flat), Z + 2), dtype=np.int8)
+                b[:, 1:-1] = flat <= 0
+                d = np.diff(b, axis=1)
+                r, z0 = np.nonzero(d == 1)
+                _, z1 = np.nonzero(d == -1)
+                bases.append(rows)
+                counts.append(np.bincount(r, minlength=len(flat)))
+                z0s.append(z0)
+                z1s.append(z1)
+                rows += len(flat)
+            ptr = np.zeros(rows + 1, dtype=np.int64)
+            np.cumsum(np.concatenate(counts), out=ptr[1:])
+            self._z_runs = (np.array(bases, dtype=np.int64), ptr,
+                            np.concatenate(z0s).astype(np.int64),
+                            np.concatenate(z1s).astype(np.int64))
+        return self._z_runs
 
     def table(self, a: int, shift=(0, 0, 0)) -> np.ndarray:
         """(models, cells) int16: the first-contact travel of template ``a`` translated by
@@ -79,15 +112,6 @@ class Tables:
             len(self.prims), *(np.asarray(n) + 2 * e))
         lo = e - g
         return full[:, lo[0]:lo[0] + n[0], lo[1]:lo[1] + n[1], lo[2]:lo[2] + n[2]]
-
-
-def _runs(row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The True entries of a flat bool array as index runs (starts, ends). Blocked cells
-    come in long runs (contiguous in z), so summing over them is a few contiguous passes."""
-    b = np.zeros(len(row) + 2, dtype=np.int8)
-    b[1:-1] = row
-    d = np.diff(b)
-    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
 def blocked_mass_reference(travel: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -119,13 +143,9 @@ class InferenceModel:
         K = len(tables.candidates)
         self._proj = np.stack([reaim_projection(c) for c in tables.candidates])
         self._lifted = np.array([c.kind == "pinch" for c in tables.candidates])
-        self._travel = np.empty((K, self.n_models, int(np.prod(self.shape[1:]))), np.int16)
         self._cands = list(tables.candidates)
-        self._blocked = [None] * K
+        self._travel = None                # the re-aimed tables, materialized on demand
         self.shifts = np.zeros((K, 3), dtype=np.int64)
-        for a in range(K):
-            self._aim(a, self.shifts[a])
-        self._pack_blocked()
 
     # --- the grid and the candidates ------------------------------------------------------
     @property
@@ -157,8 +177,23 @@ class InferenceModel:
     @property
     def travel(self) -> np.ndarray:
         """(K, models, cells) int16: each candidate's first contact at its current aim, in
-        1/16 steps (read-only)."""
+        1/16 steps (read-only; materialized from the extended tables when asked for: the
+        compiled paths read those directly)."""
+        if self._travel is None:
+            t = self.tables
+            self._travel = np.stack([t.table(a, g).reshape(self.n_models, -1)
+                                     for a, g in enumerate(self.shifts)])
+            self._travel.setflags(write=False)
         return self._travel
+
+    def table_row(self, a: int) -> np.ndarray:
+        """Flat int16 (models x cells): candidate ``a``'s first contact at its current aim."""
+        return np.ascontiguousarray(self.tables.table(a, self.shifts[a])).reshape(-1)
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """(K, 3): where the grid reads each extended table (extent - shift)."""
+        return self.tables.extent - self.shifts
 
     # --- re-aiming (paper Section III-C, at every step) -------------------------------------
     def reaim(self, belief: Belief) -> np.ndarray:
@@ -172,10 +207,12 @@ class InferenceModel:
         shifts = reaim_shift(self._proj, self.tables.extent, belief.mean(),
                              self.tables.spacing, self._lifted, self._top(belief))
         moved = np.flatnonzero(np.any(shifts != self.shifts, axis=1))
+        t = self.tables
         for a in moved:
-            self._aim(a, shifts[a])
+            self._cands[a] = t.candidates[a].translated(shifts[a] * t.spacing)
         if len(moved):
-            self._pack_blocked()
+            self.shifts = shifts
+            self._travel = None
         return moved
 
     def _top(self, belief: Belief) -> float:
@@ -186,22 +223,6 @@ class InferenceModel:
         pz = belief.position_marginal().sum(axis=(0, 1))
         i = int(np.searchsorted(np.cumsum(pz), LIFT_QUANTILE * pz.sum()))
         return float(self.axes[2][min(i, len(pz) - 1)])
-
-    def _aim(self, a: int, shift: np.ndarray) -> None:
-        t = self.tables
-        self._travel.setflags(write=True)
-        self._travel[a] = t.table(a, shift).reshape(self.n_models, -1)
-        self._travel.setflags(write=False)
-        self._cands[a] = t.candidates[a].translated(shift * t.spacing)
-        self.shifts[a] = shift
-        self._blocked[a] = _runs(self._travel[a].reshape(-1) <= 0)
-
-    def _pack_blocked(self) -> None:
-        runs = self._blocked
-        offsets = np.zeros(len(runs) + 1, dtype=np.int64)
-        np.cumsum([len(r[0]) for r in runs], out=offsets[1:])
-        self._runs = (np.concatenate([r[0] for r in runs]).astype(np.int64),
-                      np.concatenate([r[1] for r in runs]).astype(np.int64), offsets)
 
     @property
     def n_cells(self) -> int:
@@ -217,7 +238,8 @@ class InferenceModel:
         """(K,): the belief mass whose start pose is in contact, per candidate (runs of
         blocked cells through one prefix sum)."""
         mass = np.empty(len(self.candidates))
-        run_sums(belief.probs.ravel(), *self._runs, mass)
+        t = self.tables
+        shifted_run_sums(belief.probs, t.dims, self.offsets, *t.z_runs(), mass)
         return mass
 
     def masks(self, belief: Belief) -> np.ndarray:
@@ -262,7 +284,7 @@ class InferenceModel:
         n = belief.n_cells
         new_log, new_p = np.empty(n), np.empty(n)
         code = touch_update_q(belief.log.reshape(-1), belief.probs.reshape(-1),
-                              self.travel[a].reshape(-1), travel_range(cand.T)[0],
+                              self.table_row(a), travel_range(cand.T)[0],
                               A, B, R, P, bool(z.stopped), new_log, new_p)
         if code == 1:
             raise ValueError("the belief has no mass left: the readings are impossible under "

@@ -32,6 +32,7 @@ import math
 import numpy as np
 
 from nbt_envs._jit import njit
+from nbt_envs._kernels import SKIPPED_MASS, shifted_histogram
 from nbt_envs.belief import Belief
 from nbt_envs.inference import InferenceModel
 from nbt_envs.sensing import contact_log_likelihood, silent_log_likelihood, travel_range
@@ -61,42 +62,31 @@ def _entropy_rows(P: np.ndarray) -> np.ndarray:
         return -np.where(P > 0, P * np.log(P), 0.0).sum(axis=-1)
 
 
-_WAYS = 8   # interleaved sub-histograms: consecutive cells often share a bin
-
-
 @njit(nogil=True)
-def _histogram(t, q_lo, p, tmp, row):
-    """row[q - q_lo] = sum of p[c] over the cells c with t[c] = q."""
-    n = p.shape[0]
-    tmp[:] = 0.0
-    c = 0
-    while c + _WAYS <= n:
-        for i in range(_WAYS):
-            tmp[i, t[c + i] - q_lo] += p[c + i]
-        c += _WAYS
-    while c < n:
-        tmp[0, t[c] - q_lo] += p[c]
-        c += 1
-    for b in range(row.shape[0]):
-        s = 0.0
-        for i in range(_WAYS):
-            s += tmp[i, b]
-        row[b] = s
-
-
-@njit(nogil=True)
-def _scores(travel, q_lo, p, k_lo, kw, M, H_rows, hist, out):
-    """IG (nats) of every candidate: its q-histogram, the step histogram through the
-    sparse step weights (k_lo[a, q] and kw[a, q, :]), p(o) through M, minus the
-    belief-weighted outcome entropy H_rows[a, q]."""
-    K = travel.shape[0]
+def _scores(flat, starts, dims, lo, q_lo, p, k_lo, kw, M, H_rows, hist, out):
+    """IG (nats) of every candidate: its q-histogram (read from its extended table at its
+    current aim, :func:`nbt_envs._kernels.shifted_histogram`), the step histogram through
+    the sparse step weights (k_lo[a, q] and kw[a, q, :]), p(o) through M, minus the
+    belief-weighted outcome entropy H_rows[a, q]. The z-rows of the belief holding less than
+    SKIPPED_MASS together are left out (the IG moves by about that much)."""
+    K = starts.shape[0] - 1
     n_bins = hist.shape[1]
     T1 = M.shape[0]
-    tmp = np.empty((_WAYS, n_bins))
     hk = np.empty(T1)
+    Mm, nx, ny, nz = p.shape
+    live = np.zeros((Mm, nx, ny), dtype=np.uint8)
+    floor = SKIPPED_MASS / (Mm * nx * ny)
+    for m in range(Mm):
+        for i in range(nx):
+            for j in range(ny):
+                acc = 0.0
+                for k in range(nz):
+                    acc += p[m, i, j, k]
+                live[m, i, j] = acc > floor
     for a in range(K):
         row = hist[a]
-        _histogram(travel[a], q_lo, p, tmp, row)
+        shifted_histogram(flat, starts[a], dims[a, 0], dims[a, 1], dims[a, 2], lo[a, 0],
+                          lo[a, 1], lo[a, 2], q_lo, p, live, row)
         hk[:] = 0.0
         cond = 0.0
         for q in range(n_bins):
@@ -173,8 +163,10 @@ class InformationGain:
         model = self.model
         K = len(model.candidates)
         out = np.empty(K)
-        _scores(model.travel.reshape(K, -1), self.q_lo, _probabilities(belief), self.k_lo,
-                self.kw, self.M, self.H_rows, self._hist, out)
+        t = model.tables
+        _scores(t.travel, t.starts, t.dims, model.offsets, self.q_lo,
+                _probabilities(belief).reshape(model.shape), self.k_lo, self.kw, self.M,
+                self.H_rows, self._hist, out)
         return out / _LN2
 
     def histogram(self, a: int, belief) -> np.ndarray:

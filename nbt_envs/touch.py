@@ -33,11 +33,14 @@ class TouchConfig:
 
     ``force_threshold`` (N): a surface is in contact when its touch sensor reads
     more. ``speed`` (m/s): palm speed; ``finger_speed`` (m/s): rate of change of
-    the opening. The physics timestep is the model's.
+    the opening. The physics timestep is the model's. The approach speed bounds what a
+    touch does to a free object (the impulse of the hand's moving mass): at 0.05 m/s the
+    screwdriver moves less than 1 mm in 99% of random touches (at 0.15 m/s, 3.7 mm:
+    ``nbt-bench diagnose motion``).
     """
 
     force_threshold: float = 0.05
-    speed: float = 0.15
+    speed: float = 0.05
     finger_speed: float = 0.1
 
     def __post_init__(self):

@@ -27,3 +27,15 @@ def test_diagnose_prints_a_table_and_writes_json(tmp_path, capsys):
     assert [r["env"] for r in rows] == ["nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
                                         "nbt_envs/MugCup-v0"]
     assert all(0 <= r["at_floor"] <= r["contacts"] for r in rows)
+
+
+def test_touches_barely_move_the_screwdriver():
+    # DESIGN.md: a touch moves a free object by at most 1 mm. Measured (README, nbt-bench
+    # diagnose motion): under 0.5% of random touches exceed it. Binomial, ~80 random
+    # touches: P(more than 3 over | 0.5%) < 0.1%; the 0.15 m/s approach had 3% over.
+    nbt, rand = diagnose.touch_motion("nbt_envs/Screwdriver-v0", episodes=8, seed=5)
+    assert (nbt["agent"], rand["agent"]) == ("nbt", "random")
+    assert rand["touches"] >= 60 and nbt["touches"] >= 8
+    assert rand["over_limit"] <= 3, rand
+    assert nbt["over_limit"] <= 1, nbt
+    assert rand["median_mm"] < 0.1                   # most touches do not move it at all

@@ -150,11 +150,12 @@ def test_render_rgb_array_headless():
 
 
 def test_a_masked_candidate_is_a_flagged_no_op():
-    env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper").unwrapped
+    env = gym.make("nbt_envs/Screwdriver-v0").unwrapped
     _obs, info = env.reset(seed=0, options={"true_state": {"position": [0, 0, 0.02], "model": 6}})
-    assert not info["action_mask"][1]        # the pinch would start in the high table
+    masked = np.flatnonzero(~info["action_mask"])
+    assert len(masked)                       # some start would collide for the prior
     before = env.belief.log.copy()
-    _, r, _, _, info = env.step(1)
+    _, r, _, _, info = env.step(int(masked[0]))
     assert info["action_valid"] is False and r == 0.0 and info["touches"] == 0
     np.testing.assert_array_equal(env.belief.log, before)
 
