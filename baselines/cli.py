@@ -293,7 +293,7 @@ def cmd_diagnose(args) -> int:
     elif args.what == "motion":
         cols = [("env", "env", ""), ("agent", "agent", ""), ("touches", "touches", "d"),
                 ("median_mm", "median mm", ".3f"), ("p99_mm", "p99 mm", ".2f"),
-                ("max_mm", "max mm", ".2f"),
+                ("max_mm", "max mm", ".2f"), ("rms_xyz_mm", "RMS x / y / z mm", ""),
                 ("over_limit", f"over {diagnose.MOTION_LIMIT_MM:g} mm", "d")]
     else:
         cols = [("env", "env", ""), ("episodes", "NBT episodes", "d"),

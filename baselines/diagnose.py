@@ -101,7 +101,8 @@ MOTION_LIMIT_MM = 1.0
 
 def touch_motion(env_id: str, episodes: int = 50, seed: int = 0, progress=None) -> list[dict]:
     """Per agent (NBT, random): how far (mm) each touch moved the object, over
-    ``episodes`` episodes (seeds ``seed``...; random touches run to ``max_touches``)."""
+    ``episodes`` episodes (seeds ``seed``...; random touches run to ``max_touches``), and
+    the RMS displacement per axis (Eq. 1's diffusion is calibrated from it)."""
     from baselines.nbt import NBTAgent
 
     env = gym.make(env_id)
@@ -121,12 +122,14 @@ def touch_motion(env_id: str, episodes: int = 50, seed: int = 0, progress=None) 
                 obs, _, term, trunc, info = env.step(a)
                 done = term or trunc
                 if info["action_valid"]:
-                    moved.append(1e3 * float(np.linalg.norm(info["true_state"]["position"]
-                                                            - before)))
+                    moved.append(1e3 * (info["true_state"]["position"] - before))
             if progress is not None:
                 progress(1)
-        m = np.array(moved)
+        v = np.array(moved).reshape(-1, 3)
+        m = np.linalg.norm(v, axis=1)
+        rms = np.sqrt((v ** 2).mean(axis=0))
         rows.append({"env": env_id, "agent": name, "touches": len(m),
+                     "rms_xyz_mm": " / ".join(f"{r:.3f}" for r in rms),
                      "median_mm": float(np.median(m)), "p99_mm": float(np.percentile(m, 99)),
                      "max_mm": float(m.max()), "over_limit": int((m > MOTION_LIMIT_MM).sum())})
     base.close()

@@ -49,8 +49,8 @@ class TaskSpec:
       rests on a table (the hand never comes from below); ``approach``: the side the robot
       works from (None: any).
     * ``paper_actions(origin, half_width)``: the paper's actions, in the paper's order.
-    * ``parameter``: the quantity the models stand for, if any (:class:`ModelParameter`);
-      ``model_tolerance``: neighbouring models that count as the same estimate.
+    * ``parameter``: the quantity the models stand for, if any (:class:`ModelParameter`;
+      an episode resolves it when it lies within its tolerance of its posterior mean).
     * ``generator_model``: the model whose faces generate the candidates (the nominal
       one); ``clearance_model``: the model start poses are backed off from (the widest);
       ``reference_model``: the model whose nominal pose is the grid's origin (default:
@@ -75,7 +75,6 @@ class TaskSpec:
     approach: tuple | None
     paper_actions: Callable
     parameter: ModelParameter | None = None
-    model_tolerance: int = 0
     generator_model: int = 0
     clearance_model: int = 0
     reference_model: int | None = None

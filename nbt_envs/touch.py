@@ -294,13 +294,20 @@ class Toucher:
             touched[s] = geom[j]
 
         if fired and not true_contact.any():
-            # A false positive (Eq. 9, alpha): the detector fired without contact.
-            # The phantom contact is reported on the action's surface, at its centre.
+            # A false positive (Eq. 9, alpha): the detector fired without contact. Its
+            # tactile reading is noise: a point anywhere on the action's surface pad, a
+            # normal anywhere in the hemisphere facing it (the belief's phantom density
+            # is the floor of Eqs. 10-11, an uninformative reading).
             s = SURFACES.index(action.surface)
             flags = np.zeros(n, dtype=bool)
             flags[s] = True
-            position[s] = R.T @ (d.site_xpos[hand.surface_sites[s]] - palm_pos)
-            normal[s] = -SURFACE_NORMALS[s]
+            site = hand.surface_sites[s]
+            half = self.scene.model.site_size[site]
+            at = d.site_xpos[site] + d.site_xmat[site].reshape(3, 3) @ rng.uniform(-half, half)
+            position[s] = R.T @ (at - palm_pos)
+            v = rng.normal(size=3)
+            v /= np.linalg.norm(v)
+            normal[s] = v if v @ SURFACE_NORMALS[s] <= 0 else -v
             touch = np.where(flags, self.config.force_threshold, 0.0)
         else:
             flags = true_contact & fired

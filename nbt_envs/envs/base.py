@@ -215,14 +215,16 @@ class TouchEnv(gym.Env):
         return self._mask.copy()
 
     def model_confidence(self) -> float:
-        """Probability of the most likely model, with its ``model_tolerance`` neighbours
-        on either side (the screwdriver: the radius within 1 mm)."""
+        """The probability that the reported model is right: of the most likely class, or
+        (a task with a ``parameter``) that the parameter lies within its tolerance of its
+        posterior mean, the estimate ``info`` reports (the screwdriver: the radius within
+        1 mm of it), so a resolved episode meets the success criterion with that chance."""
         pm = self.belief.model_probabilities()
-        tol = self.spec_task.model_tolerance
-        if tol == 0:
+        par = self.spec_task.parameter
+        if par is None:
             return float(pm.max())
-        window = np.convolve(pm, np.ones(2 * tol + 1), mode="same")
-        return float(window[int(np.argmax(pm))])
+        v = 1000 * np.asarray(par.values, dtype=float)
+        return float(pm[np.abs(v - pm @ v) <= par.tolerance_mm + 1e-9].sum())
 
     def _resolved(self) -> bool:
         std = math.sqrt(max(float(np.trace(self.belief.covariance())), 0.0))

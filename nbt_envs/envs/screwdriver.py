@@ -18,9 +18,9 @@ RADII = tuple(round(0.008 + 0.001 * i, 3) for i in range(13))
 """The radius bins (m) of the belief: 8..20 mm in 1 mm steps."""
 TABLE = 0.75
 """Height (m) of the table top at the nominal pose."""
-DIFFUSION = (0.00005, 0.00045, 0.00005)
+DIFFUSION = (0.00001, 0.00022, 0.00001)
 """Eq. 1's default per-touch displacement (m, per axis): the RMS displacement per touch
-measured under random and NBT touches (it rolls sideways, along y)."""
+under random and NBT touches (``nbt-bench diagnose motion``: it rolls sideways, along y)."""
 CAGE_CLEARANCE = 0.04
 """The paper's cage starts this far (m) above the top of the prior's table range."""
 
@@ -77,9 +77,9 @@ class ScrewdriverEnv(TouchEnv):
     "model": bin index}``.
 
     ## Episode End
-    Terminated when sqrt(trace(cov)) < ``threshold`` and the most likely radius bin and
-    its two neighbours (the radius within 1 mm) hold at least ``model_threshold``;
-    truncated after ``max_touches``.
+    Terminated when sqrt(trace(cov)) < ``threshold`` and the radius bins within 1 mm of
+    the posterior mean radius (the estimate ``info`` reports) hold at least
+    ``model_threshold``; truncated after ``max_touches``.
 
     ## Arguments
     As ``DoorHandle-v0``: ``alpha``, ``beta``, ``sigma_p``, ``sigma_n``, ``grid_spacing``,
@@ -99,7 +99,7 @@ class ScrewdriverEnv(TouchEnv):
         scenes=tuple(("screwdriver", r) for r in RADII),
         labels=tuple(f"r{round(r * 1000)}mm" for r in RADII), half_width=HALF_WIDTH,
         table=True, approach=None, paper_actions=paper_actions,
-        parameter=task.ModelParameter("radius", RADII, tolerance_mm=1.0), model_tolerance=1,
+        parameter=task.ModelParameter("radius", RADII, tolerance_mm=1.0),
         generator_model=len(RADII) // 2, clearance_model=len(RADII) - 1, benchmark=True,
         probes=((0, 0, -1), (0, 1, 0), (0, -1, 0), (1, 0, -1), (-1, 0, -1)),
         train_steps=50_000, top=(0.0, 0.0, NOMINAL_RADIUS), top_roll=np.pi / 2,
