@@ -42,9 +42,10 @@ def compute_mug_cup(prior_mm: float = MUG_PRIOR_MM) -> dict:
 
 def compute_screwdriver(order=(0, 2, 1), radius_bin: int = 6, seeds=range(20)) -> dict:
     """Paper Fig. 8c (IG of the 3 actions on the prior) and Fig. 8d (covariance, the sum
-    of its eigenvalues, after each executed action). The pinch starts in the table for
-    high tables, so it is masked until the top touch and the cage have placed the table:
-    the actions run in the order top, cage, pinch. The figure shows the first seed (of
+    of its eigenvalues, after each executed action). The actions run in the order top,
+    cage, pinch: the cage places the table, and the pinch, which closes just above the
+    highest table the belief holds, then closes on the handle. The figure shows the first
+    seed (of
     ``seeds``) whose three readings are all real contacts (no false positive: those are
     handled, but hide the paper's point); the seed is in the result."""
     env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper").unwrapped

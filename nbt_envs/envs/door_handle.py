@@ -36,7 +36,10 @@ class DoorHandleEnv(TouchEnv):
     guarded move that stops at the first detected contact). ``action_set="paper"``
     gives the paper's 3 actions: 0 touches the side (front) of the lever, 1 and 2
     its top near the rose and near its end. ``"generated"`` gives the full set
-    (Section III-C). ``env.unwrapped.action_masks()`` (also ``info["action_mask"]``)
+    (Section III-C). Slot ``k`` is a template re-aimed at the belief after every touch
+    (translated by the grid cells nearest the posterior mean's offset across its
+    direction; ``env.unwrapped.candidates`` shows the current aim, ``reaim=False`` keeps
+    the prior mean's). ``env.unwrapped.action_masks()`` (also ``info["action_mask"]``)
     marks candidates whose start pose would collide for more than 1% of the belief;
     stepping a masked one is a documented no-op (``info["action_valid"]`` False,
     reward 0, the step counts towards ``max_touches``).
@@ -80,6 +83,7 @@ class DoorHandleEnv(TouchEnv):
     * ``grid_spacing`` (0.0025 m, in [0.001, 0.02]): belief grid pitch.
     * ``max_touches`` (10, in [1, 1000]); ``gamma`` (0, >= 0): action-cost weight.
     * ``action_set`` ("generated" or "paper"); ``render_mode`` (None or "rgb_array").
+    * ``reaim`` (True): re-aim the candidates at the belief after every touch.
     * ``reward`` ("entropy" or "kl", see Rewards).
     * ``threshold`` (0.003 m, in (0, 0.1]): position uncertainty that ends the episode.
     * ``model_threshold`` (0.95, in (0, 1]): probability the most likely model must

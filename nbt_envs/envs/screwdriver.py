@@ -18,7 +18,7 @@ RADII = tuple(round(0.008 + 0.001 * i, 3) for i in range(13))
 """The radius bins (m) of the belief: 8..20 mm in 1 mm steps."""
 TABLE = 0.75
 """Height (m) of the table top at the nominal pose."""
-DIFFUSION = (0.00001, 0.00022, 0.00001)
+DIFFUSION = (0.00001, 0.00015, 0.00001)
 """Eq. 1's default per-touch displacement (m, per axis): the RMS displacement per touch
 under random and NBT touches (``nbt-bench diagnose motion``: it rolls sideways, along y)."""
 CAGE_CLEARANCE = 0.04
