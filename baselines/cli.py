@@ -179,6 +179,8 @@ def _run_into(args, out: Path) -> None:
     from nbt_envs.metrics import run_episode, summarize
 
     kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
+    if args.no_reaim:
+        kwargs["reaim"] = False
     if args.video:
         try:
             import moviepy  # noqa: F401
@@ -215,7 +217,8 @@ def _run_into(args, out: Path) -> None:
     write_csv(out / "episodes.csv", [e.row() for e in episodes])
     (out / "summary.json").write_text(json.dumps({
         "env": args.env, "agent": args.agent, "episodes": args.episodes, "seed": args.seed,
-        "action_set": args.action_set, "machine": _machine(), "summary": summary,
+        "action_set": args.action_set, "reaim": not args.no_reaim, "machine": _machine(),
+        "summary": summary,
         "per_episode": [vars(e) for e in episodes]}, indent=2))
 
 
@@ -326,6 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_seed, default=0)
     r.add_argument("--action-set", choices=["generated", "paper"], default="generated")
     r.add_argument("--max-touches", type=_positive_int, default=None)
+    r.add_argument("--no-reaim", action="store_true",
+                   help="keep the candidates aimed at the prior's mean (reaim=False): the "
+                        "fixed set, to measure what re-aiming at the belief does")
     r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
     r.add_argument("--model", help="model zip of a learned agent (default: the shipped one), "
                                    "loaded as weights and plain data")

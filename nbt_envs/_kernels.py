@@ -365,21 +365,36 @@ def shifted_run_sums(p, dims, lo, row_base, row_ptr, z0s, z1s, out):
         out[a] = s
 
 
+_WAYS = 8
+"""Interleaved sub-histograms: neighbouring cells often share a bin, and one accumulator
+per cell of a group of eight avoids waiting on the previous add."""
+
+
 @njit(nogil=True)
-def shifted_histogram(flat, start, X, Y, Z, l0, l1, l2, q_lo, p, live, row):
+def shifted_histogram(flat, start, X, Y, Z, l0, l1, l2, q_lo, p, live, tmp, row):
     """row[q - q_lo] = the mass of ``p`` (models, nx, ny, nz) per quantized travel of one
     re-aimed template, read from its extended table (``flat[start:]``, (models, X, Y, Z))
     at offset (l0, l1, l2): the same as a histogram over the sliced table. ``live``
-    (models, nx, ny) marks the z-rows holding mass (the others are skipped)."""
+    (models, nx, ny) marks the z-rows holding mass (the others are skipped); ``tmp``
+    (_WAYS, bins) is scratch."""
     M, nx, ny, nz = p.shape
-    row[:] = 0.0
+    tmp[:] = 0.0
     for m in range(M):
         for i in range(nx):
             for j in range(ny):
                 if live[m, i, j] == 0:
                     continue
                 o = start + ((m * X + i + l0) * Y + j + l1) * Z + l2
-                for k in range(nz):
-                    w = p[m, i, j, k]
-                    if w != 0.0:
-                        row[flat[o + k] - q_lo] += w
+                k = 0
+                while k + _WAYS <= nz:
+                    for w in range(_WAYS):
+                        tmp[w, flat[o + k + w] - q_lo] += p[m, i, j, k + w]
+                    k += _WAYS
+                while k < nz:
+                    tmp[0, flat[o + k] - q_lo] += p[m, i, j, k]
+                    k += 1
+    for b in range(row.shape[0]):
+        acc = 0.0
+        for w in range(_WAYS):
+            acc += tmp[w, b]
+        row[b] = acc

@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from nbt_envs._jit import njit
-from nbt_envs._kernels import SKIPPED_MASS, shifted_histogram
+from nbt_envs._kernels import _WAYS, SKIPPED_MASS, shifted_histogram
 from nbt_envs.belief import Belief
 from nbt_envs.inference import InferenceModel
 from nbt_envs.sensing import contact_log_likelihood, silent_log_likelihood, travel_range
@@ -83,10 +83,11 @@ def _scores(flat, starts, dims, lo, q_lo, p, k_lo, kw, M, H_rows, hist, out):
                 for k in range(nz):
                     acc += p[m, i, j, k]
                 live[m, i, j] = acc > floor
+    tmp = np.empty((_WAYS, n_bins))
     for a in range(K):
         row = hist[a]
         shifted_histogram(flat, starts[a], dims[a, 0], dims[a, 1], dims[a, 2], lo[a, 0],
-                          lo[a, 1], lo[a, 2], q_lo, p, live, row)
+                          lo[a, 1], lo[a, 2], q_lo, p, live, tmp, row)
         hk[:] = 0.0
         cond = 0.0
         for q in range(n_bins):

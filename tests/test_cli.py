@@ -91,3 +91,14 @@ def test_rl_zoo_trains_a_few_hundred_steps(tmp_path):
                            "-n", "200"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert list(tmp_path.glob("ppo/*/nbt_envs-DoorHandle-v0.zip"))
+
+
+def test_run_without_reaiming_keeps_the_prior_aim(tmp_path, capsys):
+    runs = {}
+    for flag in ([], ["--no-reaim"]):
+        out = tmp_path / ("fixed" if flag else "reaimed")
+        assert main(["run", "--env", "DoorHandle-v0", "--episodes", "2", "--action-set",
+                     "paper", "--seed", "3", "--out", str(out), *flag]) == 0
+        runs[bool(flag)] = json.loads((out / "summary.json").read_text())
+    assert runs[False]["reaim"] is True and runs[True]["reaim"] is False
+    capsys.readouterr()
