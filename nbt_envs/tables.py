@@ -180,17 +180,21 @@ def tables_for(spec, spacing: float, action_set: str) -> Tables:
     return tables
 
 
-EXTENT_BOUND = 4
-"""The most cells a template's extended table has per grid cell (two free axes at full
-reach: 2 x 2; three at half reach: 1.5 ** 3)."""
+EXTENT_BOUND = {"paper": 8, "generated": 4}
+"""Cells of a template's extended table per grid cell, at most on average over an action
+set: a template re-aiming along two axes at full reach has 4 (2 x 2), along three at half
+reach 3.4 (1.5 ** 3), a pinch 7.5 (three at full reach); a generated set has one or two
+pinches among 68-253 templates, a paper set may be one of three."""
 
 
 def memory_estimate(spec, spacing: float, action_set: str) -> tuple[int, float]:
-    """(joint cells, bytes) a configuration needs: the int16 extended first-contact table
-    of every template and the env's re-aimed copy, the float64 first-contact travel of one
-    template while it is computed, and :data:`BYTES_PER_CELL` per cell."""
+    """(joint cells, bytes) a configuration needs, at most: the int16 extended first-contact
+    table of every template (:data:`EXTENT_BOUND`) and the re-aimed copy an env may
+    materialize, the float64 first-contact travel of one template while it is computed
+    (up to 8 cells per grid cell), and :data:`BYTES_PER_CELL` per cell."""
     cells = spec.n_models * int(np.prod([len(a) for a in grid_axes(spec.half_width, spacing)]))
-    per_cell = BYTES_PER_CELL + 8 * EXTENT_BOUND + 2 * K_BOUND[action_set] * (EXTENT_BOUND + 1)
+    ext = EXTENT_BOUND[action_set]
+    per_cell = BYTES_PER_CELL + 8 * 8 + 2 * K_BOUND[action_set] * (ext + 1)
     return cells, float(cells) * per_cell
 
 

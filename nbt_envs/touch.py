@@ -302,12 +302,19 @@ class Toucher:
             flags = np.zeros(n, dtype=bool)
             flags[s] = True
             site = hand.surface_sites[s]
-            half = self.scene.model.site_size[site]
-            at = d.site_xpos[site] + d.site_xmat[site].reshape(3, 3) @ rng.uniform(-half, half)
-            position[s] = R.T @ (at - palm_pos)
-            v = rng.normal(size=3)
-            v /= np.linalg.norm(v)
-            normal[s] = v if v @ SURFACE_NORMALS[s] <= 0 else -v
+            if rng is None:
+                # Noise-free (a blocked start, no sensing surface in contact): the pad's
+                # centre and normal, deterministic.
+                position[s] = R.T @ (d.site_xpos[site] - palm_pos)
+                normal[s] = -SURFACE_NORMALS[s]
+            else:
+                half = self.scene.model.site_size[site]
+                local = rng.uniform(-half, half)
+                at = d.site_xpos[site] + d.site_xmat[site].reshape(3, 3) @ local
+                position[s] = R.T @ (at - palm_pos)
+                v = rng.normal(size=3)
+                v /= np.linalg.norm(v)
+                normal[s] = v if v @ SURFACE_NORMALS[s] <= 0 else -v
             touch = np.where(flags, self.config.force_threshold, 0.0)
         else:
             flags = true_contact & fired

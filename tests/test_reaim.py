@@ -150,3 +150,17 @@ def test_a_pinch_closes_above_the_highest_table_the_belief_holds():
     assert inf.shifts[k, 2] * 0.005 == pytest.approx(-0.01)
     assert base.candidates[k].positions[0, 2] == pytest.approx(
         inf.templates[k].positions[0, 2] - 0.01)
+
+
+@pytest.mark.parametrize("action_set", ["generated", "paper"])
+@pytest.mark.parametrize("name", TASKS)
+def test_the_memory_estimate_bounds_the_extended_tables(name, action_set):
+    from nbt_envs.tables import BYTES_PER_CELL, memory_estimate
+    spec = task.get(name)
+    t = tables_for(spec, 0.01, action_set)
+    cells, estimate = memory_estimate(spec, 0.01, action_set)
+    assert cells == spec.n_models * len(t.points)
+    K = len(t.candidates)
+    biggest = max(int(np.prod(d)) for d in t.dims) * spec.n_models
+    need = t.travel.nbytes + 2 * K * cells + 8 * biggest + BYTES_PER_CELL * cells
+    assert need <= estimate, (need, estimate)

@@ -292,7 +292,7 @@ def test_bad_numbers_name_the_argument_and_the_range(kwargs, word):
 
 
 def test_a_grid_too_large_is_refused_with_its_estimate():
-    with pytest.raises(ValueError, match=r"2,950,753 joint cells .* 7\.81 GB .*max_memory_gb"):
+    with pytest.raises(ValueError, match=r"2,950,753 joint cells .* 7\.91 GB .*max_memory_gb"):
         gym.make("nbt_envs/Screwdriver-v0", grid_spacing=0.001)
 
 
