@@ -35,8 +35,8 @@ class TouchConfig:
     more. ``speed`` (m/s): palm speed; ``finger_speed`` (m/s): rate of change of
     the opening. The physics timestep is the model's. The approach speed bounds what a
     touch does to a free object (the impulse of the hand's moving mass): at 0.05 m/s the
-    screwdriver moves less than 1 mm in 99% of random touches (at 0.15 m/s, 3.7 mm:
-    ``nbt-bench diagnose motion``).
+    screwdriver moves less than 1 mm in more than 99% of random touches (``nbt-bench
+    diagnose motion``).
     """
 
     force_threshold: float = 0.05

@@ -31,8 +31,8 @@ def test_diagnose_prints_a_table_and_writes_json(tmp_path, capsys):
 
 def test_touches_barely_move_the_screwdriver():
     # DESIGN.md: a touch moves a free object by at most 1 mm. Measured (README, nbt-bench
-    # diagnose motion): under 0.5% of random touches exceed it. Binomial, ~80 random
-    # touches: P(more than 3 over | 0.5%) < 0.1%; the 0.15 m/s approach had 3% over.
+    # diagnose motion): under 0.6% of random touches exceed it. Binomial, ~80 random
+    # touches: P(more than 3 over | 0.6%) < 0.2%.
     nbt, rand = diagnose.touch_motion("nbt_envs/Screwdriver-v0", episodes=8, seed=5)
     assert (nbt["agent"], rand["agent"]) == ("nbt", "random")
     assert rand["touches"] >= 60 and nbt["touches"] >= 8
