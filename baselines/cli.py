@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 from pathlib import Path
@@ -267,7 +268,8 @@ def cmd_compare(args) -> int:
     with staged as folder, tqdm(total=total, desc="compare", unit="episode", leave=False) as bar:
         res = cmp.compare(episodes, args.seed, folder, train=args.train,
                           train_steps=args.train_steps, max_touches=max_touches,
-                          progress=bar.update, log=lambda m: tqdm.write(m))
+                          progress=bar.update, log=lambda m: tqdm.write(m),
+                          workers=args.workers)
     print(cmp.table(res["summary"]))
     if res["training"]:
         print("\nlearned comparators' training (learning_curves.png):")
@@ -363,6 +365,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--train-steps", type=_positive_int, default=None,
                    help="steps per comparator with --train (default: the shipped budgets, "
                         "100k door and mug, 50k screwdriver)")
+    c.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+                   help="processes running (task, agent) jobs side by side (default: every "
+                        "core); the results do not depend on it")
     c.add_argument("--out", default="results", help="output folder (default results)")
     c.set_defaults(func=cmd_compare)
     d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")

@@ -54,10 +54,54 @@ def model_path(algo: str, env_id: str, root: Path = MODELS) -> Path:
     return root / f"{algo}-{env_id.split('/')[1]}" / "model.zip"
 
 
+def _run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches) -> list:
+    """One agent on one task for ``episodes`` seeds, in a fresh env: the same episodes
+    whichever process runs it (every episode is reset with its own seed)."""
+    kwargs = {} if max_touches is None else {"max_touches": max_touches}
+    env = gym.make(env_id, **kwargs)
+    agent = make_agent(name, env, seed, model)
+    eps = [run_episode(env, agent, seed + i, env_id, name) for i in range(episodes)]
+    env.close()
+    return eps
+
+
+def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
+             progress=None) -> list:
+    """The episodes of each ``(env_id, agent, model)`` job, in the jobs' order: in this
+    process (``workers`` 1) or over a pool of ``workers`` fresh processes (spawned, so no
+    state is shared), one job at a time each; ``progress(n)`` as jobs finish."""
+    if workers <= 1 or len(jobs) <= 1:
+        out = []
+        for job in jobs:
+            out.append(_run_job(*job, episodes, seed, max_touches))
+            if progress is not None:
+                progress(episodes)
+        return out
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # Warm the disk cache here first, so the workers read the tables instead of each
+    # computing them (a no-op when they are cached or the cache is off).
+    for env_id in dict.fromkeys(job[0] for job in jobs):
+        gym.make(env_id).close()
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        futures = {pool.submit(_run_job, *job, episodes, seed, max_touches): k
+                   for k, job in enumerate(jobs)}
+        out = [None] * len(jobs)
+        for f in as_completed(futures):
+            out[futures[f]] = f.result()
+            if progress is not None:
+                progress(episodes)
+    return out
+
+
 def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             train_steps: int | None = None, max_touches: int | None = None,
-            models: Path = MODELS, progress=None, log=print) -> dict:
-    """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...).
+            models: Path = MODELS, progress=None, log=print, workers: int = 1) -> dict:
+    """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...), one
+    (task, agent) job at a time on each of ``workers`` processes (the results do not
+    depend on it, the decision times aside).
 
     ``train``: first retrain the learned comparators into ``out/models`` (never into the
     package), for ``train_steps`` steps each (default: :func:`shipped_steps`, the shipped
@@ -74,10 +118,9 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                 train_one(algo, env_id, steps, seed, path.parent, progress=False)
                 if progress is not None:
                     progress(0)
-    kwargs = {} if max_touches is None else {"max_touches": max_touches}
     episodes_all, summary, skipped, stale_models = [], [], [], []
+    jobs = []                            # (env_id, agent, model), in the table's order
     for env_id in task_ids():
-        env = gym.make(env_id, **kwargs)
         for name in (*SIMPLE, *LEARNED):
             model = None
             if name in LEARNED:
@@ -87,22 +130,20 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                     if progress is not None:
                         progress(episodes)
                     continue
-            stale = ""
-            revision = None if model is None else trained_revision(model)
-            if revision is not None and revision != task.ENV_REVISION:
-                stale = "yes"
-                stale_models.append(f"{name} on {env_id}: trained on env revision "
-                                    f"{revision}, the env is at {task.ENV_REVISION}")
-            agent = make_agent(name, env, seed, None if model is None else str(model))
-            eps = []
-            for i in range(episodes):
-                eps.append(run_episode(env, agent, seed + i, env_id, name))
-                if progress is not None:
-                    progress(1)
-            episodes_all.extend(eps)
-            for row in summarize(eps, seed):
-                summary.append({"task": env_id.split("/")[1], "agent": name, **row,
-                                "stale": stale})
+            jobs.append((env_id, name, None if model is None else str(model)))
+    stale = {}
+    for env_id, name, model in jobs:
+        revision = None if model is None else trained_revision(Path(model))
+        if revision is not None and revision != task.ENV_REVISION:
+            stale[(env_id, name)] = "yes"
+            stale_models.append(f"{name} on {env_id}: trained on env revision "
+                                f"{revision}, the env is at {task.ENV_REVISION}")
+    results = run_jobs(jobs, episodes, seed, max_touches, workers, progress)
+    for (env_id, name, _), eps in zip(jobs, results, strict=True):
+        episodes_all.extend(eps)
+        for row in summarize(eps, seed):
+            summary.append({"task": env_id.split("/")[1], "agent": name, **row,
+                            "stale": stale.get((env_id, name), "")})
     for s in skipped:
         log(f"skipped {s} (train it with nbt-bench train or compare --train)")
     for s in stale_models:

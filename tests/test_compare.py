@@ -73,3 +73,22 @@ def test_shipped_comparators_match_their_documented_training():
             last = rec["steps"] + rec["hyperparameters"].get("n_steps", 0)
             assert int(curve[-1]["timesteps"]) <= last and len(curve) == rec["episodes"]
             RLAgent(env, algo, folder / "model.zip")
+
+
+def test_compare_over_two_processes_gives_the_in_process_results(tmp_path):
+    # The shipped comparators included: every (task, agent) job in a fresh spawned process
+    # against all of them in this one. Everything but the wall-clock decision times agrees.
+    def files(out):
+        rows = [{k: v for k, v in r.items() if not k.startswith("decision_ms")}
+                for r in csv.DictReader(open(out / "episodes.csv"))]
+        summary = [r for r in csv.DictReader(open(out / "summary.csv"))
+                   if not r["metric"].startswith("decision_ms")]
+        return rows, summary
+
+    got = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        cmp.compare(1, 5, out, max_touches=3, log=lambda m: None, workers=workers)
+        got[workers] = files(out)
+    assert got[1] == got[2]
+    assert len(got[1][0]) == 3 * (len(cmp.SIMPLE) + len(cmp.LEARNED))
