@@ -64,6 +64,8 @@ def features(algo: str, env: gym.Env) -> gym.Env:
 
 TOUCH_COST = 0.5
 """Bits charged per touch in the training reward (:class:`EntropyReward`)."""
+PLATEAU_BATCH = 100
+"""Bootstrap resamples :func:`plateau` draws at a time (bounds its memory)."""
 
 
 def make_env(algo: str, env_id: str, **env_kwargs) -> gym.Env:
@@ -122,9 +124,11 @@ def plateau(curve: list[dict], window: float = 0.2, tolerance: float | None = No
     if len(last) < 2 or len(prev) < 2:
         raise ValueError(f"too few episodes to judge the curve ({len(prev)} and {len(last)} "
                          "in the last two windows)")
+    # In batches: all 2000 resamples (and BCa's jackknife) of ~8,000 episodes at once took
+    # gigabytes.
     res = stats.bootstrap((last, prev), lambda a, b, axis=-1: a.mean(axis) - b.mean(axis),
                           n_resamples=2000, confidence_level=0.95, vectorized=True,
-                          rng=np.random.default_rng(seed))
+                          batch=PLATEAU_BATCH, rng=np.random.default_rng(seed))
     lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
     return {"window": window, "previous_mean": float(prev.mean()),
             "last_mean": float(last.mean()), "difference": float(last.mean() - prev.mean()),
