@@ -40,6 +40,16 @@ MAX_BLOCKED = 0.01
 """A candidate is masked when more belief mass than this has its start pose in contact."""
 
 
+def grid_window(flat: np.ndarray, extent, n, n_models: int, shift) -> np.ndarray:
+    """(models, n[0], n[1], n[2]): the grid's view of one template's flat extended table
+    ((models, n + 2 extent) cells) for the template translated by the grid vector
+    ``shift``: cell x reads the table at x - shift."""
+    e = np.asarray(extent)
+    full = flat.reshape(n_models, *(np.asarray(n) + 2 * e))
+    lo = e - np.asarray(shift)
+    return full[:, lo[0]:lo[0] + n[0], lo[1]:lo[1] + n[1], lo[2]:lo[2] + n[2]]
+
+
 @dataclass
 class Tables:
     """What a configuration shares across envs and episodes (computed once)."""
@@ -100,18 +110,16 @@ class Tables:
         return self._z_runs
 
     def table(self, a: int, shift=(0, 0, 0)) -> np.ndarray:
-        """(models, cells) int16: the first-contact travel of template ``a`` translated by
-        the grid vector ``shift`` (|shift| <= :attr:`extent`), over the grid (a view)."""
+        """(models, nx, ny, nz) int16: the first-contact travel of template ``a``
+        translated by the grid vector ``shift`` (|shift| <= :attr:`extent`), over the grid
+        (a view, :func:`grid_window`)."""
         e = self.extent[a]
         g = np.asarray(shift, dtype=np.int64)
         if np.any(np.abs(g) > e):
             raise ValueError(f"shift {g.tolist()} of candidate {a} exceeds its extent "
                              f"{e.tolist()}")
-        n = [len(x) for x in self.axes]
-        full = self.travel[self.starts[a]:self.starts[a + 1]].reshape(
-            len(self.prims), *(np.asarray(n) + 2 * e))
-        lo = e - g
-        return full[:, lo[0]:lo[0] + n[0], lo[1]:lo[1] + n[1], lo[2]:lo[2] + n[2]]
+        return grid_window(self.travel[self.starts[a]:self.starts[a + 1]], e,
+                           [len(x) for x in self.axes], len(self.prims), g)
 
 
 def blocked_mass_reference(travel: np.ndarray, p: np.ndarray) -> np.ndarray:

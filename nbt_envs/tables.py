@@ -22,7 +22,7 @@ from nbt_envs import _cache
 from nbt_envs.candidates import backed_off, generated, reaim_extent
 from nbt_envs.geometry import PackedPrimitives, PartMotion, first_contact_travel, object_primitives
 from nbt_envs.hand import HandModel
-from nbt_envs.inference import Tables
+from nbt_envs.inference import Tables, grid_window
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import quantize_travel, travel_range
 
@@ -95,22 +95,12 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
         extents.append(e)
     extent = np.array(extents, dtype=np.int64)
     if action_set == "generated":
-        usable = [(_slice(u, e, n, len(prims), np.zeros(3, dtype=np.int64)) > 0).mean()
+        usable = [(grid_window(u, e, n, len(prims), np.zeros(3, dtype=np.int64)) > 0).mean()
                   > MIN_USABLE for u, e in zip(rows, extent, strict=True)]
         cands = [a for a, ok in zip(cands, usable, strict=True) if ok]
         rows = [u for u, ok in zip(rows, usable, strict=True) if ok]
         extent = extent[np.array(usable, dtype=bool)]
     return cands, np.concatenate(rows), extent
-
-
-def _slice(flat: np.ndarray, extent, n, n_models: int, shift) -> np.ndarray:
-    """(models, cells): the travel over the grid of a template translated by the grid
-    vector ``shift`` (|shift| <= extent), read from its flat extended table."""
-    e = np.asarray(extent)
-    table = flat.reshape(n_models, *(np.asarray(n) + 2 * e))
-    lo = e - np.asarray(shift)
-    return table[:, lo[0]:lo[0] + n[0], lo[1]:lo[1] + n[1], lo[2]:lo[2] + n[2]].reshape(
-        n_models, -1)
 
 
 _TABLES: dict = {}

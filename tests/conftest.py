@@ -56,3 +56,14 @@ def poke(name, surface, target, direction, back=0.1, past=0.03, roll=0.0, openin
     palm_at_target = np.asarray(target, float) - R @ offset
     return TouchAction.line(name, "poke", surface, palm_at_target - back * d,
                             palm_at_target + past * d, q, opening, T)
+
+
+def simulated_stops(sim, toucher, action, offsets) -> np.ndarray:
+    """MuJoCo's stop step of ``action`` with the object of ``sim`` at each offset (``T``
+    where the move ran to its end): the oracle of the belief's first-contact prediction."""
+    out = []
+    for off in offsets:
+        sim.set_object_offset(off)
+        r = toucher.execute(action)
+        out.append(r.stop_index if r.stopped else action.T)
+    return np.array(out)

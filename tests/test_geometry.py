@@ -5,7 +5,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
-from conftest import poke, surface_distance
+from conftest import poke, simulated_stops, surface_distance
 
 from nbt_envs.actions import TouchAction
 from nbt_envs.geometry import (
@@ -115,14 +115,10 @@ def test_predicted_first_contact_is_the_simulated_stop_within_one_step(name):
     offsets = rng.uniform(-0.03, 0.03, (60, 3))
     agree = total = contacts = 0
     for action in actions:
-        k = first_contact_steps(prims, hand, action, offsets)
-        for off, kk in zip(offsets, k, strict=True):
-            sim.set_object_offset(off)
-            r = toucher.execute(action)
-            ks = r.stop_index if r.stopped else action.T
-            agree += abs(ks - int(kk)) <= 1
-            total += 1
-            contacts += kk < action.T
+        k = first_contact_steps(prims, hand, action, offsets).astype(int)
+        agree += int((np.abs(simulated_stops(sim, toucher, action, offsets) - k) <= 1).sum())
+        total += len(k)
+        contacts += int((k < action.T).sum())
     assert agree >= 0.98 * total, f"{agree} of {total}"
     assert 0.3 * total < contacts   # most hypotheses are touched: the test means something
 

@@ -8,6 +8,7 @@ template's predicted first contact must agree within one step).
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import simulated_stops
 
 import nbt_envs  # noqa: F401
 from nbt_envs import task
@@ -64,14 +65,10 @@ def test_reaimed_candidates_stop_where_the_model_predicts_within_one_step(name):
         moved = t.candidates[a].translated(g * t.spacing)
         # Hypotheses near the aim: the belief a re-aimed candidate serves is there.
         offsets = np.clip(g * t.spacing + rng.uniform(-0.01, 0.01, (12, 3)), -half, half)
-        k = first_contact_steps(t.prims[m], hand, moved, offsets)
-        for off, kk in zip(offsets, k, strict=True):
-            sim.set_object_offset(off)
-            r = toucher.execute(moved)
-            ks = r.stop_index if r.stopped else moved.T
-            agree += abs(ks - int(kk)) <= 1
-            total += 1
-            contacts += 0 < kk < moved.T
+        k = first_contact_steps(t.prims[m], hand, moved, offsets).astype(int)
+        agree += int((np.abs(simulated_stops(sim, toucher, moved, offsets) - k) <= 1).sum())
+        total += len(k)
+        contacts += int(((0 < k) & (k < moved.T)).sum())
     assert agree >= 0.98 * total, f"{agree} of {total}"
     assert contacts > 0.2 * total           # most touch something: the test means something
 
