@@ -18,9 +18,10 @@ AGENTS: tuple[str, ...] = (*SIMPLE, *LEARNED)
 
 
 def make_agent(name: str, env, seed: int | None = None, model: str | None = None,
-               trusted: bool = False):
+               trusted: bool = False, tactile: bool = False):
     """The agent ``name`` on ``env`` (a learned one from the model zip ``model``; see
-    :class:`baselines.rl.RLAgent` for ``trusted``)."""
+    :class:`baselines.rl.RLAgent` for ``trusted``; ``tactile``: NBT scores the information
+    of the whole reading, else of the stop alone)."""
     if name in LEARNED:
         from baselines.rl import RLAgent
         if model is None:
@@ -31,7 +32,7 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
                          f"got {model!r}")
     if name == "nbt":
         from baselines.nbt import NBTAgent
-        return NBTAgent(env, seed=seed)
+        return NBTAgent(env, seed=seed, tactile=tactile)
     if name == "random":
         from baselines.simple import RandomAgent
         return RandomAgent(env, seed=seed)

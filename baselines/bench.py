@@ -211,10 +211,11 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
 
 
 def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
-    """Decision latency of NBT per task: scoring all K candidates (exact IG) on the
-    default belief after the per-episode precompute, median over ``repeats``; and, in the
-    same process, one numpy pass (sum) over a float64 array of cells x K, the
-    memory-bound limit, with the ratio of the two."""
+    """Decision latency of NBT per task: scoring all K candidates (exact IG of the contact
+    outcome, NBT's default; and of the whole reading, ``--whole-reading``) on the default
+    belief after the per-episode precompute, median over ``repeats``; and, in the same
+    process, one numpy pass (sum) over a float64 array of cells x K, the memory-bound
+    limit, with the ratio of the contact IG's time to it."""
     import gymnasium as gym
 
     from nbt_envs.information import InformationGain
@@ -226,11 +227,15 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
         ig = InformationGain(env.inference)
         ig.scores(env.belief)                         # warm-up (compiled code loaded)
         score_ms = 1e3 * _median_time(lambda ig=ig, b=env.belief: ig.scores(b), repeats)
+        whole = InformationGain(env.inference, tactile=True)
+        whole.scores(env.belief)
+        whole_ms = 1e3 * _median_time(lambda ig=whole, b=env.belief: ig.scores(b), repeats)
         block = np.random.default_rng(seed).random((len(env.candidates), env.belief.n_cells))
         block.sum()
         sum_ms = 1e3 * _median_time(block.sum, repeats)
         rows.append({"env": env_id, "cells": int(env.belief.n_cells),
                      "candidates": len(env.candidates), "score_ms": score_ms,
+                     "whole_reading_ms": whole_ms,
                      "sum_pass_ms": sum_ms, "ratio": score_ms / sum_ms})
         if progress is not None:
             progress(1)

@@ -122,6 +122,7 @@ def cmd_bench(args) -> int:
         bar.close()
         cols = [("env", "env", ""), ("cells", "cells", "d"), ("candidates", "K", "d"),
                 ("score_ms", "score all K, median (ms)", ".2f"),
+                ("whole_reading_ms", "whole reading (ms)", ".2f"),
                 ("sum_pass_ms", "numpy sum over cells x K (ms)", ".2f"),
                 ("ratio", "ratio", ".2f")]
     else:
@@ -205,7 +206,10 @@ def _run_into(args, out: Path) -> None:
         print(f"using the shipped model {model}")
     if args.trust_model and args.agent not in LEARNED:
         raise ValueError(f"--trust-model is for the learned agents, not {args.agent!r}")
-    agent = make_agent(args.agent, env, args.seed, model, trusted=args.trust_model)
+    if args.whole_reading and args.agent != "nbt":
+        raise ValueError(f"--whole-reading is for the nbt agent, not {args.agent!r}")
+    agent = make_agent(args.agent, env, args.seed, model, trusted=args.trust_model,
+                       tactile=args.whole_reading)
     episodes = []
     for i in tqdm(range(args.episodes), desc=f"{args.agent} on {args.env}", unit="episode",
                   leave=False):
@@ -218,7 +222,8 @@ def _run_into(args, out: Path) -> None:
     write_csv(out / "episodes.csv", [e.row() for e in episodes])
     (out / "summary.json").write_text(json.dumps({
         "env": args.env, "agent": args.agent, "episodes": args.episodes, "seed": args.seed,
-        "action_set": args.action_set, "reaim": not args.no_reaim, "machine": _machine(),
+        "action_set": args.action_set, "reaim": not args.no_reaim,
+        "ig": "whole reading" if args.whole_reading else "contact", "machine": _machine(),
         "summary": summary,
         "per_episode": [vars(e) for e in episodes]}, indent=2))
 
@@ -334,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-reaim", action="store_true",
                    help="keep the candidates aimed at the prior's mean (reaim=False): the "
                         "fixed set, to measure what re-aiming at the belief does")
+    r.add_argument("--whole-reading", action="store_true",
+                   help="NBT scores the information of the whole reading (the stop and the "
+                        "tactile reading's class) instead of the stop alone")
     r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
     r.add_argument("--model", help="model zip of a learned agent (default: the shipped one), "
                                    "loaded as weights and plain data")

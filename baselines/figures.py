@@ -31,10 +31,13 @@ def compute_mug_cup(prior_mm: float = MUG_PRIOR_MM) -> dict:
                                                        "half_width": [half] * 3}}
         env.reset(seed=0, options=options)
         ig = InformationGain(env.inference)
+        whole = InformationGain(env.inference, tactile=True)
         b = env.belief
         out[label] = {
             "ig_bits": ig.scores(b).tolist(),
             "class_ig_bits": [ig.model_information_gain(a, b) for a in range(3)],
+            "whole_ig_bits": whole.scores(b).tolist(),
+            "whole_class_ig_bits": [whole.model_information_gain(a, b) for a in range(3)],
             "p_cup_null": [ig.null_model_probabilities(a, b)[:, 1].tolist() for a in range(3)],
         }
     return out
@@ -63,9 +66,12 @@ def compute_screwdriver(order=(0, 2, 1), radius_bin: int = 6, seeds=range(20)) -
             break
     env.reset(seed=seed, options={"true_state": truth})
     ig = InformationGain(env.inference)
+    whole = InformationGain(env.inference, tactile=True)
     b = env.belief
     out = {"actions": [c.name for c in env.candidates], "ig_bits": ig.scores(b).tolist(),
            "radius_ig_bits": [ig.model_information_gain(a, b) for a in range(3)],
+           "whole_ig_bits": whole.scores(b).tolist(),
+           "whole_radius_ig_bits": [whole.model_information_gain(a, b) for a in range(3)],
            "true_radius_mm": 1000 * env.spec_task.parameter.values[radius_bin],
            "seed": int(seed),
            "order": [env.candidates[a].name for a in order], "executed": [],
@@ -103,6 +109,7 @@ def compute_door(seed: int = 0) -> dict:
     for action_set in ("paper", "generated"):
         env = gym.make("nbt_envs/DoorHandle-v0", action_set=action_set).unwrapped
         ig = InformationGain(env.inference)
+        whole = InformationGain(env.inference, tactile=True)
         priors = {
             "diffuse_z": {"kind": "gaussian", "mean": [0, 0, 0], "std": [0.003, 0.003, 0.02]},
             "diffuse_y": {"kind": "gaussian", "mean": [0, 0, 0], "std": [0.003, 0.02, 0.003]},
@@ -113,9 +120,13 @@ def compute_door(seed: int = 0) -> dict:
             s = np.where(env.action_masks(), ig.scores(env.belief), -np.inf)
             best = int(np.argmax(s))
             row = out["priors"].setdefault(name, {})
+            w = np.where(env.action_masks(), whole.scores(env.belief), 0.0)
             row[action_set] = {"best": env.candidates[best].name,
                                "best_direction": env.candidates[best].direction.tolist(),
-                               "ig_bits": [float(x) for x in np.where(np.isfinite(s), s, 0)]}
+                               "ig_bits": [float(x) for x in np.where(np.isfinite(s), s, 0)],
+                               "whole_best": env.candidates[int(np.argmax(
+                                   np.where(env.action_masks(), w, -np.inf)))].name,
+                               "whole_ig_bits": w.tolist()}
             if action_set == "paper":
                 row["paper_actions"] = [c.name for c in env.candidates]
                 row["yz_marginal"] = env.belief.position_marginal().sum(axis=0).tolist()
@@ -158,8 +169,11 @@ def _plots(results: dict, out: Path) -> list[str]:
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
     x = np.arange(3)
     loc = mug["localized"]
-    ax[0].bar(x - 0.2, loc["ig_bits"], 0.4, label="joint IG (position + class)")
-    ax[0].bar(x + 0.2, loc["class_ig_bits"], 0.4, label="class IG")
+    w = 0.2
+    ax[0].bar(x - 1.5 * w, loc["ig_bits"], w, label="joint IG, contact")
+    ax[0].bar(x - 0.5 * w, loc["whole_ig_bits"], w, label="joint IG, whole reading")
+    ax[0].bar(x + 0.5 * w, loc["class_ig_bits"], w, label="class IG, contact")
+    ax[0].bar(x + 1.5 * w, loc["whole_class_ig_bits"], w, label="class IG, whole reading")
     ax[0].set_xticks(x, mug["actions"])
     ax[0].set_ylabel("expected information gain [bits]")
     ax[0].set_title(f"Mug/cup, prior +/-{mug['prior_half_width_mm']:.0f} mm (Fig. 10d)")
@@ -176,7 +190,9 @@ def _plots(results: dict, out: Path) -> list[str]:
 
     sd = results["screwdriver"]
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
-    ax[0].bar(np.arange(3), sd["ig_bits"])
+    ax[0].bar(np.arange(3) - 0.2, sd["ig_bits"], 0.4, label="contact")
+    ax[0].bar(np.arange(3) + 0.2, sd["whole_ig_bits"], 0.4, label="whole reading")
+    ax[0].legend(fontsize=7)
     ax[0].set_xticks(np.arange(3), sd["actions"])
     ax[0].set_ylabel("expected information gain [bits]")
     ax[0].set_title("Screwdriver, prior (Fig. 8c)")

@@ -12,13 +12,21 @@ class NBTAgent:
     """Greedy information-gain agent over the env's candidates and belief.
 
     ``gamma`` (>= 0; default: the env's ``gamma``) weighs the action cost (hand path
-    length, m) against the information gain (bits). Masked candidates are never chosen;
+    length, m) against the information gain (bits). ``tactile`` (default False) scores the
+    information of the whole reading (the stop and the tactile reading's class, paper Eq.
+    8); False scores the stop alone (the contact-only IG;
+    :class:`nbt_envs.information.InformationGain`). The default is the contact-only IG
+    because it is the better selector measured here: the whole reading's classes tell
+    sub-millimetre features (the screwdriver's 1.8 mm blade tip) that the belief's tactile
+    update (sigma_p about 1.2 mm) cannot resolve, and NBT chases radius information it
+    never gets (README, "The information of the whole reading"). Masked candidates are never chosen;
     ties go to the lowest index. The stopping rule (uncertainty below the threshold) is
     the env's termination. ``seed`` is accepted for the common agent interface; the
     choice is deterministic.
     """
 
-    def __init__(self, env, seed: int | None = None, gamma: float | None = None):
+    def __init__(self, env, seed: int | None = None, gamma: float | None = None,
+                 tactile: bool = False):
         base = as_touch_env(env)
         if gamma is not None and not (isinstance(gamma, (int, float))
                                       and not isinstance(gamma, bool) and gamma >= 0
@@ -27,7 +35,7 @@ class NBTAgent:
         self.env = base
         self.gamma = base.gamma if gamma is None else float(gamma)
         self.seed = seed
-        self._ig = InformationGain(base.inference)      # the outcome tables, once per env
+        self._ig = InformationGain(base.inference, tactile=tactile)   # once per env
         self._scores = np.zeros(len(base.candidates))
 
     def reset(self) -> None:

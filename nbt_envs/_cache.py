@@ -115,10 +115,11 @@ def _miss(path: Path, why: str) -> None:
 
 
 def load(key, spec, check=None):
-    """The cached ``(candidates, travel, extent)`` of ``key``, or None.
+    """The cached ``(candidates, travel, extent, reading)`` of ``key``, or None.
 
     Whatever is wrong with the file (not a regular file, unreadable, truncated, another
-    fingerprint inside, wrong dtypes, shapes or values, or ``check(cands, travel, extent)``
+    fingerprint inside, wrong dtypes, shapes or values, or ``check(cands, travel, extent,
+    reading)``
     raising ``ValueError``) makes it a miss with one warning naming the file. Nothing
     blocks: a FIFO or a device at the path is never opened.
     """
@@ -136,9 +137,12 @@ def load(key, spec, check=None):
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             if str(z["fingerprint"]) != path.stem.split("-", 1)[1]:
                 raise ValueError("its fingerprint is another configuration's")
-            travel, extent = z["travel"], z["extent"]
+            travel, extent, reading = z["travel"], z["extent"], z["reading"]
             if travel.dtype != np.int16 or travel.ndim != 1:
                 raise ValueError(f"travel has dtype {travel.dtype} and {travel.ndim} dims")
+            if reading.dtype != np.uint8 or reading.shape != travel.shape:
+                raise ValueError(f"reading has dtype {reading.dtype} and shape "
+                                 f"{reading.shape}")
             if extent.dtype != np.int64 or extent.ndim != 2 or np.any(extent < 0):
                 raise ValueError(f"extent has dtype {extent.dtype} and {extent.ndim} dims")
             cols = {k: z[k] for k in ("name", "kind", "surface", "positions", "openings",
@@ -153,9 +157,9 @@ def load(key, spec, check=None):
                      for n, k, s, p, o, q in zip(cols["name"], cols["kind"], cols["surface"],
                                                  cols["positions"], cols["openings"],
                                                  cols["quat"], strict=True)]
-            travel, extent = travel.copy(), extent.copy()
+            travel, extent, reading = travel.copy(), extent.copy(), reading.copy()
         if check is not None:
-            check(cands, travel, extent)
+            check(cands, travel, extent, reading)
     except Exception as err:   # any failure of a cache read is a miss
         _miss(path, f"{type(err).__name__}: {err}")
         return None
@@ -163,13 +167,14 @@ def load(key, spec, check=None):
         os.utime(path)                            # recently used: evicted last
     except OSError:
         pass
-    return cands, travel, extent
+    return cands, travel, extent, reading
 
 
-def store(key, spec, cands, travel, extent) -> None:
-    """Keep ``(cands, travel, extent)`` of ``key`` on disk: written to a temporary file of its own
-    (unique per writer, thread or process) and renamed into place, so a reader never sees
-    half a file; then the directory is pruned to its size cap. A failure only warns."""
+def store(key, spec, cands, travel, extent, reading) -> None:
+    """Keep ``(cands, travel, extent, reading)`` of ``key`` on disk: written to a temporary
+    file of its own (unique per writer, thread or process) and renamed into place, so a
+    reader never sees half a file; then the directory is pruned to its size cap. A failure
+    only warns."""
     path = _path(key, spec)
     if path is None:
         return
@@ -185,7 +190,8 @@ def store(key, spec, cands, travel, extent) -> None:
                      positions=np.stack([a.positions for a in cands]),
                      openings=np.stack([a.openings for a in cands]),
                      quat=np.stack([a.quat for a in cands]), travel=travel,
-                     extent=np.asarray(extent, dtype=np.int64))
+                     extent=np.asarray(extent, dtype=np.int64),
+                     reading=np.asarray(reading, dtype=np.uint8))
         os.replace(tmp, path)
         tmp = None
         prune(path.parent)

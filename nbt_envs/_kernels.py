@@ -398,3 +398,62 @@ def shifted_histogram(flat, start, X, Y, Z, l0, l1, l2, q_lo, p, live, tmp, row)
         for w in range(_WAYS):
             acc += tmp[w, b]
         row[b] = acc
+
+
+@njit(nogil=True)
+def _window_argmin(entry, r0, r1, tol, iu, iv, ia, ja):
+    n0, n1 = entry.shape
+    # Along each row: the window's minimum, and of the points within tol of it the one
+    # nearest the window's centre.
+    m1 = np.empty((n0, n1))
+    a1 = np.empty((n0, n1), dtype=np.int64)
+    for i in range(n0):
+        for j in range(n1):
+            j0 = max(0, j - r1)
+            j1 = min(n1, j + r1 + 1)
+            best = np.inf
+            for jj in range(j0, j1):
+                if entry[i, jj] < best:
+                    best = entry[i, jj]
+            arg = j
+            far = n1 + 1
+            if best < np.inf:
+                for jj in range(j0, j1):
+                    if entry[i, jj] <= best + tol and abs(jj - j) < far:
+                        far = abs(jj - j)
+                        arg = jj
+            m1[i, j] = best
+            a1[i, j] = arg
+    for q in range(iu.shape[0]):
+        i, j = iu[q], iv[q]
+        i0 = max(0, i - r0)
+        i1 = min(n0, i + r0 + 1)
+        best = np.inf
+        for ii in range(i0, i1):
+            if m1[ii, j] < best:
+                best = m1[ii, j]
+        bi = i
+        far = n0 + 1
+        if best < np.inf:
+            for ii in range(i0, i1):
+                if m1[ii, j] <= best + tol and abs(ii - i) < far:
+                    far = abs(ii - i)
+                    bi = ii
+        ia[q] = bi
+        ja[q] = a1[bi, j]
+
+
+def window_argmin(entry: np.ndarray, r0: int, r1: int, iu, iv, tol: float = 0.0):
+    """Per query (iu[q], iv[q]): a lattice point where ``entry`` is least, within ``tol``,
+    over the window [iu - r0, iu + r0] x [iv - r1, iv + r1] (clipped to the lattice), as
+    index arrays (ia, ja): of the rows whose own minimum is within ``tol`` of the window's,
+    the one nearest the centre, and in it the point within ``tol`` nearest the centre (a
+    flat patch that touches all at once reads at its middle, not at a corner). With
+    ``tol = 0`` its value is ``scipy.ndimage.minimum_filter(entry, (2 r0 + 1, 2 r1 + 1))``
+    at the query."""
+    iu = np.ascontiguousarray(iu, dtype=np.int64)
+    iv = np.ascontiguousarray(iv, dtype=np.int64)
+    ia, ja = np.empty_like(iu), np.empty_like(iv)
+    _window_argmin(np.ascontiguousarray(entry, dtype=float), int(r0), int(r1), float(tol),
+                   iu, iv, ia, ja)
+    return ia, ja

@@ -41,6 +41,7 @@ import mujoco
 import numpy as np
 from scipy import ndimage
 
+from nbt_envs._kernels import window_argmin
 from nbt_envs.actions import TouchAction
 from nbt_envs.hand import PARTS, HandModel
 from nbt_envs.sensing import step_index
@@ -51,17 +52,21 @@ __all__ = [
     "PackedPrimitives",
     "PartMotion",
     "Primitive",
+    "first_contact_reading",
     "first_contact_steps",
     "first_contact_travel",
     "leading_clearance",
     "near_blocks",
     "near_surface_distance",
+    "normal_bin",
     "object_primitives",
     "plane_axis",
     "projected_extent",
     "ray_interval",
+    "reading_code",
     "signed_distance",
     "steps_from_travel",
+    "strip_position",
     "surface_alignment",
     "surface_terms",
 ]
@@ -527,6 +532,24 @@ def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchA
     (the mug and the cup, the radii of the screwdriver): a primitive they share has its
     ray lattice computed once.
     """
+    return _first_contact(prims, hand, action, offsets, resolution, memo, False)[0]
+
+
+def first_contact_reading(prims: list[Primitive], hand: HandModel, action: TouchAction,
+                          offsets: np.ndarray, resolution: float = 5e-4,
+                          memo: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`first_contact_travel` and what the tactile reading of that first contact
+    tells, per offset: ``(travel, code)``, ``code`` an int64 :func:`reading_code` of the
+    touching part, the direction bin of the object's normal at the contact
+    (:data:`NORMAL_DIRECTIONS`) and, along each axis of the part's face over which the
+    object's surface there is curved, the contact's offset from the face's centre in
+    :data:`READING_BIN` bins (-1 where the hand never touches). On a flat patch the whole
+    overlap touches at once, so the reading does not tell where on it: no position bin."""
+    u, code = _first_contact(prims, hand, action, offsets, resolution, memo, True)
+    return u, code
+
+
+def _first_contact(prims, hand, action, offsets, resolution, memo, readings):
     x = np.asarray(offsets, dtype=float).reshape(-1, 3)
     if not (isinstance(resolution, (int, float)) and 0 < resolution <= 0.005):
         raise ValueError(f"resolution must be in (0, 0.005] m, got {resolution!r}")
@@ -541,19 +564,29 @@ def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchA
     mo = PartMotion.of(hand, action)
     lengths = mo.lengths
     u = np.full(len(x), np.inf)
+    code = np.full(len(x), -1, dtype=np.int64) if readings else None
     for (i, sign), parts in mo.sweeps.items():
-        s = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x, resolution,
-                                  memo)
+        s, c = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x,
+                                     resolution, memo, readings)
         for p, j in enumerate(parts):
-            u = np.minimum(u, s[p] / float(lengths[j]) * (T - 1))
+            uj = s[p] / float(lengths[j]) * (T - 1)
+            if readings:
+                better = uj < u
+                code = np.where(better, c[p] + j * _PART_CODES, code)
+            u = np.minimum(u, uj)
     for j in mo.static:
         # A part at rest (the palm during a pinch) touches only if it starts in contact:
         # probe along the palm normal whether the object enters the box's depth.
-        s = _leading_displacement(prims, hand, mo.R, 2, -1.0, [j], mo.start, x, resolution,
-                                  memo)[0]
+        s, c = _leading_displacement(prims, hand, mo.R, 2, -1.0, [j], mo.start, x,
+                                     resolution, memo, readings)
         depth = 2.0 * hand.half[j, 2]
-        u = np.where((s <= 0) & (s >= -depth), np.minimum(u, 0.0), u)
-    return u
+        hit = (s[0] <= 0) & (s[0] >= -depth)
+        if readings:
+            code = np.where(hit & (0.0 < u), c[0] + j * _PART_CODES, code)
+        u = np.where(hit, np.minimum(u, 0.0), u)
+    if readings:
+        code = np.where(np.isfinite(u), code, -1)
+    return u, code
 
 
 def leading_clearance(prims: list[Primitive], hand: HandModel, action: TouchAction,
@@ -564,14 +597,16 @@ def leading_clearance(prims: list[Primitive], hand: HandModel, action: TouchActi
     mo = PartMotion.of(hand, action)
     best = np.inf
     for (i, sign), parts in mo.sweeps.items():
-        s = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x, resolution)
+        s = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x, resolution)[0]
         best = min(best, float(s.min()))
     return best
 
 
-def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution, memo=None):
+def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution, memo=None,
+                          readings=False):
     """Per part in ``parts``: displacement along hand axis ``sign * e_i`` at which its
-    leading face first meets the object displaced by each of ``x``, (len(parts), N).
+    leading face first meets the object displaced by each of ``x``, (len(parts), N), and
+    (``readings``) the :func:`reading_code` of that contact without its part (else None).
     ``memo`` (see :func:`first_contact_travel`) keeps each primitive's lattice block."""
     a = sign * R[:, i]
     others = [ax for ax in range(3) if ax != i]
@@ -592,10 +627,12 @@ def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution, 
     u = lo[0] + resolution * np.arange(n[0])
     v = lo[1] + resolution * np.arange(n[1])
     entry = np.full((n[0], n[1]), np.inf)
+    if readings:
+        owner = np.full((n[0], n[1]), -1, dtype=np.int64)    # the primitive entered first
     # An interval wholly behind every part's back face for every hypothesis cannot be
     # reached by the forward motion: drop it.
     behind = back.min() - xa.max()
-    for prim in prims:
+    for g, prim in enumerate(prims):
         key = (i, sign, tuple(parts), prim.kind, prim.pos.tobytes(), prim.rot.tobytes(),
                prim.size.tobytes())
         hit = None if memo is None else memo.get(key)
@@ -607,17 +644,117 @@ def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution, 
             continue
         (i0, i1, j0, j1), t_in = hit
         block = entry[i0:i1, j0:j1]
+        if readings:
+            owner[i0:i1, j0:j1][t_in < block] = g
         np.minimum(block, t_in, out=block)
     out = np.empty((len(parts), len(x)))
+    codes = np.empty((len(parts), len(x)), dtype=np.int64) if readings else None
     for p in range(len(parts)):
         r = np.rint(half_plane[p] / resolution).astype(int)
-        reach = ndimage.minimum_filter(entry, size=tuple(2 * r + 1), mode="constant",
-                                       cval=np.inf)
         q = centre[p][None, :] - xp
         iu = np.rint((q[:, 0] - lo[0]) / resolution).astype(int)
         iv = np.rint((q[:, 1] - lo[1]) / resolution).astype(int)
+        reach = ndimage.minimum_filter(entry, size=tuple(2 * r + 1), mode="constant",
+                                       cval=np.inf)
         out[p] = reach[iu, iv] + xa - front[p]
-    return out
+        if not readings:
+            continue
+        # Where the contact is (of the points touching at once, the nearest the face's
+        # centre), its normal bin and curvature, once per lattice point touched.
+        ia, ja = window_argmin(entry, int(r[0]), int(r[1]), iu, iv)
+        flat = ia * n[1] + ja
+        pts, inverse = np.unique(flat, return_inverse=True)
+        pi, pj = np.divmod(pts, n[1])
+        nbin, curved = _entry_reading(prims, owner[pi, pj], u[pi], v[pj], entry[pi, pj], e, a)
+        nbin, curved = nbin[inverse.reshape(-1)], curved[inverse.reshape(-1)]
+        du = np.rint((ia - iu) * resolution / READING_BIN).astype(np.int64)
+        dv = np.rint((ja - iv) * resolution / READING_BIN).astype(np.int64)
+        codes[p] = reading_code(nbin, du, dv, (curved & 1) > 0, (curved & 2) > 0)
+    return out, codes
+
+
+CURVED_COS = 0.7
+"""A surface counts as curved along a face axis at this |cos| to its generator or less."""
+
+
+def _entry_reading(prims, owner, pu, pv, t, e, a):
+    """At lattice points (pu, pv) whose line enters primitive ``owner`` at ``t``: the
+    :func:`normal_bin` of the outward normal there and whether the surface is curved
+    along ``e[0]`` (bit 1) and ``e[1]`` (bit 2) (-1 and 0 where no line enters)."""
+    nbin = np.full(len(owner), -1, dtype=np.int64)
+    curved = np.zeros(len(owner), dtype=np.int64)
+    for g in np.unique(owner[(owner >= 0) & np.isfinite(t)]):
+        prim = prims[g]
+        sel = (owner == g) & np.isfinite(t)
+        world = pu[sel, None] * e[0] + pv[sel, None] * e[1] + t[sel, None] * a
+        local = (world - prim.pos) @ prim.rot
+        _, grad = _sdf_local(prim.kind, local, prim.size)
+        nbin[sel] = normal_bin(grad @ prim.rot.T)
+        k = prim.kind
+        if k not in (G.mjGEOM_CYLINDER, G.mjGEOM_CAPSULE, G.mjGEOM_SPHERE):
+            continue                               # flat faces: no position told
+        if k == G.mjGEOM_CAPSULE:
+            side = np.abs(local[:, 2]) <= prim.size[1]
+        else:
+            side = np.abs(grad[:, 2]) < 0.5        # a cylinder's side, not a flat cap
+        cap = ~side if k == G.mjGEOM_CAPSULE else np.zeros(len(side), dtype=bool)
+        flags = np.zeros(len(side), dtype=np.int64)
+        for bit, ax in ((1, e[0]), (2, e[1])):
+            across = abs(float(ax @ prim.rot[:, 2])) <= CURVED_COS
+            flags |= np.where((k == G.mjGEOM_SPHERE) | (side & across) | cap, bit, 0)
+        curved[sel] = flags
+    return nbin, curved
+
+
+NORMAL_BINS = 64
+"""Directions the reading's normal is told apart by (about 25 degrees apart)."""
+
+
+def _fibonacci_directions(n: int) -> np.ndarray:
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = np.pi * (1.0 + 5 ** 0.5) * k
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+NORMAL_DIRECTIONS = _fibonacci_directions(NORMAL_BINS)
+"""(NORMAL_BINS, 3): the unit directions of the normal bins (a Fibonacci sphere)."""
+READING_BIN = 0.006
+"""Width (m) of the contact position bins along a face of the hand (about 5 sigma_p)."""
+_POS_CODES = 64                 # position bins per axis in a code (+/- 31, and "none")
+_PART_CODES = NORMAL_BINS * _POS_CODES * _POS_CODES
+
+
+def normal_bin(normals) -> np.ndarray:
+    """The :data:`NORMAL_DIRECTIONS` bin of unit normals (N, 3): the nearest direction."""
+    return np.argmax(np.asarray(normals, dtype=float).reshape(-1, 3) @ NORMAL_DIRECTIONS.T,
+                     axis=1)
+
+
+def reading_code(nbin, du, dv, told_u, told_v) -> np.ndarray:
+    """One int64 per contact: normal bin ``nbin`` and the position bins ``du``, ``dv``
+    (clipped to +/-31) along the face's two axes where ``told_u`` / ``told_v`` (else the
+    reading does not tell them). The part index is added as a multiple of the codes of
+    one part (:func:`decode_reading` inverts it)."""
+    pu = np.where(told_u, np.clip(du, -31, 31) + 32, 0)
+    pv = np.where(told_v, np.clip(dv, -31, 31) + 32, 0)
+    return (np.asarray(nbin, dtype=np.int64) * _POS_CODES + pu) * _POS_CODES + pv
+
+
+def strip_position(code) -> np.ndarray:
+    """:func:`reading_code` values (with their part) with the position bins left out."""
+    c = np.asarray(code, dtype=np.int64)
+    return c - c % (_POS_CODES * _POS_CODES)
+
+
+def decode_reading(code) -> tuple:
+    """(part, normal bin, du, dv) of a :func:`first_contact_reading` code (du, dv: None
+    where not told)."""
+    part, rest = divmod(int(code), _PART_CODES)
+    nb, rest = divmod(rest, _POS_CODES * _POS_CODES)
+    du, dv = divmod(rest, _POS_CODES)
+    return part, nb, (du - 32 if du else None), (dv - 32 if dv else None)
 
 
 def _entry_block(prim, e, a, u, v, n, behind, resolution):

@@ -65,10 +65,14 @@ class Tables:
     extent: np.ndarray            # (K, 3) int: cells each template may re-aim by, per axis
     step_length: np.ndarray       # (K,): travel (m) of the leading part per step
     packed: PackedPrimitives      # the primitives of every model, for the compiled kernels
+    reading: np.ndarray           # flat uint8, beside ``travel``: the class of the tactile
+                                  # reading of that first contact (its template's own ids,
+                                  # :func:`nbt_envs.geometry.first_contact_reading`)
     weights: dict = field(default_factory=dict)   # per candidate: step weights (on demand)
     starts: np.ndarray = field(init=False)
 
     dims: np.ndarray = field(init=False)
+    n_readings: np.ndarray = field(init=False)
     _z_runs: tuple | None = field(init=False, default=None)
 
     def __post_init__(self):
@@ -79,6 +83,12 @@ class Tables:
         if self.starts[-1] != len(self.travel):
             raise ValueError(f"travel has {len(self.travel)} entries, the extents need "
                              f"{self.starts[-1]}")
+        if self.reading.shape != self.travel.shape or self.reading.dtype != np.uint8:
+            raise ValueError(f"reading must be uint8 of travel's shape {self.travel.shape}, "
+                             f"got {self.reading.dtype} {self.reading.shape}")
+        self.n_readings = np.array([int(self.reading[a:b].max()) + 1 if b > a else 1
+                                    for a, b in zip(self.starts[:-1], self.starts[1:],
+                                                    strict=True)], dtype=np.int64)
 
     def z_runs(self) -> tuple:
         """The blocked cells (travel <= 0) of every extended table as runs along z:
@@ -109,16 +119,17 @@ class Tables:
                             np.concatenate(z1s).astype(np.int64))
         return self._z_runs
 
-    def table(self, a: int, shift=(0, 0, 0)) -> np.ndarray:
+    def table(self, a: int, shift=(0, 0, 0), reading: bool = False) -> np.ndarray:
         """(models, nx, ny, nz) int16: the first-contact travel of template ``a``
         translated by the grid vector ``shift`` (|shift| <= :attr:`extent`), over the grid
-        (a view, :func:`grid_window`)."""
+        (a view, :func:`grid_window`); ``reading``: the uint8 reading classes instead."""
         e = self.extent[a]
         g = np.asarray(shift, dtype=np.int64)
         if np.any(np.abs(g) > e):
             raise ValueError(f"shift {g.tolist()} of candidate {a} exceeds its extent "
                              f"{e.tolist()}")
-        return grid_window(self.travel[self.starts[a]:self.starts[a + 1]], e,
+        flat = self.reading if reading else self.travel
+        return grid_window(flat[self.starts[a]:self.starts[a + 1]], e,
                            [len(x) for x in self.axes], len(self.prims), g)
 
 
@@ -153,6 +164,7 @@ class InferenceModel:
         self._lifted = np.array([c.kind == "pinch" for c in tables.candidates])
         self._cands = list(tables.candidates)
         self._travel = None                # the re-aimed tables, materialized on demand
+        self._readings = None
         self.shifts = np.zeros((K, 3), dtype=np.int64)
 
     # --- the grid and the candidates ------------------------------------------------------
@@ -194,6 +206,18 @@ class InferenceModel:
             self._travel.setflags(write=False)
         return self._travel
 
+    @property
+    def readings(self) -> np.ndarray:
+        """(K, models, cells) uint8: the class of the tactile reading of each candidate's
+        first contact at its current aim (its template's own ids,
+        :func:`nbt_envs.geometry.first_contact_reading`), like :attr:`travel`."""
+        if self._readings is None:
+            t = self.tables
+            self._readings = np.stack([t.table(a, g, reading=True).reshape(self.n_models, -1)
+                                       for a, g in enumerate(self.shifts)])
+            self._readings.setflags(write=False)
+        return self._readings
+
     def table_row(self, a: int) -> np.ndarray:
         """Flat int16 (models x cells): candidate ``a``'s first contact at its current aim."""
         return np.ascontiguousarray(self.tables.table(a, self.shifts[a])).reshape(-1)
@@ -221,6 +245,7 @@ class InferenceModel:
         if len(moved):
             self.shifts = shifts
             self._travel = None
+            self._readings = None
         return moved
 
     def _top(self, belief: Belief) -> float:

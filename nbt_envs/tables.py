@@ -20,7 +20,13 @@ from tqdm import tqdm
 
 from nbt_envs import _cache
 from nbt_envs.candidates import backed_off, generated, reaim_extent
-from nbt_envs.geometry import PackedPrimitives, PartMotion, first_contact_travel, object_primitives
+from nbt_envs.geometry import (
+    PackedPrimitives,
+    PartMotion,
+    first_contact_reading,
+    object_primitives,
+    strip_position,
+)
 from nbt_envs.hand import HandModel
 from nbt_envs.inference import Tables, grid_window
 from nbt_envs.scenes import Scene
@@ -84,14 +90,14 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
                            f"candidates ({len(prims)} models x {cells // len(prims):,} cells "
                            "and their re-aimed shifts, once)",
                unit="candidate", leave=False, disable=None)
-    rows, extents = [], []
+    rows, extents, readings = [], [], []
     for a in bar:
         e = reaim_extent(a, n)
         pts = _points(extended_axes(axes, e))
         memo: dict = {}             # the models share most primitives (and the table)
-        rows.append(np.stack([quantize_travel(first_contact_travel(p, hand, a, pts,
-                                                                   memo=memo), a.T)
-                              for p in prims]).ravel())
+        got = [first_contact_reading(p, hand, a, pts, memo=memo) for p in prims]
+        rows.append(np.concatenate([quantize_travel(u, a.T) for u, _ in got]))
+        readings.append(reading_classes(np.concatenate([c for _, c in got])))
         extents.append(e)
     extent = np.array(extents, dtype=np.int64)
     if action_set == "generated":
@@ -99,8 +105,26 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
                   > MIN_USABLE for u, e in zip(rows, extent, strict=True)]
         cands = [a for a, ok in zip(cands, usable, strict=True) if ok]
         rows = [u for u, ok in zip(rows, usable, strict=True) if ok]
+        readings = [r for r, ok in zip(readings, usable, strict=True) if ok]
         extent = extent[np.array(usable, dtype=bool)]
-    return cands, np.concatenate(rows), extent
+    return cands, np.concatenate(rows), extent, np.concatenate(readings)
+
+
+MAX_READINGS = 255
+"""Reading classes one template tells apart at most (they are stored as uint8)."""
+
+
+def reading_classes(codes: np.ndarray) -> np.ndarray:
+    """The :func:`nbt_envs.geometry.first_contact_reading` codes of one template's cells as
+    local class ids 0..F-1 (uint8; cells never touched count as class 0). Where a template
+    has more than :data:`MAX_READINGS` classes, the position bins are left out (the
+    normal bins alone)."""
+    touched = codes >= 0
+    if len(np.unique(codes[touched])) > MAX_READINGS:
+        codes = np.where(touched, strip_position(codes), codes)
+    _, ids = np.unique(np.where(touched, codes, -1), return_inverse=True)
+    ids = ids.reshape(-1) - int((~touched).any())
+    return np.maximum(ids, 0).astype(np.uint8)
 
 
 _TABLES: dict = {}
@@ -117,7 +141,7 @@ def _checker(spec, action_set: str, n: list, origin: np.ndarray):
     if action_set == "paper":
         names = [a.name for a in spec.paper_actions(origin, np.array(spec.half_width))]
 
-    def check(cands, travel, extent):
+    def check(cands, travel, extent, reading):
         if not cands or extent.shape != (len(cands), 3):
             raise ValueError(f"extent has shape {extent.shape}, the configuration needs "
                              f"({len(cands)}, 3)")
@@ -128,6 +152,8 @@ def _checker(spec, action_set: str, n: list, origin: np.ndarray):
         if travel.ndim != 1 or len(travel) != sum(sizes):
             raise ValueError(f"travel has shape {travel.shape}, the configuration needs "
                              f"({sum(sizes)},)")
+        if reading.shape != travel.shape:
+            raise ValueError(f"reading has shape {reading.shape}, travel {travel.shape}")
         if names is not None and [c.name for c in cands] != names:
             raise ValueError("the candidates are not the task's paper actions")
         start = 0
@@ -159,13 +185,14 @@ def tables_for(spec, spacing: float, action_set: str) -> Tables:
     origin = scenes[spec.reference_model].nominal_position
     stored = _cache.load(key, spec, _checker(spec, action_set, n, origin))
     if stored is not None:
-        cands, u, extent = stored
+        cands, u, extent, reading = stored
     else:
-        cands, u, extent = _candidates_and_travel(spec, action_set, prims, hand, origin, axes)
-        _cache.store(key, spec, cands, u, extent)
+        cands, u, extent, reading = _candidates_and_travel(spec, action_set, prims, hand,
+                                                           origin, axes)
+        _cache.store(key, spec, cands, u, extent, reading)
     steps = [float(PartMotion.of(hand, a).lengths.max()) / (a.T - 1) for a in cands]
     tables = Tables(axes, float(spacing), points, prims, origin, cands, u, extent, np.array(steps),
-                    PackedPrimitives.of(prims))
+                    PackedPrimitives.of(prims), reading)
     _TABLES[key] = tables
     return tables
 
@@ -179,12 +206,13 @@ pinches among 68-253 templates, a paper set may be one of three."""
 
 def memory_estimate(spec, spacing: float, action_set: str) -> tuple[int, float]:
     """(joint cells, bytes) a configuration needs, at most: the int16 extended first-contact
-    table of every template (:data:`EXTENT_BOUND`) and the re-aimed copy an env may
-    materialize, the float64 first-contact travel of one template while it is computed
-    (up to 8 cells per grid cell), and :data:`BYTES_PER_CELL` per cell."""
+    table and the uint8 reading classes of every template (:data:`EXTENT_BOUND`) and the
+    re-aimed copies an env may materialize, the float64 first-contact travel of one
+    template while it is computed (up to 8 cells per grid cell), and
+    :data:`BYTES_PER_CELL` per cell."""
     cells = spec.n_models * int(np.prod([len(a) for a in grid_axes(spec.half_width, spacing)]))
     ext = EXTENT_BOUND[action_set]
-    per_cell = BYTES_PER_CELL + 8 * 8 + 2 * K_BOUND[action_set] * (ext + 1)
+    per_cell = BYTES_PER_CELL + 8 * 8 + 3 * K_BOUND[action_set] * (ext + 1)
     return cells, float(cells) * per_cell
 
 

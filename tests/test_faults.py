@@ -34,10 +34,10 @@ def _kill_at_random(target, args, rng, ready, window: float):
     ready.clear()
 
 
-def _store_forever(key, spec, cands, travel, extent, ready):
+def _store_forever(key, spec, cands, travel, extent, reading, ready):
     ready.set()
     while True:
-        _cache.store(key, spec, cands, travel, extent)
+        _cache.store(key, spec, cands, travel, extent, reading)
 
 
 def test_killed_cache_writers_never_leave_a_file_that_is_accepted(tmp_path, monkeypatch):
@@ -51,7 +51,7 @@ def test_killed_cache_writers_never_leave_a_file_that_is_accepted(tmp_path, monk
     rng = np.random.default_rng(0)
     ready = CTX.Event()
     for _ in range(TRIALS):
-        _kill_at_random(_store_forever, (key, spec, ref.candidates, ref.travel, ref.extent, ready), rng,
+        _kill_at_random(_store_forever, (key, spec, ref.candidates, ref.travel, ref.extent, ref.reading, ready), rng,
                         ready, 0.05)
         # The next run: whatever the kill left, it reads a whole file or recomputes.
         tables.clear_tables()

@@ -16,12 +16,13 @@ from nbt_envs.information import (
 from nbt_envs.sensing import contact_log_likelihood, travel_range
 
 
+@pytest.mark.parametrize("tactile", [True, False])
 @pytest.mark.parametrize("env_id", nbt_envs.ENV_IDS)
-def test_exact_ig_equals_the_definition_on_random_beliefs(env_id):
+def test_exact_ig_equals_the_definition_on_random_beliefs(env_id, tactile):
     env = gym.make(env_id, action_set="paper", grid_spacing=0.01, alpha=0.03, beta=0.1).unwrapped
     env.reset(seed=0)
     rng = np.random.default_rng(2)
-    ig = InformationGain(env.inference)
+    ig = InformationGain(env.inference, tactile=tactile)
     for _ in range(3):
         p = rng.gamma(0.3, 1.0, env.belief.shape)
         p[rng.random(p.shape) < 0.2] = 0.0
@@ -29,7 +30,7 @@ def test_exact_ig_equals_the_definition_on_random_beliefs(env_id):
         with np.errstate(divide="ignore"):
             env.belief.assign(np.log(p), p.copy())
         got = ig.scores(env.belief)
-        want = [reference_information_gain(env.inference, env.belief, a)
+        want = [reference_information_gain(env.inference, env.belief, a, tactile=tactile)
                 for a in range(len(env.candidates))]
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
         for a in range(len(env.candidates)):
@@ -40,11 +41,69 @@ def test_exact_ig_equals_the_definition_on_random_beliefs(env_id):
 def test_exact_ig_on_the_generated_door_candidates():
     env = gym.make("nbt_envs/DoorHandle-v0", grid_spacing=0.01).unwrapped
     env.reset(seed=1)
-    ig = InformationGain(env.inference)
+    for tactile in (True, False):
+        ig = InformationGain(env.inference, tactile=tactile)
+        got = ig.scores(env.belief)
+        for a in range(0, len(env.candidates), 7):
+            want = reference_information_gain(env.inference, env.belief, a, tactile=tactile)
+            assert got[a] == pytest.approx(want, rel=1e-9, abs=1e-12)
+
+
+def _monte_carlo_ig(model, belief, a, n, rng):
+    """The whole reading's IG by sampling: hypotheses from the belief, the first-contact
+    step from the cell's window, the stop from Eq. 9 step by step, the reading class of a
+    real contact from the belief's geometry (any class for a false positive), then Bayes'
+    rule on the sampled outcome (:func:`reading_likelihood`) and its KL from the prior.
+    Returns (mean, standard error) in bits."""
+    from nbt_envs.information import reading_likelihood
+
+    T = model.candidates[a].T
+    mm = model.measurement
+    F = int(model.tables.n_readings[a])
+    p = belief.probabilities().reshape(-1)
+    q_lo = travel_range(T)[0]
+    W = model.step_weights(a)
+    q = model.travel[a].reshape(-1).astype(int)
+    cls = model.readings[a].reshape(-1).astype(int)
+    cells = rng.choice(len(p), size=n, p=p)
+    outcomes = []
+    for c in cells:
+        k = rng.choice(T + 1, p=W[q[c] - q_lo])
+        o = T
+        for step in range(T):                   # the detector, step by step (Eq. 9)
+            fire = rng.random() < ((1 - mm.beta) if step >= k else mm.alpha)
+            if fire:
+                o = step
+                break
+        f = None if o == T else (cls[c] if k <= o else int(rng.integers(F)))
+        outcomes.append((o, f))
+    kl = {}
+    for out in set(outcomes):
+        lik = reading_likelihood(model, a, *out)
+        post = p * lik / (p @ lik)
+        nz = post > 0
+        kl[out] = float((post[nz] * np.log2(post[nz] / p[nz])).sum())
+    vals = np.array([kl[o] for o in outcomes])
+    return vals.mean(), vals.std(ddof=1) / math.sqrt(n)
+
+
+@pytest.mark.parametrize("env_id", nbt_envs.ENV_IDS)
+def test_whole_reading_ig_agrees_with_a_monte_carlo_oracle(env_id):
+    """Hypotheses drawn from the belief, readings from the belief's measurement model,
+    Bayes' rule applied: the mean KL is the expected information gain, within 4 standard
+    errors (n = 400 per candidate; a false failure has probability below 1e-4)."""
+    env = gym.make(env_id, action_set="paper", grid_spacing=0.01, alpha=0.05,
+                   beta=0.1).unwrapped
+    env.reset(seed=3)
+    rng = np.random.default_rng(5)
+    ig = InformationGain(env.inference, tactile=True)
     got = ig.scores(env.belief)
-    for a in range(0, len(env.candidates), 7):
-        assert got[a] == pytest.approx(reference_information_gain(env.inference, env.belief, a),
-                                       rel=1e-9, abs=1e-12)
+    contact = InformationGain(env.inference).scores(env.belief)
+    for a in range(len(env.candidates)):
+        mean, se = _monte_carlo_ig(env.inference, env.belief, a, 400, rng)
+        assert abs(mean - got[a]) <= 4 * se + 1e-9, (a, mean, se, got[a])
+        # The reading adds to what the stop tells (the data processing inequality).
+        assert got[a] >= contact[a] - 1e-9
 
 
 def test_outcome_and_null_matrices_follow_eq_9():

@@ -6,6 +6,7 @@ template's predicted first contact must agree within one step).
 """
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from conftest import simulated_stops
@@ -13,7 +14,15 @@ from conftest import simulated_stops
 import nbt_envs  # noqa: F401
 from nbt_envs import task
 from nbt_envs.candidates import reaim_extent, reaim_projection, reaim_shift
-from nbt_envs.geometry import first_contact_steps, first_contact_travel
+from nbt_envs.geometry import (
+    NORMAL_DIRECTIONS,
+    READING_BIN,
+    decode_reading,
+    first_contact_reading,
+    first_contact_steps,
+    first_contact_travel,
+    steps_from_travel,
+)
 from nbt_envs.hand import HandModel
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import quantize_travel
@@ -71,6 +80,60 @@ def test_reaimed_candidates_stop_where_the_model_predicts_within_one_step(name):
         contacts += int(((0 < k) & (k < moved.T)).sum())
     assert agree >= 0.98 * total, f"{agree} of {total}"
     assert contacts > 0.2 * total           # most touch something: the test means something
+
+
+@pytest.mark.parametrize("name", ["door_handle", "screwdriver", "mug", "cup"])
+def test_the_predicted_reading_class_is_what_mujoco_reads(name):
+    """The whole-reading IG's classes against the simulator: at random hypotheses near
+    re-aimed templates, the normal bin the belief's geometry predicts for the first
+    contact lies within 40 degrees of a flagged surface's measured normal (noise-free)
+    for >= 75% of real contacts (measured: door 77/77, screwdriver 83/86, mug 75/88, cup
+    70/88; the misses are rims, where MuJoCo's normal blends the faces'), and where the
+    class tells a position on the hand's face it is within 1.5 bins of the measured
+    contact's for >= 80% (door 19/19, screwdriver 53/59, mug 4/4)."""
+    spec = task.get("mug_cup" if name in ("mug", "cup") else name)
+    m = spec.labels.index(name) if name in spec.labels else spec.reference_model
+    t = tables_for(spec, 0.01, "generated")
+    sim, own = Scene.build(*spec.scenes[m]), Scene.build(*spec.scenes[m])
+    hand = HandModel.from_model(own.model)
+    toucher = Toucher(sim)
+    rng = np.random.default_rng(11)
+    half = np.array(spec.half_width)
+    near = total = placed = told = 0
+    for a in rng.choice(len(t.candidates), 14, replace=False):
+        g = rng.integers(-t.extent[a], t.extent[a] + 1)
+        moved = t.candidates[a].translated(g * t.spacing)
+        offsets = np.clip(g * t.spacing + rng.uniform(-0.01, 0.01, (8, 3)), -half, half)
+        u, code = first_contact_reading(t.prims[m], hand, moved, offsets)
+        assert np.array_equal(u, first_contact_travel(t.prims[m], hand, moved, offsets))
+        k = steps_from_travel(u, moved.T)
+        for off, kk, c in zip(offsets, k, code, strict=True):
+            if not 0 < kk < moved.T:
+                continue
+            sim.set_object_offset(off)
+            r = toucher.execute(moved)
+            flagged = np.flatnonzero(r.contact)
+            if not r.stopped or not len(flagged):
+                continue
+            part, nb, du, dv = decode_reading(c)
+            normals = np.array([r.direction_to_world(r.normal[s]) for s in flagged])
+            total += 1
+            near += bool(np.any(normals @ NORMAL_DIRECTIONS[nb] >= np.cos(np.radians(40))))
+            if du is not None or dv is not None:
+                told += 1
+                # The measured contact on the face against the predicted bin.
+                mo_R = np.empty(9)
+                mujoco.mju_quat2Mat(mo_R, moved.quat)
+                centre = hand.centres(float(moved.openings[0]))[part]
+                axes = [ax for ax in range(3) if abs(moved.direction @ mo_R.reshape(3, 3)[:, ax])
+                        < 0.5]
+                rel = np.array([r.position[s] for s in flagged])[:, axes] - centre[axes]
+                ok = any(all(w is None or abs(p / READING_BIN - w) <= 1.5
+                             for p, w in zip(row, (du, dv), strict=True)) for row in rel)
+                placed += ok
+    assert total >= 40
+    assert near >= 0.75 * total, f"{near} of {total}"
+    assert placed >= 0.8 * told, f"{placed} of {told}"
 
 
 def test_the_shift_is_the_projected_mean_in_whole_cells_within_the_extent():
@@ -159,5 +222,6 @@ def test_the_memory_estimate_bounds_the_extended_tables(name, action_set):
     assert cells == spec.n_models * len(t.points)
     K = len(t.candidates)
     biggest = max(int(np.prod(d)) for d in t.dims) * spec.n_models
-    need = t.travel.nbytes + 2 * K * cells + 8 * biggest + BYTES_PER_CELL * cells
+    need = (t.travel.nbytes + t.reading.nbytes + 3 * K * cells + 8 * biggest
+            + BYTES_PER_CELL * cells)
     assert need <= estimate, (need, estimate)

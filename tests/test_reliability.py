@@ -208,7 +208,7 @@ def test_threads_writing_the_cache_at_once_never_collide(fresh_cache, monkeypatc
     def write():
         try:
             for _ in range(5):
-                _cache.store(key, spec, ref.candidates, ref.travel, ref.extent)
+                _cache.store(key, spec, ref.candidates, ref.travel, ref.extent, ref.reading)
         except Exception as err:        # any failure is the bug this test looks for
             errors.append(err)
 
@@ -221,7 +221,7 @@ def test_threads_writing_the_cache_at_once_never_collide(fresh_cache, monkeypatc
             t.join()
     assert not errors
     assert not list(fresh_cache.glob("*.tmp"))
-    _cands, travel, extent = _cache.load(key, spec)
+    _cands, travel, extent, _reading = _cache.load(key, spec)
     np.testing.assert_array_equal(travel, ref.travel)
     np.testing.assert_array_equal(extent, ref.extent)
 
@@ -233,7 +233,7 @@ def test_the_cache_is_pruned_to_its_size_cap(fresh_cache, monkeypatch):
     size = None
     for i in range(4):
         key = (spec.name, 0.01 + i * 1e-4, "paper")
-        _cache.store(key, spec, ref.candidates, ref.travel, ref.extent)
+        _cache.store(key, spec, ref.candidates, ref.travel, ref.extent, ref.reading)
         size = size or next(fresh_cache.glob("*.npz")).stat().st_size
         os.utime(_cache_file(fresh_cache, spec, 0.01 + i * 1e-4, "paper"), (i, i))
     assert len(list(fresh_cache.glob("*.npz"))) == 4
@@ -292,7 +292,7 @@ def test_bad_numbers_name_the_argument_and_the_range(kwargs, word):
 
 
 def test_a_grid_too_large_is_refused_with_its_estimate():
-    with pytest.raises(ValueError, match=r"2,950,753 joint cells .* 7\.91 GB .*max_memory_gb"):
+    with pytest.raises(ValueError, match=r"2,950,753 joint cells .* 11\.68 GB .*max_memory_gb"):
         gym.make("nbt_envs/Screwdriver-v0", grid_spacing=0.001)
 
 
