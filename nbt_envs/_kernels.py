@@ -401,59 +401,68 @@ def shifted_histogram(flat, start, X, Y, Z, l0, l1, l2, q_lo, p, live, tmp, row)
 
 
 @njit(nogil=True)
-def _window_argmin(entry, r0, r1, tol, iu, iv, ia, ja):
+def _sliding_argmin(vals, r, out_v, out_a):
+    """Over one line: out_v[j] = min of vals[j - r .. j + r] (clipped), out_a[j] the first
+    index holding it: a monotone deque, O(n) whatever the window."""
+    n = vals.shape[0]
+    dq = np.empty(n, dtype=np.int64)
+    head, tail = 0, 0
+    nxt = 0
+    for j in range(n):
+        hi = min(n - 1, j + r)
+        while nxt <= hi:
+            v = vals[nxt]
+            while tail > head and vals[dq[tail - 1]] > v:
+                tail -= 1
+            dq[tail] = nxt
+            tail += 1
+            nxt += 1
+        while dq[head] < j - r:
+            head += 1
+        out_v[j] = vals[dq[head]]
+        out_a[j] = dq[head]
+
+
+@njit(nogil=True)
+def _window_argmin(entry, r0, r1, iu, iv, ia, ja, val):
     n0, n1 = entry.shape
-    # Along each row: the window's minimum, and of the points within tol of it the one
-    # nearest the window's centre.
     m1 = np.empty((n0, n1))
     a1 = np.empty((n0, n1), dtype=np.int64)
     for i in range(n0):
-        for j in range(n1):
-            j0 = max(0, j - r1)
-            j1 = min(n1, j + r1 + 1)
-            best = np.inf
-            for jj in range(j0, j1):
-                if entry[i, jj] < best:
-                    best = entry[i, jj]
-            arg = j
-            far = n1 + 1
-            if best < np.inf:
-                for jj in range(j0, j1):
-                    if entry[i, jj] <= best + tol and abs(jj - j) < far:
-                        far = abs(jj - j)
-                        arg = jj
-            m1[i, j] = best
-            a1[i, j] = arg
+        _sliding_argmin(entry[i], r1, m1[i], a1[i])
+    col = np.empty(n0)
+    cv = np.empty(n0)
+    ca = np.empty(n0, dtype=np.int64)
+    need = np.zeros(n1, dtype=np.uint8)
     for q in range(iu.shape[0]):
-        i, j = iu[q], iv[q]
-        i0 = max(0, i - r0)
-        i1 = min(n0, i + r0 + 1)
-        best = np.inf
-        for ii in range(i0, i1):
-            if m1[ii, j] < best:
-                best = m1[ii, j]
-        bi = i
-        far = n0 + 1
-        if best < np.inf:
-            for ii in range(i0, i1):
-                if m1[ii, j] <= best + tol and abs(ii - i) < far:
-                    far = abs(ii - i)
-                    bi = ii
+        need[iv[q]] = 1
+    rows = np.empty((n0, n1), dtype=np.int64)
+    for j in range(n1):
+        if need[j] == 0:
+            continue
+        for i in range(n0):
+            col[i] = m1[i, j]
+        _sliding_argmin(col, r0, cv, ca)
+        for i in range(n0):
+            rows[i, j] = ca[i]
+    for q in range(iu.shape[0]):
+        bi = rows[iu[q], iv[q]]
         ia[q] = bi
-        ja[q] = a1[bi, j]
+        ja[q] = a1[bi, iv[q]]
+        val[q] = m1[bi, iv[q]]
 
 
-def window_argmin(entry: np.ndarray, r0: int, r1: int, iu, iv, tol: float = 0.0):
-    """Per query (iu[q], iv[q]): a lattice point where ``entry`` is least, within ``tol``,
-    over the window [iu - r0, iu + r0] x [iv - r1, iv + r1] (clipped to the lattice), as
-    index arrays (ia, ja): of the rows whose own minimum is within ``tol`` of the window's,
-    the one nearest the centre, and in it the point within ``tol`` nearest the centre (a
-    flat patch that touches all at once reads at its middle, not at a corner). With
-    ``tol = 0`` its value is ``scipy.ndimage.minimum_filter(entry, (2 r0 + 1, 2 r1 + 1))``
-    at the query."""
+def window_argmin(entry: np.ndarray, r0: int, r1: int, iu, iv):
+    """Per query (iu[q], iv[q]): the lattice point where ``entry`` is least over the window
+    [iu - r0, iu + r0] x [iv - r1, iv + r1] (clipped to the lattice; of the rows holding
+    the minimum the first, in it the first point), as index arrays (ia, ja), and that
+    minimum: ``scipy.ndimage.minimum_filter(entry, (2 r0 + 1, 2 r1 + 1))`` at the query.
+    Monotone deques along rows and (for the queried columns) along columns: O(lattice)
+    whatever the window."""
     iu = np.ascontiguousarray(iu, dtype=np.int64)
     iv = np.ascontiguousarray(iv, dtype=np.int64)
     ia, ja = np.empty_like(iu), np.empty_like(iv)
-    _window_argmin(np.ascontiguousarray(entry, dtype=float), int(r0), int(r1), float(tol),
-                   iu, iv, ia, ja)
-    return ia, ja
+    val = np.empty(len(iu))
+    _window_argmin(np.ascontiguousarray(entry, dtype=float), int(r0), int(r1), iu, iv, ia, ja,
+                   val)
+    return ia, ja, val

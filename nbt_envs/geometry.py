@@ -654,19 +654,23 @@ def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution, 
         q = centre[p][None, :] - xp
         iu = np.rint((q[:, 0] - lo[0]) / resolution).astype(int)
         iv = np.rint((q[:, 1] - lo[1]) / resolution).astype(int)
-        reach = ndimage.minimum_filter(entry, size=tuple(2 * r + 1), mode="constant",
-                                       cval=np.inf)
-        out[p] = reach[iu, iv] + xa - front[p]
         if not readings:
+            reach = ndimage.minimum_filter(entry, size=tuple(2 * r + 1), mode="constant",
+                                           cval=np.inf)
+            out[p] = reach[iu, iv] + xa - front[p]
             continue
-        # Where the contact is (of the points touching at once, the nearest the face's
-        # centre), its normal bin and curvature, once per lattice point touched.
-        ia, ja = window_argmin(entry, int(r[0]), int(r[1]), iu, iv)
-        flat = ia * n[1] + ja
-        pts, inverse = np.unique(flat, return_inverse=True)
-        pi, pj = np.divmod(pts, n[1])
+        # Where the contact is (the first point of the footprint's minimum: the same
+        # minimum), its normal bin and curvature, once per lattice point touched.
+        ia, ja, first = window_argmin(entry, int(r[0]), int(r[1]), iu, iv)
+        out[p] = first + xa - front[p]
+        touched = np.zeros(entry.shape, dtype=bool)
+        touched[ia, ja] = True
+        pi, pj = np.nonzero(touched)
+        index = np.zeros(entry.shape, dtype=np.int64)
+        index[pi, pj] = np.arange(len(pi))
         nbin, curved = _entry_reading(prims, owner[pi, pj], u[pi], v[pj], entry[pi, pj], e, a)
-        nbin, curved = nbin[inverse.reshape(-1)], curved[inverse.reshape(-1)]
+        at = index[ia, ja]
+        nbin, curved = nbin[at], curved[at]
         du = np.rint((ia - iu) * resolution / READING_BIN).astype(np.int64)
         dv = np.rint((ja - iv) * resolution / READING_BIN).astype(np.int64)
         codes[p] = reading_code(nbin, du, dv, (curved & 1) > 0, (curved & 2) > 0)

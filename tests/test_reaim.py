@@ -90,7 +90,7 @@ def test_the_predicted_reading_class_is_what_mujoco_reads(name):
     for >= 75% of real contacts (measured: door 77/77, screwdriver 83/86, mug 75/88, cup
     70/88; the misses are rims, where MuJoCo's normal blends the faces'), and where the
     class tells a position on the hand's face it is within 1.5 bins of the measured
-    contact's for >= 80% (door 19/19, screwdriver 53/59, mug 4/4)."""
+    contact's for >= 80% (door 19/19, screwdriver 52/59, mug 4/4)."""
     spec = task.get("mug_cup" if name in ("mug", "cup") else name)
     m = spec.labels.index(name) if name in spec.labels else spec.reference_model
     t = tables_for(spec, 0.01, "generated")
