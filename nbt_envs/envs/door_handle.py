@@ -13,7 +13,7 @@ HALF_WIDTH = (0.04, 0.04, 0.04)
 
 def paper_actions(origin, half):
     """Fig. 12: touch the side (front) of the lever, then its top at two places: near the
-    neck and at the lever's rounded end (the one place a top touch senses x along the
+    neck and at the lever's end, x -0.13 (the one place a top touch senses x along the
     lever). The tops are touched at the lever's front edge: there the closed fingers clear
     the door for every hypothesis of the default prior (y within 40 mm), so all three start
     clear."""
@@ -21,7 +21,7 @@ def paper_actions(origin, half):
     return [
         poke("side", "tips", o + [-0.07, -0.065, 0.0], [0, 1, 0], half),
         poke("top_near", "tips", o + [-0.03, -0.075, 0.01], [0, 0, -1], half),
-        poke("top_far", "tips", o + [-0.12, -0.075, 0.01], [0, 0, -1], half),
+        poke("top_far", "tips", o + [-0.13, -0.075, 0.01], [0, 0, -1], half),
     ]
 
 
