@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from baselines.cli import main
@@ -102,3 +103,23 @@ def test_run_without_reaiming_keeps_the_prior_aim(tmp_path, capsys):
         runs[bool(flag)] = json.loads((out / "summary.json").read_text())
     assert runs[False]["reaim"] is True and runs[True]["reaim"] is False
     capsys.readouterr()
+
+
+def test_run_with_the_whole_reading_scores_it(tmp_path, capsys):
+    from nbt_envs.information import InformationGain
+
+    out = tmp_path / "whole"
+    assert main(["run", "--env", "MugCup-v0", "--episodes", "1", "--action-set", "paper",
+                 "--seed", "2", "--out", str(out), "--whole-reading"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ig"] == "whole reading"
+    # The first touch is the argmax of the whole reading's IG at reset (the handle).
+    import gymnasium as gym
+    env = gym.make("nbt_envs/MugCup-v0", action_set="paper").unwrapped
+    env.reset(seed=2)
+    s = InformationGain(env.inference, tactile=True).scores(env.belief)
+    assert summary["per_episode"][0]["ig_bits"] is not None
+    assert int(np.argmax(np.where(env.action_masks(), s, -np.inf))) == 0
+    assert main(["run", "--env", "MugCup-v0", "--agent", "random", "--episodes", "1",
+                 "--whole-reading", "--out", str(tmp_path / "r")]) == 2
+    assert "--whole-reading is for the nbt agent" in capsys.readouterr().err
