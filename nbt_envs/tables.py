@@ -14,6 +14,8 @@ kept on disk (:mod:`nbt_envs._cache`).
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from tqdm import tqdm
@@ -86,19 +88,30 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
     cells = int(np.prod(n)) * len(prims)
     # The first env of a configuration waits for this (seconds to half a minute): show it
     # at a terminal (tqdm stays silent where stderr is not one).
-    bar = tqdm(cands, desc=f"nbt_envs: first contact of {spec.env_id}'s {action_set} "
-                           f"candidates ({len(prims)} models x {cells // len(prims):,} cells "
-                           "and their re-aimed shifts, once)",
-               unit="candidate", leave=False, disable=None)
-    rows, extents, readings = [], [], []
-    for a in bar:
+    desc = (f"nbt_envs: first contact of {spec.env_id}'s {action_set} candidates "
+            f"({len(prims)} models x {cells // len(prims):,} cells and their re-aimed "
+            "shifts, once)")
+
+    def one(a):
         e = reaim_extent(a, n)
         pts = _points(extended_axes(axes, e))
         memo: dict = {}             # the models share most primitives (and the table)
         got = [first_contact_reading(p, hand, a, pts, memo=memo) for p in prims]
-        rows.append(np.concatenate([quantize_travel(u, a.T) for u, _ in got]))
-        readings.append(reading_classes(np.concatenate([c for _, c in got])))
-        extents.append(e)
+        return (np.concatenate([quantize_travel(u, a.T) for u, _ in got]),
+                reading_classes(np.concatenate([c for _, c in got])), e)
+
+    # The templates are independent: a thread each (numpy and the compiled kernels release
+    # the GIL); the results keep the templates' order, whatever the number of threads.
+    workers = precompute_threads()
+    progress = dict(total=len(cands), desc=desc, unit="candidate", leave=False, disable=None)
+    if workers == 1:
+        results = [one(a) for a in tqdm(cands, **progress)]
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            results = list(tqdm(pool.map(one, cands), **progress))
+    rows = [r[0] for r in results]
+    readings = [r[1] for r in results]
+    extents = [r[2] for r in results]
     extent = np.array(extents, dtype=np.int64)
     if action_set == "generated":
         usable = [(grid_window(u, e, n, len(prims), np.zeros(3, dtype=np.int64)) > 0).mean()
@@ -108,6 +121,20 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
         readings = [r for r, ok in zip(readings, usable, strict=True) if ok]
         extent = extent[np.array(usable, dtype=bool)]
     return cands, np.concatenate(rows), extent, np.concatenate(readings)
+
+
+def precompute_threads() -> int:
+    """Threads the precompute uses: ``$NBT_ENVS_THREADS``, else one per core (at most 8)."""
+    text = os.environ.get("NBT_ENVS_THREADS")
+    if text is not None:
+        try:
+            k = int(text)
+        except ValueError:
+            k = 0
+        if k < 1:
+            raise ValueError(f"NBT_ENVS_THREADS must be an integer >= 1, got {text!r}")
+        return k
+    return max(1, min(8, os.cpu_count() or 1))
 
 
 MAX_READINGS = 255

@@ -466,3 +466,22 @@ def test_compare_train_writes_models_under_the_output_folder(tmp_path, monkeypat
         cmp.compare(1, 0, tmp_path / "out", train=True, train_steps=10)
     assert seen and seen[0].is_relative_to(tmp_path / "out" / "models")
     assert not seen[0].is_relative_to(ROOT / "baselines")
+
+
+def test_the_precompute_is_the_same_on_one_thread_or_several(monkeypatch):
+    monkeypatch.setenv("NBT_ENVS_CACHE", "off")
+    spec = task.get("mug_cup")
+    got = {}
+    for threads in ("1", "3"):
+        monkeypatch.setenv("NBT_ENVS_THREADS", threads)
+        tables.clear_tables()
+        t = tables.tables_for(spec, 0.01, "generated")
+        got[threads] = (t.travel.copy(), t.reading.copy(), [c.name for c in t.candidates])
+    tables.clear_tables()
+    np.testing.assert_array_equal(got["1"][0], got["3"][0])
+    np.testing.assert_array_equal(got["1"][1], got["3"][1])
+    assert got["1"][2] == got["3"][2]
+    monkeypatch.setenv("NBT_ENVS_THREADS", "0")
+    with pytest.raises(ValueError, match="NBT_ENVS_THREADS must be an integer >= 1, got '0'"):
+        tables.tables_for(spec, 0.01, "generated")
+    tables.clear_tables()
