@@ -76,16 +76,9 @@ def _entropy_rows(P: np.ndarray) -> np.ndarray:
 
 
 @njit(nogil=True)
-def _scores(flat, starts, dims, lo, q_lo, p, k_lo, kw, M, H_rows, hist, out):
-    """IG (nats) of every candidate: its q-histogram (read from its extended table at its
-    current aim, :func:`nbt_envs._kernels.shifted_histogram`), the step histogram through
-    the sparse step weights (k_lo[a, q] and kw[a, q, :]), p(o) through M, minus the
-    belief-weighted outcome entropy H_rows[a, q]. The z-rows of the belief holding less than
-    SKIPPED_MASS together are left out (the IG moves by about that much)."""
-    K = starts.shape[0] - 1
-    n_bins = hist.shape[1]
-    T1 = M.shape[0]
-    hk = np.empty(T1)
+def _live_rows(p):
+    """(models, nx, ny) uint8: the z-rows of the belief ``p`` that hold more than their
+    share of SKIPPED_MASS (the scoring passes skip the others)."""
     Mm, nx, ny, nz = p.shape
     live = np.zeros((Mm, nx, ny), dtype=np.uint8)
     floor = SKIPPED_MASS / (Mm * nx * ny)
@@ -96,6 +89,21 @@ def _scores(flat, starts, dims, lo, q_lo, p, k_lo, kw, M, H_rows, hist, out):
                 for k in range(nz):
                     acc += p[m, i, j, k]
                 live[m, i, j] = acc > floor
+    return live
+
+
+@njit(nogil=True)
+def _scores(flat, starts, dims, lo, q_lo, p, k_lo, kw, M, H_rows, hist, out):
+    """IG (nats) of every candidate: its q-histogram (read from its extended table at its
+    current aim, :func:`nbt_envs._kernels.shifted_histogram`), the step histogram through
+    the sparse step weights (k_lo[a, q] and kw[a, q, :]), p(o) through M, minus the
+    belief-weighted outcome entropy H_rows[a, q]. The z-rows of the belief holding less than
+    SKIPPED_MASS together are left out (the IG moves by about that much)."""
+    K = starts.shape[0] - 1
+    n_bins = hist.shape[1]
+    T1 = M.shape[0]
+    hk = np.empty(T1)
+    live = _live_rows(p)
     tmp = np.empty((_WAYS, n_bins))
     for a in range(K):
         row = hist[a]
@@ -140,15 +148,7 @@ def _scores_reading(flat, rflat, starts, dims, lo, q_lo, p, k_lo, kw, M_in, M_ou
     T1 = M_in.shape[0]
     T = T1 - 1
     Mm, nx, ny, nz = p.shape
-    live = np.zeros((Mm, nx, ny), dtype=np.uint8)
-    floor = SKIPPED_MASS / (Mm * nx * ny)
-    for m in range(Mm):
-        for i in range(nx):
-            for j in range(ny):
-                acc = 0.0
-                for k in range(nz):
-                    acc += p[m, i, j, k]
-                live[m, i, j] = acc > floor
+    live = _live_rows(p)
     hk = np.empty(T1)
     hq = np.zeros(joint.shape[0])
     xf = np.empty(Fmax)

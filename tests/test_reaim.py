@@ -56,18 +56,24 @@ def test_a_reaimed_table_is_the_geometry_of_the_translated_template(name):
         t.table(0, t.extent[0] + 1)
 
 
-@pytest.mark.parametrize("name", ["door_handle", "screwdriver", "mug", "cup"])
-def test_reaimed_candidates_stop_where_the_model_predicts_within_one_step(name):
-    """Templates translated by random whole-cell shifts, at random hypotheses: the
-    belief's predicted first-contact step against MuJoCo's simulated stop."""
+def _simulated(name):
+    """For a model ``name`` (a task, or the mug / the cup): its index, the generated tables
+    at 1 cm, the belief's hand, a simulation of the model with its toucher, and the
+    prior's half-widths."""
     spec = task.get("mug_cup" if name in ("mug", "cup") else name)
     m = spec.labels.index(name) if name in spec.labels else spec.reference_model
     t = tables_for(spec, 0.01, "generated")
     sim, own = Scene.build(*spec.scenes[m]), Scene.build(*spec.scenes[m])
-    hand = HandModel.from_model(own.model)
-    toucher = Toucher(sim)
+    return (m, t, HandModel.from_model(own.model), sim, Toucher(sim),
+            np.array(spec.half_width))
+
+
+@pytest.mark.parametrize("name", ["door_handle", "screwdriver", "mug", "cup"])
+def test_reaimed_candidates_stop_where_the_model_predicts_within_one_step(name):
+    """Templates translated by random whole-cell shifts, at random hypotheses: the
+    belief's predicted first-contact step against MuJoCo's simulated stop."""
+    m, t, hand, sim, toucher, half = _simulated(name)
     rng = np.random.default_rng(11)
-    half = np.array(spec.half_width)
     agree = total = contacts = 0
     for a in rng.choice(len(t.candidates), 8, replace=False):
         g = rng.integers(-t.extent[a], t.extent[a] + 1)
@@ -91,14 +97,8 @@ def test_the_predicted_reading_class_is_what_mujoco_reads(name):
     70/88; the misses are rims, where MuJoCo's normal blends the faces'), and where the
     class tells a position on the hand's face it is within 1.5 bins of the measured
     contact's for >= 80% (door 19/19, screwdriver 52/59, mug 4/4)."""
-    spec = task.get("mug_cup" if name in ("mug", "cup") else name)
-    m = spec.labels.index(name) if name in spec.labels else spec.reference_model
-    t = tables_for(spec, 0.01, "generated")
-    sim, own = Scene.build(*spec.scenes[m]), Scene.build(*spec.scenes[m])
-    hand = HandModel.from_model(own.model)
-    toucher = Toucher(sim)
+    m, t, hand, sim, toucher, half = _simulated(name)
     rng = np.random.default_rng(11)
-    half = np.array(spec.half_width)
     near = total = placed = told = 0
     for a in rng.choice(len(t.candidates), 14, replace=False):
         g = rng.integers(-t.extent[a], t.extent[a] + 1)
