@@ -43,45 +43,64 @@ def compute_mug_cup(prior_mm: float = MUG_PRIOR_MM) -> dict:
     return out
 
 
-def compute_screwdriver(order=(0, 2, 1), radius_bin: int = 6, seeds=range(20)) -> dict:
+def _phantom(reading) -> bool:
+    """The detector fired with no object contact (a false positive of the noise model)."""
+    return bool(reading.stopped) and not bool(np.any(reading.touched_geoms >= 0))
+
+
+SCREWDRIVER_PRIOR_STD_MM = 7.3
+"""Fig. 8's prior: Gaussian, this std (mm) along x, y and z, uniform over the radius
+bins: a summed variance of 3 x 7.3^2 = 160 mm^2, the 1.6e-4 m^2 where the paper's
+Fig. 8d starts."""
+
+
+def compute_screwdriver(radius_bin: int = 6, touches: int = 3, seeds=range(20),
+                        prior_std_mm: float = SCREWDRIVER_PRIOR_STD_MM) -> dict:
     """Paper Fig. 8c (IG of the 3 actions on the prior) and Fig. 8d (covariance, the sum
-    of its eigenvalues, after each executed action). The actions run in the order top,
-    cage, pinch: the cage places the table, and the pinch, which closes just above the
-    highest table the belief holds, then closes on the handle. The figure shows the first
-    seed (of
-    ``seeds``) whose three readings are all real contacts (no false positive: those are
+    of its eigenvalues, after each touch): NBT chooses among the paper's three actions
+    (top, pinch, cage), re-aimed at the belief after each touch, for ``touches`` touches
+    (the paper's three), from a prior at the paper's scale (stated in the result). The
+    figure shows the first of ``seeds`` whose touches read no false positive (those are
     handled, but hide the paper's point); the seed is in the result."""
-    env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper").unwrapped
+    env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper")
+    base = env.unwrapped
+    std = prior_std_mm / 1000
+    prior = {"kind": "gaussian", "mean": [0.0, 0.0, 0.0], "std": [std] * 3}
     truth = {"position": [0.004, -0.006, 0.003], "model": radius_bin}
-    for seed in seeds:
-        env.reset(seed=seed, options={"true_state": truth})
-        real = True
-        for a in order:
-            _, _, term, trunc, info = env.step(a)
-            r = env.last_reading
-            real &= bool(info["action_valid"]) and bool(np.any(r.touched_geoms >= 0))
-            if term or trunc:
-                break
-        if real:
+    for s in seeds:         # the first seed whose touches read no false positive
+        out = _screwdriver_episode(env, NBTAgent(env), prior, truth, s, touches)
+        if not any(out["phantom"]):
             break
-    env.reset(seed=seed, options={"true_state": truth})
-    ig = InformationGain(env.inference)
-    whole = InformationGain(env.inference, tactile=True)
-    b = env.belief
-    out = {"actions": [c.name for c in env.candidates], "ig_bits": ig.scores(b).tolist(),
+    out["prior"] = {"kind": "gaussian", "std_mm": [prior_std_mm] * 3,
+                    "radius": "uniform over the bins"}
+    out["true_radius_mm"] = 1000 * base.spec_task.parameter.values[radius_bin]
+    out["true_position_mm"] = [1000 * v for v in truth["position"]]
+    return out
+
+
+def _screwdriver_episode(env, agent, prior, truth, seed, touches) -> dict:
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed, options={"prior": prior, "true_state": truth})
+    ig = InformationGain(base.inference)
+    whole = InformationGain(base.inference, tactile=True)
+    b = base.belief
+    out = {"actions": [c.name for c in base.candidates], "ig_bits": ig.scores(b).tolist(),
            "radius_ig_bits": [ig.model_information_gain(a, b) for a in range(3)],
            "whole_ig_bits": whole.scores(b).tolist(),
            "whole_radius_ig_bits": [whole.model_information_gain(a, b) for a in range(3)],
-           "true_radius_mm": 1000 * env.spec_task.parameter.values[radius_bin],
-           "seed": int(seed),
-           "order": [env.candidates[a].name for a in order], "executed": [],
-           "trace_cov_mm2": [float(1e6 * np.trace(env.belief.covariance()))],
-           "variance_mm2": [(1e6 * np.diag(env.belief.covariance())).tolist()]}
-    for a in order:
-        _, _, term, trunc, info = env.step(a)
+           "seed": int(seed), "order": [], "executed": [], "phantom": [],
+           "trace_cov_mm2": [float(1e6 * np.trace(b.covariance()))],
+           "variance_mm2": [(1e6 * np.diag(b.covariance())).tolist()],
+           "radius_mm_after": [1000 * info["estimate"]["radius"]]}
+    for _ in range(touches):
+        a = agent.act(obs, info)
+        obs, _, term, trunc, info = env.step(a)
+        out["order"].append(base.candidates[a].name)
         out["executed"].append(bool(info["action_valid"]))
-        out["trace_cov_mm2"].append(float(1e6 * np.trace(env.belief.covariance())))
-        out["variance_mm2"].append((1e6 * np.diag(env.belief.covariance())).tolist())
+        out["phantom"].append(_phantom(base.last_reading))
+        out["trace_cov_mm2"].append(float(1e6 * np.trace(base.belief.covariance())))
+        out["variance_mm2"].append((1e6 * np.diag(base.belief.covariance())).tolist())
+        out["radius_mm_after"].append(1000 * info["estimate"]["radius"])
         if term or trunc:
             break
     out["radius_mm"] = 1000 * info["estimate"]["radius"]
@@ -90,10 +109,11 @@ def compute_screwdriver(order=(0, 2, 1), radius_bin: int = 6, seeds=range(20)) -
     return out
 
 
-def _diagonal_prior(env, std_long: float, std_short: float) -> np.ndarray:
-    # A Gaussian elongated along the z-y diagonal (y and z correlated), as in Fig. 7c-d.
+def _diagonal_prior(env, std_long: float, std_short: float, sign: float = 1.0) -> np.ndarray:
+    # A Gaussian elongated along a z-y diagonal (y and z correlated with ``sign``), as in
+    # Fig. 7c-d.
     pts = env.inference.points
-    u = np.array([0.0, 1.0, 1.0]) / np.sqrt(2)
+    u = np.array([0.0, 1.0, sign]) / np.sqrt(2)
     along = pts @ u
     across = pts - along[:, None] * u
     logp = -0.5 * (along / std_long) ** 2 - 0.5 * (across ** 2).sum(axis=1) / std_short ** 2
@@ -101,40 +121,60 @@ def _diagonal_prior(env, std_long: float, std_short: float) -> np.ndarray:
     return p.reshape(env.n_models, *(len(a) for a in env.inference.axes))
 
 
-def compute_door(seed: int = 0) -> dict:
-    """Paper Fig. 7 (best action for priors diffuse along z, y and the z-y diagonal) and
-    Fig. 12 (an NBT episode from the uniform prior: the uncertainty after each touch
-    against the threshold; the belief marginalised over x)."""
-    out = {"priors": {}}
-    for action_set in ("paper", "generated"):
-        env = gym.make("nbt_envs/DoorHandle-v0", action_set=action_set).unwrapped
-        ig = InformationGain(env.inference)
-        whole = InformationGain(env.inference, tactile=True)
-        priors = {
-            "diffuse_z": {"kind": "gaussian", "mean": [0, 0, 0], "std": [0.003, 0.003, 0.02]},
-            "diffuse_y": {"kind": "gaussian", "mean": [0, 0, 0], "std": [0.003, 0.02, 0.003]},
-            "diffuse_zy": {"kind": "array", "probabilities": _diagonal_prior(env, 0.02, 0.003)},
-        }
-        for name, prior in priors.items():
-            env.reset(seed=0, options={"prior": prior, "true_state": {"position": [0, 0, 0]}})
-            s = np.where(env.action_masks(), ig.scores(env.belief), -np.inf)
-            best = int(np.argmax(s))
-            row = out["priors"].setdefault(name, {})
-            w = np.where(env.action_masks(), whole.scores(env.belief), 0.0)
-            row[action_set] = {"best": env.candidates[best].name,
-                               "best_direction": env.candidates[best].direction.tolist(),
-                               "ig_bits": [float(x) for x in np.where(np.isfinite(s), s, 0)],
-                               "whole_best": env.candidates[int(np.argmax(
-                                   np.where(env.action_masks(), w, -np.inf)))].name,
-                               "whole_ig_bits": w.tolist()}
-            if action_set == "paper":
-                row["paper_actions"] = [c.name for c in env.candidates]
-                row["yz_marginal"] = env.belief.position_marginal().sum(axis=0).tolist()
-    env = gym.make("nbt_envs/DoorHandle-v0")
+DOOR_PRIOR_STD = (0.003, 0.02)
+"""Fig. 7's priors: Gaussians with std 20 mm along the diffuse direction and 3 mm
+across it (m)."""
+
+
+def _door_fig7(env, ig, whole, action_set: str, out: dict) -> None:
+    short, long = DOOR_PRIOR_STD
+    priors = {
+        "diffuse_z": {"kind": "gaussian", "mean": [0, 0, 0], "std": [short, short, long]},
+        "diffuse_y": {"kind": "gaussian", "mean": [0, 0, 0], "std": [short, long, short]},
+        "diffuse_zy": {"kind": "array", "probabilities": _diagonal_prior(env, long, short)},
+        "diffuse_z_minus_y": {"kind": "array",
+                              "probabilities": _diagonal_prior(env, long, short, -1.0)},
+    }
+    for name, prior in priors.items():
+        options = {"prior": prior, "true_state": {"position": [0, 0, 0]}}
+        env.reset(seed=0, options=options)
+        mask = env.action_masks()
+        s = np.where(mask, ig.scores(env.belief), -np.inf)
+        best = int(np.argmax(s))
+        w = np.where(mask, whole.scores(env.belief), 0.0)
+        row = out["priors"].setdefault(name, {})
+        res = {"best": env.candidates[best].name,
+               "best_direction": env.candidates[best].direction.tolist(),
+               "ig_bits": [float(x) for x in np.where(np.isfinite(s), s, 0)],
+               "whole_best": env.candidates[int(np.argmax(np.where(mask, w, -np.inf)))].name,
+               "whole_ig_bits": w.tolist()}
+        if action_set == "paper":
+            row["prior"] = ({k: v for k, v in prior.items()} if prior["kind"] != "array" else
+                            {"kind": "gaussian along the diagonal (0, 1, "
+                                     f"{1 if name == 'diffuse_zy' else -1})/sqrt(2)",
+                             "std_along_mm": 1000 * long, "std_across_mm": 1000 * short})
+            row["paper_actions"] = [c.name for c in env.candidates]
+            row["yz_marginal"] = env.belief.position_marginal().sum(axis=0).tolist()
+            before = float(1e6 * np.trace(env.belief.covariance()))
+            for seed in range(20):     # the first seed whose touch reads a real contact
+                env.reset(seed=seed, options=options)
+                env.step(best)         # the chosen touch, the truth at the nominal pose
+                if np.any(env.last_reading.touched_geoms >= 0):
+                    break
+            res["seed"] = seed
+            res["contact"] = bool(np.any(env.last_reading.touched_geoms >= 0))
+            res["trace_cov_mm2"] = [before, float(1e6 * np.trace(env.belief.covariance()))]
+            row["posterior_yz_marginal"] = env.belief.position_marginal().sum(axis=0).tolist()
+        row[action_set] = res
+
+
+def _door_episode(action_set: str, seed: int) -> dict:
+    env = gym.make("nbt_envs/DoorHandle-v0", action_set=action_set)
     agent = NBTAgent(env)
     obs, info = env.reset(seed=seed)
     base = env.unwrapped
-    episode = {"threshold_trace_mm2": 1e6 * base.threshold ** 2, "actions": [],
+    episode = {"action_set": action_set, "seed": int(seed), "prior": "uniform (the default)",
+               "threshold_trace_mm2": 1e6 * base.threshold ** 2, "actions": [],
                "trace_cov_mm2": [float(1e6 * np.trace(base.belief.covariance()))],
                "yz_marginals": [base.belief.position_marginal().sum(axis=0).tolist()],
                "true_position_mm": (1000 * info["true_state"]["position"]).tolist()}
@@ -148,8 +188,28 @@ def compute_door(seed: int = 0) -> dict:
         done = term or trunc
     episode.update(terminated=bool(term), touches=info["touches"], error_mm=info["error_mm"])
     episode["axes_mm"] = [(1000 * a).tolist() for a in base.inference.axes]
-    out["episode"] = episode
+    return episode
+
+
+def compute_door(seed: int = 0) -> dict:
+    """Paper Fig. 7 (the best action for priors diffuse along z, y and both z-y diagonals,
+    and the posterior after that touch's contact, the handle at the nominal pose) and Fig.
+    12 (NBT episodes from the uniform prior, with the paper's templates as in the paper
+    and with the generated ones: the uncertainty after each touch against the threshold;
+    the belief marginalised over x)."""
+    out = {"priors": {}}
+    for action_set in ("paper", "generated"):
+        env = gym.make("nbt_envs/DoorHandle-v0", action_set=action_set).unwrapped
+        _door_fig7(env, InformationGain(env.inference),
+                   InformationGain(env.inference, tactile=True), action_set, out)
+    out["paper_episode"] = _door_episode("paper", seed)
+    out["episode"] = _door_episode("generated", seed)
     return out
+
+
+def _wrap(text: str, width: int = 34) -> str:
+    import textwrap
+    return "\n".join(textwrap.wrap(text, width))
 
 
 def _plots(results: dict, out: Path) -> list[str]:
@@ -158,87 +218,119 @@ def _plots(results: dict, out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     files = []
+    cmap = "viridis"
+    markers = ("o", "s", "^", "D", "v")
+    styles = ("-", "--", ":", "-.")
 
     def save(fig, name):
         fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
+        for ext in ("png", "pdf"):
+            fig.savefig(out / f"{name}.{ext}", dpi=200)
+            files.append(f"{name}.{ext}")
         plt.close(fig)
-        files.append(name)
+
+    def belief_image(ax, marginal, y, z, title):
+        im = ax.imshow(np.array(marginal).T, origin="lower", cmap=cmap, aspect="equal",
+                       extent=[y[0], y[-1], z[0], z[-1]])
+        ax.set_title(_wrap(title), fontsize=8)
+        ax.set_xlabel("y offset [mm]")
+        ax.set_ylabel("z offset [mm]")
+        fig = ax.get_figure()
+        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04).set_label(
+            "belief mass per (y, z) cell", fontsize=7)
 
     mug = results["mug_cup"]
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
     x = np.arange(3)
-    loc = mug["localized"]
     w = 0.2
-    ax[0].bar(x - 1.5 * w, loc["ig_bits"], w, label="joint IG, contact")
-    ax[0].bar(x - 0.5 * w, loc["whole_ig_bits"], w, label="joint IG, whole reading")
-    ax[0].bar(x + 0.5 * w, loc["class_ig_bits"], w, label="class IG, contact")
-    ax[0].bar(x + 1.5 * w, loc["whole_class_ig_bits"], w, label="class IG, whole reading")
-    ax[0].set_xticks(x, mug["actions"])
-    ax[0].set_ylabel("expected information gain [bits]")
-    ax[0].set_title(f"Mug/cup, prior +/-{mug['prior_half_width_mm']:.0f} mm (Fig. 10d)")
-    ax[0].legend(fontsize=8)
-    for a, name in enumerate(mug["actions"]):
-        p = np.array(loc["p_cup_null"][a])
-        ax[1].plot(p, label=f"{name}: P(cup)")
-        ax[1].plot(1 - p, "--", label=f"{name}: P(mug)")
-    ax[1].set_xlabel("step of the action (null contacts so far)")
-    ax[1].set_ylabel("model probability")
-    ax[1].set_title("Model probability along each action (Fig. 11)")
-    ax[1].legend(fontsize=7)
-    save(fig, "mug_cup.png")
+    bars = (("ig_bits", "joint IG, contact", ""), ("whole_ig_bits", "joint IG, whole reading",
+                                                      "//"),
+            ("class_ig_bits", "class IG, contact", ".."),
+            ("whole_class_ig_bits", "class IG, whole reading", "xx"))
+    for row, (label, title) in enumerate((
+            ("localized", f"vessel localized to +/-{mug['prior_half_width_mm']:.0f} mm"),
+            ("default", "the default prior (+/-30 mm)"))):
+        d = mug[label]
+        ax = axes[row, 0]
+        for i, (key, name, hatch) in enumerate(bars):
+            ax.bar(x + (i - 1.5) * w, d[key], w, label=name, hatch=hatch, edgecolor="k")
+        ax.set_xticks(x, mug["actions"])
+        ax.set_xlabel("paper action")
+        ax.set_ylabel("expected information gain [bits]")
+        ax.set_title(f"Mug/cup IG per action, {title} (Fig. 10d)", fontsize=9)
+        ax.legend(fontsize=7)
+        ax = axes[row, 1]
+        for a, name in enumerate(mug["actions"]):
+            p = np.array(d["p_cup_null"][a])
+            ax.plot(p, linestyle=styles[a], marker=markers[a], markevery=max(1, len(p) // 12),
+                    label=f"{name}: P(cup)")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("step along the action (null contacts so far)")
+        ax.set_ylabel("P(cup) [-]   (P(mug) = 1 - P(cup))")
+        ax.set_title(_wrap(f"Model probability along each action (Fig. 11), {title}", 60),
+                     fontsize=9)
+        ax.legend(fontsize=7)
+    save(fig, "mug_cup")
 
     sd = results["screwdriver"]
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
-    ax[0].bar(np.arange(3) - 0.2, sd["ig_bits"], 0.4, label="contact")
-    ax[0].bar(np.arange(3) + 0.2, sd["whole_ig_bits"], 0.4, label="whole reading")
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].bar(np.arange(3) - 0.2, sd["ig_bits"], 0.4, label="contact", edgecolor="k")
+    ax[0].bar(np.arange(3) + 0.2, sd["whole_ig_bits"], 0.4, label="whole reading",
+              hatch="//", edgecolor="k")
     ax[0].legend(fontsize=7)
     ax[0].set_xticks(np.arange(3), sd["actions"])
+    ax[0].set_xlabel("paper action")
     ax[0].set_ylabel("expected information gain [bits]")
-    ax[0].set_title("Screwdriver, prior (Fig. 8c)")
+    ax[0].set_title(f"Screwdriver IG on the prior (std {sd['prior']['std_mm'][0]:.1f} mm "
+                    "per axis) (Fig. 8c)", fontsize=9)
     var = np.array(sd["variance_mm2"])
     steps = np.arange(len(var))
     ax[1].plot(steps, sd["trace_cov_mm2"], "k-o", label="sum of eigenvalues")
     for i, axis in enumerate("xyz"):
-        ax[1].plot(steps, var[:, i], "--", label=f"var {axis}")
-    ax[1].set_xticks(steps, ["prior", *sd["order"][:len(steps) - 1]])
+        ax[1].plot(steps, var[:, i], linestyle=styles[i + 1], marker=markers[i + 1],
+                   label=f"variance along {axis}")
+    ax[1].set_xticks(steps, ["prior", *[f"{i + 1}: {n}" for i, n in enumerate(sd["order"])]])
     ax[1].set_yscale("log")
-    ax[1].set_ylabel("[mm^2]")
-    ax[1].set_title(f"Covariance after each action; r = {sd['radius_mm']:.1f} mm "
-                    f"(true {sd['true_radius_mm']:.0f})")
+    ax[1].set_xlabel("NBT's touch (paper actions)")
+    ax[1].set_ylabel("variance [mm$^2$]")
+    ax[1].set_title(_wrap(f"Covariance after each touch (Fig. 8d); radius estimate "
+                          f"{sd['radius_mm']:.1f} mm (true {sd['true_radius_mm']:.0f} mm)",
+                          60), fontsize=9)
     ax[1].legend(fontsize=7)
-    save(fig, "screwdriver.png")
+    save(fig, "screwdriver")
 
     door = results["door"]
     ep = door["episode"]
-    names = list(door["priors"])
-    fig, ax = plt.subplots(1, len(names), figsize=(10, 3.2))
     y, z = ep["axes_mm"][1], ep["axes_mm"][2]
+    names = list(door["priors"])
+    fig, ax = plt.subplots(2, len(names), figsize=(4 * len(names), 7.2))
     for i, name in enumerate(names):
         row = door["priors"][name]
-        ax[i].imshow(np.array(row["yz_marginal"]).T, origin="lower", cmap="jet",
-                     extent=[y[0], y[-1], z[0], z[-1]])
-        ax[i].set_title(f"{name}: best paper action\n{row['paper']['best']}; generated: "
-                        f"{row['generated']['best'][:22]}", fontsize=8)
-        ax[i].set_xlabel("y [mm]")
-        ax[i].set_ylabel("z [mm]")
-    save(fig, "door_priors.png")
+        belief_image(ax[0, i], row["yz_marginal"], y, z,
+                     f"prior {name.replace('_', ' ')}; best paper action: "
+                     f"{row['paper']['best']} (generated: {row['generated']['best']})")
+        belief_image(ax[1, i], row["posterior_yz_marginal"], y, z,
+                     f"posterior after {row['paper']['best']} "
+                     f"({'contact' if row['paper']['contact'] else 'no contact'})")
+    fig.suptitle("Door handle: the best touch for four priors, and the posterior after it "
+                 "(Fig. 7)", fontsize=10)
+    save(fig, "door_priors")
 
-    n = len(ep["yz_marginals"])
-    fig, ax = plt.subplots(1, n + 1, figsize=(3 * (n + 1), 3))
-    for i in range(n):
-        ax[i].imshow(np.array(ep["yz_marginals"][i]).T, origin="lower", cmap="jet",
-                     extent=[y[0], y[-1], z[0], z[-1]])
-        ax[i].set_title("prior" if i == 0 else f"after {ep['actions'][i - 1][:18]}",
-                        fontsize=8)
-        ax[i].set_xlabel("y [mm]")
-    ax[n].semilogy(ep["trace_cov_mm2"], "k-o", label="sum of eigenvalues")
-    ax[n].axhline(ep["threshold_trace_mm2"], color="b", label="threshold")
-    ax[n].set_xlabel("touch")
-    ax[n].set_ylabel("[mm^2]")
-    ax[n].legend(fontsize=7)
-    ax[n].set_title("Uncertainty (Fig. 12)", fontsize=9)
-    save(fig, "door_episode.png")
+    for key, name in (("paper_episode", "door_episode_paper"), ("episode", "door_episode")):
+        ep = door[key]
+        n = len(ep["yz_marginals"])
+        fig, ax = plt.subplots(1, n + 1, figsize=(3.6 * (n + 1), 3.6))
+        for i in range(n):
+            belief_image(ax[i], ep["yz_marginals"][i], y, z,
+                         "uniform prior" if i == 0 else
+                         f"after touch {i}: {ep['actions'][i - 1]}")
+        ax[n].semilogy(ep["trace_cov_mm2"], "k-o", label="sum of eigenvalues")
+        ax[n].axhline(ep["threshold_trace_mm2"], color="b", linestyle="--", label="threshold")
+        ax[n].set_xlabel("touch")
+        ax[n].set_ylabel("summed variance [mm$^2$]")
+        ax[n].legend(fontsize=7)
+        ax[n].set_title(f"Uncertainty, {ep['action_set']} actions (Fig. 12)", fontsize=9)
+        save(fig, name)
     return files
 
 

@@ -21,7 +21,11 @@ def test_mug_cup_handle_action_wins_and_moves_the_class():
 
 def test_screwdriver_radius_is_found_and_y_z_localized():
     r = figures.compute_screwdriver()
-    assert all(r["executed"])
+    # Fig. 8d's scale: the prior's summed variance near 1.6e-4 m^2 (std 7.3 mm per axis).
+    assert r["trace_cov_mm2"][0] == pytest.approx(3 * figures.SCREWDRIVER_PRIOR_STD_MM ** 2,
+                                                  rel=0.02)
+    assert len(r["order"]) == 3 and set(r["order"]) <= set(r["actions"])  # NBT's choices
+    assert all(r["executed"]) and not any(r["phantom"])
     assert abs(r["radius_mm"] - r["true_radius_mm"]) <= 1.0
     var = np.array(r["variance_mm2"])
     assert var[-1, 1] < 10 and var[-1, 2] < 10                 # y and z localized
@@ -35,9 +39,18 @@ def test_door_best_actions_follow_the_prior_and_an_episode_reaches_the_threshold
     dz = np.array(r["priors"]["diffuse_z"]["generated"]["best_direction"])
     dy = np.array(r["priors"]["diffuse_y"]["generated"]["best_direction"])
     assert abs(dz[2]) > 0.9 and abs(dy[1]) > 0.5     # moves along the diffuse axis
-    ep = r["episode"]
-    assert ep["terminated"] and ep["trace_cov_mm2"][-1] <= ep["threshold_trace_mm2"]
-    assert ep["touches"] <= 4                                               # Fig. 12: 3
+    for name, row in r["priors"].items():       # Fig. 7: the posterior after a contact
+        assert row["paper"]["contact"], name
+        before, after = row["paper"]["trace_cov_mm2"]
+        assert after < 0.2 * before, name
+    assert set(r["priors"]) == {"diffuse_z", "diffuse_y", "diffuse_zy", "diffuse_z_minus_y"}
+    for key in ("episode", "paper_episode"):
+        ep = r[key]
+        assert ep["terminated"] and ep["trace_cov_mm2"][-1] <= ep["threshold_trace_mm2"]
+        assert ep["touches"] <= 4                                           # Fig. 12: 3
+    # Fig. 12 with the paper's templates: the side first, then the tops.
+    acts = r["paper_episode"]["actions"]
+    assert acts[0] == "side" and all(a.startswith("top") for a in acts[1:])
 
 
 def test_figures_command_writes_pngs_and_json(tmp_path):

@@ -14,14 +14,16 @@ HALF_WIDTH = (0.04, 0.04, 0.04)
 def paper_actions(origin, half):
     """Fig. 12: touch the side (front) of the lever, then its top at two places: near the
     neck and at the lever's end, x -0.13 (the one place a top touch senses x along the
-    lever). The tops are touched at the lever's front edge: there the closed fingers clear
-    the door for every hypothesis of the default prior (y within 40 mm), so all three start
-    clear."""
+    lever). The tops come down 4 mm over the lever's front edge (the tips, 20 mm deep in y,
+    centred at y -0.071; the lever's front is at -0.065): further back the palm would
+    meet the door for hypotheses at the prior's edge (y within 40 mm), further forward the
+    tips pass in front of the lever at the nominal pose (at -0.075 they did, and the
+    paper set succeeded in 50% of episodes). All three start clear for the whole prior."""
     o = np.asarray(origin)
     return [
         poke("side", "tips", o + [-0.07, -0.065, 0.0], [0, 1, 0], half),
-        poke("top_near", "tips", o + [-0.03, -0.075, 0.01], [0, 0, -1], half),
-        poke("top_far", "tips", o + [-0.13, -0.075, 0.01], [0, 0, -1], half),
+        poke("top_near", "tips", o + [-0.03, -0.071, 0.01], [0, 0, -1], half),
+        poke("top_far", "tips", o + [-0.13, -0.071, 0.01], [0, 0, -1], half),
     ]
 
 
