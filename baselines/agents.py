@@ -1,7 +1,8 @@
 """The agent registry: every agent of the shared interface, by name.
 
 An agent is ``Agent(env, seed=..., **options)`` with ``act(obs, info) -> int`` and
-``reset()``. ``nbt`` (:class:`baselines.nbt.NBTAgent`), ``random`` and ``scripted``
+``reset()``. ``nbt`` (:class:`baselines.nbt.NBTAgent`), ``planner``
+(:class:`baselines.planning.PlannerAgent`), ``random`` and ``scripted``
 (:mod:`baselines.simple`) need nothing else; the learned comparators
 (:data:`baselines.rl.ALGOS`) load a trained model.
 """
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 from baselines.rl import ALGOS
 
-SIMPLE: tuple[str, ...] = ("nbt", "random", "scripted")
+SIMPLE: tuple[str, ...] = ("nbt", "planner", "random", "scripted")
 """Agents that need no model."""
 LEARNED: tuple[str, ...] = ALGOS
 """The learned comparators (one per Stable-Baselines3 algorithm)."""
@@ -33,6 +34,9 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
     if name == "nbt":
         from baselines.nbt import NBTAgent
         return NBTAgent(env, seed=seed, tactile=tactile)
+    if name == "planner":
+        from baselines.planning import PlannerAgent
+        return PlannerAgent(env, seed=seed)
     if name == "random":
         from baselines.simple import RandomAgent
         return RandomAgent(env, seed=seed)

@@ -215,9 +215,12 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
     outcome, NBT's default; and of the whole reading, ``--whole-reading``) on the default
     belief after the per-episode precompute, median over ``repeats``; and, in the same
     process, one numpy pass (sum) over a float64 array of cells x K, the memory-bound
-    limit, with the ratio of the contact IG's time to it."""
+    limit, with the ratio of the contact IG's time to it. Beside them the planner's whole
+    decision (:class:`baselines.planning.PlannerAgent`, two touches ahead) on the same
+    belief, the broadest it sees in an episode (median of ``min(repeats, 5)``)."""
     import gymnasium as gym
 
+    from baselines.planning import PlannerAgent
     from nbt_envs.information import InformationGain
 
     rows = []
@@ -230,12 +233,15 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
         whole = InformationGain(env.inference, tactile=True)
         whole.scores(env.belief)
         whole_ms = 1e3 * _median_time(lambda ig=whole, b=env.belief: ig.scores(b), repeats)
+        planner = PlannerAgent(env)
+        planner.act()
+        plan_ms = 1e3 * _median_time(planner.act, min(repeats, 5))
         block = np.random.default_rng(seed).random((len(env.candidates), env.belief.n_cells))
         block.sum()
         sum_ms = 1e3 * _median_time(block.sum, repeats)
         rows.append({"env": env_id, "cells": int(env.belief.n_cells),
                      "candidates": len(env.candidates), "score_ms": score_ms,
-                     "whole_reading_ms": whole_ms,
+                     "whole_reading_ms": whole_ms, "planner_ms": plan_ms,
                      "sum_pass_ms": sum_ms, "ratio": score_ms / sum_ms})
         if progress is not None:
             progress(1)

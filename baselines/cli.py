@@ -123,6 +123,7 @@ def cmd_bench(args) -> int:
         cols = [("env", "env", ""), ("cells", "cells", "d"), ("candidates", "K", "d"),
                 ("score_ms", "score all K, median (ms)", ".2f"),
                 ("whole_reading_ms", "whole reading (ms)", ".2f"),
+                ("planner_ms", "planner decision (ms)", ".1f"),
                 ("sum_pass_ms", "numpy sum over cells x K (ms)", ".2f"),
                 ("ratio", "ratio", ".2f")]
     else:

@@ -22,6 +22,7 @@ for _name in SHIPPED:                   # registers them, in the benchmark's ord
 from nbt_envs.actions import TouchAction  # noqa: E402
 from nbt_envs.envs.door_handle import DoorHandleEnv  # noqa: E402
 from nbt_envs.envs.mug_cup import MugCupEnv  # noqa: E402
+from nbt_envs.envs.mug_cup_yaw import MugCupYawEnv  # noqa: E402
 from nbt_envs.envs.screwdriver import RADIUS_RANGE, ScrewdriverEnv  # noqa: E402
 from nbt_envs.hand import SURFACES  # noqa: E402
 from nbt_envs.scenes import SCENES, Scene, build_model, load_model  # noqa: E402
@@ -42,6 +43,7 @@ __all__ = [
     "SURFACES",
     "DoorHandleEnv",
     "MugCupEnv",
+    "MugCupYawEnv",
     "Scene",
     "ScrewdriverEnv",
     "SensorNoise",

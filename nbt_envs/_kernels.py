@@ -401,6 +401,54 @@ def shifted_histogram(flat, start, X, Y, Z, l0, l1, l2, q_lo, p, live, tmp, row)
 
 
 @njit(nogil=True)
+def shifted_moments(flat, start, X, Y, Z, l0, l1, l2, q_lo, p, live, ax, ay, az, out):
+    """Per quantized travel of one re-aimed template (read like :func:`shifted_histogram`),
+    the belief's sufficient statistics: out[q - q_lo] = (mass, the sums of p x, p y, p z,
+    p xx, p xy, p xz, p yy, p yz, p zz, then the mass of each model), with (x, y, z) the
+    cell's offsets ``ax[i], ay[j], az[k]``. A posterior that reweights the cells by a
+    function of their travel has its mean, covariance and model masses as a weighted sum
+    of these rows. ``live`` as in :func:`shifted_histogram`; ``out`` (bins, 10 + models)."""
+    M, nx, ny, nz = p.shape
+    out[:] = 0.0
+    for m in range(M):
+        for i in range(nx):
+            x = ax[i]
+            for j in range(ny):
+                if live[m, i, j] == 0:
+                    continue
+                y = ay[j]
+                o = start + ((m * X + i + l0) * Y + j + l1) * Z + l2
+                for k in range(nz):
+                    w = p[m, i, j, k]
+                    if w == 0.0:
+                        continue
+                    z = az[k]
+                    r = flat[o + k] - q_lo
+                    out[r, 0] += w
+                    wx, wy, wz = w * x, w * y, w * z
+                    out[r, 1] += wx
+                    out[r, 2] += wy
+                    out[r, 3] += wz
+                    out[r, 4] += wx * x
+                    out[r, 5] += wx * y
+                    out[r, 6] += wx * z
+                    out[r, 7] += wy * y
+                    out[r, 8] += wy * z
+                    out[r, 9] += wz * z
+                    out[r, 10 + m] += w
+
+
+@njit(nogil=True)
+def shifted_moments_many(flat, starts, dims, lo, which, q_lo, p, live, ax, ay, az, out):
+    """:func:`shifted_moments` of the templates ``which`` (read from offsets ``lo``, (K,
+    3)) into ``out[n]`` for the n-th of them: one call for a node of a search."""
+    for n in range(which.shape[0]):
+        a = which[n]
+        shifted_moments(flat, starts[a], dims[a, 0], dims[a, 1], dims[a, 2], lo[a, 0],
+                        lo[a, 1], lo[a, 2], q_lo, p, live, ax, ay, az, out[n])
+
+
+@njit(nogil=True)
 def _sliding_argmin(vals, r, out_v, out_a):
     """Over one line: out_v[j] = min of vals[j - r .. j + r] (clipped), out_a[j] the first
     index holding it: a monotone deque, O(n) whatever the window."""

@@ -236,8 +236,7 @@ class InferenceModel:
         built with ``reaim=False`` keeps the nominal aim."""
         if not self.reaims:
             return np.zeros(0, dtype=np.int64)
-        shifts = reaim_shift(self._proj, self.tables.extent, belief.mean(),
-                             self.tables.spacing, self._lifted, self._top(belief))
+        shifts = self.aim(belief.probs, belief.mean())
         moved = np.flatnonzero(np.any(shifts != self.shifts, axis=1))
         t = self.tables
         for a in moved:
@@ -248,12 +247,42 @@ class InferenceModel:
             self._readings = None
         return moved
 
-    def _top(self, belief: Belief) -> float:
+    def aim(self, probs: np.ndarray, mean) -> np.ndarray:
+        """(K, 3) int: the shifts :meth:`reaim` would give for a belief with probabilities
+        ``probs`` (shape :attr:`shape`) and mean offset ``mean`` (m), without moving
+        anything (a planner's hypothetical posteriors; the nominal aim for a model built
+        with ``reaim=False``)."""
+        if not self.reaims:
+            return np.zeros_like(self.shifts)
+        return reaim_shift(self._proj, self.tables.extent, mean, self.tables.spacing,
+                           self._lifted, self._top(probs))
+
+    def blocked_mass_at(self, probs: np.ndarray, shifts: np.ndarray,
+                        which: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`blocked_mass` of the belief ``probs`` (shape :attr:`shape`) with the
+        candidates aimed by ``shifts`` (from :meth:`aim`): (K,), or for the candidates
+        ``which`` only, (len(which),)."""
+        t = self.tables
+        base, ptr, z0s, z1s = t.z_runs()
+        lo = t.extent - shifts
+        dims = t.dims
+        if which is not None:
+            which = np.asarray(which, dtype=np.int64)
+            lo, dims, base = lo[which], dims[which], base[which]
+        mass = np.empty(len(lo))
+        shifted_run_sums(np.ascontiguousarray(probs), np.ascontiguousarray(dims),
+                         np.ascontiguousarray(lo), np.ascontiguousarray(base), ptr, z0s, z1s,
+                         mass)
+        return mass
+
+    def _top(self, probs) -> float:
         """The z offset (m) below which :data:`nbt_envs.candidates.LIFT_QUANTILE` of the
-        belief lies (the pinches close above it)."""
+        belief (a :class:`Belief` or its probabilities) lies (the pinches close above it)."""
         if not self._lifted.any():
             return 0.0
-        pz = belief.position_marginal().sum(axis=(0, 1))
+        if isinstance(probs, Belief):
+            probs = probs.probs
+        pz = np.asarray(probs).reshape(self.shape).sum(axis=0).sum(axis=(0, 1))
         i = int(np.searchsorted(np.cumsum(pz), LIFT_QUANTILE * pz.sum()))
         return float(self.axes[2][min(i, len(pz) - 1)])
 

@@ -76,7 +76,7 @@ def _entropy_rows(P: np.ndarray) -> np.ndarray:
 
 
 @njit(nogil=True)
-def _live_rows(p):
+def live_rows(p):
     """(models, nx, ny) uint8: the z-rows of the belief ``p`` that hold more than their
     share of SKIPPED_MASS (the scoring passes skip the others)."""
     Mm, nx, ny, nz = p.shape
@@ -103,7 +103,7 @@ def _scores(flat, starts, dims, lo, q_lo, p, k_lo, kw, M, H_rows, hist, out):
     n_bins = hist.shape[1]
     T1 = M.shape[0]
     hk = np.empty(T1)
-    live = _live_rows(p)
+    live = live_rows(p)
     tmp = np.empty((_WAYS, n_bins))
     for a in range(K):
         row = hist[a]
@@ -148,7 +148,7 @@ def _scores_reading(flat, rflat, starts, dims, lo, q_lo, p, k_lo, kw, M_in, M_ou
     T1 = M_in.shape[0]
     T = T1 - 1
     Mm, nx, ny, nz = p.shape
-    live = _live_rows(p)
+    live = live_rows(p)
     hk = np.empty(T1)
     hq = np.zeros(joint.shape[0])
     xf = np.empty(Fmax)

@@ -60,7 +60,7 @@ def run_episode(env, agent, seed: int, env_name: str = "", agent_name: str = "",
         entropy.append(info["entropy_bits"])
         gains.append(info["ig_bits"])
         path += info["cost"]
-    model_ok = info["estimate"]["model"] == info["true_state"]["label"]
+    model_ok = info["model_correct"]     # the task's rule (the mug's yaw: within a bin)
     radius_err = info.get("radius_error_mm")
     # Class tasks need the class; the radius task needs the radius within 1 mm.
     identified = model_ok if radius_err is None else radius_err <= RADIUS_TOLERANCE_MM

@@ -43,12 +43,19 @@ def _array(where: str, value, shape=None) -> np.ndarray:
     return a
 
 
-def log_prior(prior, shape: tuple, points: np.ndarray, half_width) -> np.ndarray:
+def log_prior(prior, shape: tuple, points: np.ndarray, half_width,
+              model_prior=None) -> np.ndarray:
     """The log prior over the joint grid (``shape`` = (models, nx, ny, nz); ``points`` the
-    cell offsets; ``half_width`` the task's default box), from ``options["prior"]``."""
+    cell offsets; ``half_width`` the task's default box), from ``options["prior"]``.
+    ``model_prior``: the task's default model probabilities (None: uniform), where the
+    prior does not give them."""
     n_models = shape[0]
+    default_models = (np.full(n_models, 1 / n_models) if model_prior is None
+                      else np.asarray(model_prior, dtype=float))
     if prior is None:
-        return np.zeros(shape)
+        if model_prior is None:
+            return np.zeros(shape)
+        prior = {"kind": "uniform"}
     if not isinstance(prior, dict) or "kind" not in prior:
         raise ValueError("options['prior'] must be a dict with a 'kind' of "
                          f"{', '.join(PRIOR_KINDS)}, got {prior!r}")
@@ -68,7 +75,7 @@ def log_prior(prior, shape: tuple, points: np.ndarray, half_width) -> np.ndarray
         with np.errstate(divide="ignore"):
             return np.log(p)
     models = _array("options['prior']['model_probabilities']",
-                    prior.get("model_probabilities", np.full(n_models, 1 / n_models)))
+                    prior.get("model_probabilities", default_models))
     if models.shape != (n_models,) or not np.all(np.isfinite(models)) or np.any(models < 0) \
             or not models.sum() > 0:
         raise ValueError(f"options['prior']['model_probabilities'] must be {n_models} "

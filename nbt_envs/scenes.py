@@ -3,7 +3,7 @@
 A scene is a shipped name (``nbt_envs/xml/<name>.xml``) or the path of an MJCF file of
 the user's, which may ``<include>`` the package's ``hand.xml`` and ``common/*.xml`` by
 those names. A scene may have one continuous parameter set at build time (the
-screwdriver's handle radius), registered by its task with
+screwdriver's handle radius, the mug's handle yaw), registered by its task with
 :func:`register_scene_parameter`: the code that edits the MJCF lives with the task.
 
 Composition uses MuJoCo's native ``mujoco.MjSpec``, not ``dm_control.mjcf``: both
@@ -142,24 +142,24 @@ def _base_spec(name) -> mujoco.MjSpec:
     return _BASE_SPECS[key]
 
 
-def build_spec(name, radius: float | None = None) -> mujoco.MjSpec:
-    """The ``MjSpec`` of scene ``name`` with its parameter (``radius``, the only one a
-    shipped scene has: the screwdriver's handle) set, if given."""
+def build_spec(name, value: float | None = None) -> mujoco.MjSpec:
+    """The ``MjSpec`` of scene ``name`` with its build-time parameter (the screwdriver's
+    handle radius, the mug's handle yaw) set to ``value``, if given."""
     spec = _base_spec(name).copy()
     param = scene_parameter(name)
     if param is not None:
-        value = param.nominal if radius is None else param.check(radius)
-        param.apply(spec, value)
-    elif radius is not None:
-        having = ", ".join(sorted(_PARAMETERS)) or "no"
-        raise ValueError(f"radius is only a parameter of the {having} scene, not of "
-                         f"{scene_label(name)!r}")
+        v = param.nominal if value is None else param.check(value)
+        param.apply(spec, v)
+    elif value is not None:
+        having = ", ".join(sorted(_PARAMETERS)) or "none"
+        raise ValueError(f"scene {scene_label(name)!r} has no build-time parameter, got "
+                         f"{value!r} (the scenes with one: {having})")
     return spec
 
 
-def build_model(name, radius: float | None = None) -> mujoco.MjModel:
+def build_model(name, value: float | None = None) -> mujoco.MjModel:
     """Compile scene ``name`` (see :func:`build_spec`)."""
-    return compile_spec(build_spec(name, radius), scene_path(name))
+    return compile_spec(build_spec(name, value), scene_path(name))
 
 
 @dataclass
@@ -175,7 +175,7 @@ class Scene:
     name: str
     model: mujoco.MjModel
     data: mujoco.MjData
-    radius: float | None = None       # the scene parameter's value, if it has one
+    value: float | None = None        # the scene parameter's value, if it has one
     object_body: int = field(init=False)
     free_object: bool = field(init=False)
     _qpos_adr: int = field(init=False, default=-1)
@@ -187,14 +187,15 @@ class Scene:
     _object_nominal: np.ndarray = field(init=False, repr=False)
 
     @classmethod
-    def build(cls, name, radius: float | None = None) -> "Scene":
-        """Build scene ``name`` (with its parameter, if it has one), object at rest."""
-        model = build_model(name, radius)
+    def build(cls, name, value: float | None = None) -> "Scene":
+        """Build scene ``name`` (with its parameter at ``value``, if it has one), object
+        at rest."""
+        model = build_model(name, value)
         param = scene_parameter(name)
-        if param is not None and radius is None:
-            radius = param.nominal
+        if param is not None and value is None:
+            value = param.nominal
         return cls(name=scene_label(name), model=model, data=mujoco.MjData(model),
-                   radius=radius)
+                   value=value)
 
     def __post_init__(self) -> None:
         m = self.model

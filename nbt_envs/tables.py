@@ -80,10 +80,17 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
     coarse = np.stack(np.meshgrid(*c, indexing="ij"), -1).reshape(-1, 3)
     if action_set == "paper":
         cands = list(spec.paper_actions(origin, half))
+        if spec.clear_of_all_models:    # the paper's poses, started clear of every model
+            every = [p for model in prims for p in model]
+            cands = [backed_off(a, every, hand, coarse) for a in cands]
     else:
         cands = generated(prims[spec.generator_model], origin, half, spec.table,
                           approach=spec.approach, hand=hand)
-        cands = [backed_off(a, prims[spec.clearance_model], hand, coarse) for a in cands]
+        if spec.extra_actions is not None:
+            cands += list(spec.extra_actions(origin, half))
+        clear = ([p for model in prims for p in model] if spec.clear_of_all_models
+                 else prims[spec.clearance_model])
+        cands = [backed_off(a, clear, hand, coarse) for a in cands]
     n = [len(a) for a in axes]
     cells = int(np.prod(n)) * len(prims)
     # The first env of a configuration waits for this (seconds to half a minute): show it

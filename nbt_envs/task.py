@@ -64,6 +64,12 @@ class TaskSpec:
       from the object's measured displacement per touch (0 for a fixed object).
     * ``entry_point``: ``module:Class`` of the env (None: the generic
       :class:`nbt_envs.envs.base.TouchEnv` with ``task=name``).
+    * ``model_prior``: the default prior's model probabilities (None: uniform over the
+      models); ``accepts``: per model, the models an estimate of it counts as right for
+      (None: itself only; the mug's yaw bins accept their neighbours).
+    * ``extra_actions(origin, half_width)``: templates added to the generated set (the
+      ring of pokes that finds a handle at any yaw); ``clear_of_all_models``: start poses
+      are backed off from every model, not only ``clearance_model``.
     """
 
     name: str
@@ -86,6 +92,10 @@ class TaskSpec:
     top_roll: float = 0.0
     diffusion: tuple = (0.0, 0.0, 0.0)
     entry_point: str | None = None
+    model_prior: tuple | None = None
+    accepts: tuple | None = None
+    extra_actions: Callable | None = None
+    clear_of_all_models: bool = False
 
     def __post_init__(self):
         n = len(self.scenes)
@@ -102,6 +112,16 @@ class TaskSpec:
             object.__setattr__(self, "reference_model", n // 2)
         if self.parameter is not None and len(self.parameter.values) != n:
             raise ValueError(f"task {self.name!r}: parameter needs one value per model")
+        if self.model_prior is not None and (len(self.model_prior) != n
+                                             or min(self.model_prior) < 0
+                                             or not sum(self.model_prior) > 0):
+            raise ValueError(f"task {self.name!r}: model_prior needs {n} non-negative "
+                             "numbers, not all zero")
+        if self.accepts is not None and (len(self.accepts) != n or any(
+                m not in row or not all(0 <= k < n for k in row)
+                for m, row in enumerate(self.accepts))):
+            raise ValueError(f"task {self.name!r}: accepts needs, per model, the model "
+                             f"indices (0..{n - 1}) it counts as right for, itself among them")
 
     @property
     def id(self) -> str:
@@ -111,6 +131,41 @@ class TaskSpec:
     @property
     def n_models(self) -> int:
         return len(self.scenes)
+
+    def accept_matrix(self):
+        """(models, models) bool: row m marks the true models for which reporting m is
+        right (:attr:`accepts`; the identity without it)."""
+        import numpy as np
+
+        n = self.n_models
+        A = np.eye(n, dtype=bool)
+        if self.accepts is not None:
+            for m, row in enumerate(self.accepts):
+                A[m, list(row)] = True
+        return A
+
+    def estimated_model(self, pm) -> int:
+        """The model an episode reports for model probabilities ``pm``: the one whose
+        :attr:`accepts` hold the most mass (the most likely model, without ``accepts``)."""
+        import numpy as np
+
+        return int(np.argmax(self.accept_matrix().astype(float) @ np.asarray(pm)))
+
+    def model_confidence(self, pm) -> float:
+        """The probability that the reported model is right: with a ``parameter``, that it
+        lies within its tolerance of its posterior mean (the estimate reported); else the
+        mass :meth:`estimated_model` accepts."""
+        import numpy as np
+
+        pm = np.asarray(pm, dtype=float)
+        if self.parameter is not None:
+            v = 1000 * np.asarray(self.parameter.values, dtype=float)
+            return float(pm[np.abs(v - pm @ v) <= self.parameter.tolerance_mm + 1e-9].sum())
+        return float((self.accept_matrix().astype(float) @ pm).max())
+
+    def model_correct(self, estimate: int, truth: int) -> bool:
+        """Whether reporting model ``estimate`` is right when the truth is ``truth``."""
+        return bool(self.accept_matrix()[estimate, truth])
 
     def steps_for(self, algo: str) -> int:
         """The training steps of the shipped ``algo`` comparator on this task."""
@@ -125,7 +180,7 @@ class TaskSpec:
         """The spec's data that the inference tables depend on."""
         return (self.name, tuple((str(s), r) for s, r in self.scenes), self.half_width,
                 self.table, self.approach, self.generator_model, self.clearance_model,
-                self.reference_model)
+                self.reference_model, self.clear_of_all_models)
 
 
 _TASKS: dict[str, TaskSpec] = {}

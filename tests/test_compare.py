@@ -24,7 +24,7 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     rows = list(csv.DictReader(open(out / "summary.csv")))
     assert list(rows[0]) == list(cmp.SUMMARY_COLUMNS)
     agents = {(r["task"], r["agent"]) for r in rows}
-    for task in ("DoorHandle-v0", "Screwdriver-v0", "MugCup-v0"):
+    for task in ("DoorHandle-v0", "Screwdriver-v0", "MugCup-v0", "MugCupYaw-v0"):
         for agent in cmp.SIMPLE:
             assert (task, agent) in agents
     assert ("DoorHandle-v0", "ppo") in agents
@@ -60,7 +60,16 @@ def test_shipped_comparators_match_their_documented_training():
         warnings.warn(f"{len(stale)} shipped comparators were trained on an earlier env "
                       f"revision than {ENV_REVISION}: nbt-bench compare marks them stale; "
                       "retrain them", stacklevel=1)
+    # MugCupYaw-v0 is new: its comparators are not trained yet (compare skips them and says
+    # so). Every other task ships all four.
+    untrained = [e for e in cmp.task_ids()
+                 if not any(cmp.model_path(a, e).is_file() for a in cmp.LEARNED)]
+    assert untrained == ["nbt_envs/MugCupYaw-v0"], untrained
+    warnings.warn(f"no shipped comparators for {', '.join(untrained)}: nbt-bench compare skips "
+                  "them; train them (nbt-bench train or compare --train)", stacklevel=1)
     for env_id in cmp.task_ids():
+        if env_id in untrained:
+            continue
         env = gym.make(env_id)
         for algo in cmp.LEARNED:
             folder = cmp.model_path(algo, env_id).parent
@@ -91,4 +100,6 @@ def test_compare_over_two_processes_gives_the_in_process_results(tmp_path):
         cmp.compare(1, 5, out, max_touches=3, log=lambda m: None, workers=workers)
         got[workers] = files(out)
     assert got[1] == got[2]
-    assert len(got[1][0]) == 3 * (len(cmp.SIMPLE) + len(cmp.LEARNED))
+    shipped = sum(cmp.model_path(a, e).is_file() for e in cmp.task_ids() for a in cmp.LEARNED)
+    assert shipped == 3 * len(cmp.LEARNED)          # every task but MugCupYaw-v0
+    assert len(got[1][0]) == len(cmp.task_ids()) * len(cmp.SIMPLE) + shipped

@@ -25,7 +25,7 @@ def test_diagnose_prints_a_table_and_writes_json(tmp_path, capsys):
     assert "true cell at the floor" in capsys.readouterr().out
     rows = json.loads(out.read_text())["rows"]
     assert [r["env"] for r in rows] == ["nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
-                                        "nbt_envs/MugCup-v0"]
+                                        "nbt_envs/MugCup-v0", "nbt_envs/MugCupYaw-v0"]
     assert all(0 <= r["at_floor"] <= r["contacts"] for r in rows)
 
 

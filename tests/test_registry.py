@@ -39,8 +39,9 @@ def box():
 
 def test_the_registry_lists_the_shipped_tasks_in_order():
     assert nbt_envs.ENV_IDS == ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
-                                "nbt_envs/MugCup-v0")
-    assert [t.name for t in task.benchmark_tasks()] == ["door_handle", "screwdriver", "mug_cup"]
+                                "nbt_envs/MugCup-v0", "nbt_envs/MugCupYaw-v0")
+    assert [t.name for t in task.benchmark_tasks()] == ["door_handle", "screwdriver", "mug_cup",
+                                                         "mug_cup_yaw"]
     assert task.get("MugCup-v0") is task.get("nbt_envs/MugCup-v0") is task.get("mug_cup")
     with pytest.raises(ValueError, match="unknown task 'Kettle-v0'"):
         task.get("Kettle-v0")

@@ -39,7 +39,7 @@ def test_every_scene_loads_from_another_directory(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("name", SCENES)
 def test_scene_steps_one_second_warning_free_under_random_hand_motion(name):
-    scene = Scene.build(name, radius=0.011 if name == "screwdriver" else None)
+    scene = Scene.build(name, value=0.011 if name == "screwdriver" else None)
     m, d = scene.model, scene.data
     hand = Hand(m)
     rng = np.random.default_rng(7)
@@ -96,7 +96,7 @@ def test_radius_variants_change_the_geometry_and_nothing_else():
                                      axis=1)).tolist() == [obj]
     # The handle rests on the table: its axis is at table height + r.
     for r, model in ((0.009, a), (0.019, b)):
-        scene = Scene(name="screwdriver", model=model, data=mujoco.MjData(model), radius=r)
+        scene = Scene(name="screwdriver", model=model, data=mujoco.MjData(model), value=r)
         table_top = scene.data.mocap_pos[model.body_mocapid[model.body("table").id], 2]
         assert scene.object_position()[2] - table_top == pytest.approx(r, abs=3e-4)
 
@@ -108,8 +108,8 @@ def test_radius_range_is_enforced():
     for bad in (lo - 1e-4, hi + 1e-4, float("nan"), "wide", None if False else -0.01):
         with pytest.raises(ValueError, match="radius"):
             build_model("screwdriver", bad)
-    with pytest.raises(ValueError, match="radius is only a parameter of the screwdriver"):
-        build_model("mug", 0.01)
+    with pytest.raises(ValueError, match="'cup' has no build-time parameter"):
+        build_model("cup", 0.01)
 
 
 def test_mug_and_cup_differ_only_by_the_handle():

@@ -67,7 +67,7 @@ def _cases():
 @pytest.mark.parametrize("case", _cases(), ids=lambda c: f"{c[0]}-{c[1]().name}")
 def test_each_action_kind_contacts_where_expected_and_stops_there(case):
     name, make, surfaces, geoms, k = case
-    scene = Scene.build(name, radius=R_SD if name == "screwdriver" else None)
+    scene = Scene.build(name, value=R_SD if name == "screwdriver" else None)
     reading = execute_touch(scene, make())
     assert reading.stopped
     assert contact_surfaces(reading) == surfaces
@@ -157,7 +157,7 @@ def _random_touches(name, n, seed, spread=0.02):
 
 @pytest.mark.parametrize("name", ["door_handle", "mug", "cup", "screwdriver"])
 def test_noise_free_contact_point_lies_on_the_touched_surface(name):
-    scene = Scene.build(name, radius=R_SD if name == "screwdriver" else None)
+    scene = Scene.build(name, value=R_SD if name == "screwdriver" else None)
     toucher = Toucher(scene)
     checked = 0
     for offset, action in _random_touches(name, 25, seed=3):
@@ -182,7 +182,7 @@ def test_noise_free_contact_point_lies_on_the_touched_surface(name):
 
 def test_per_surface_forces_agree_with_mujoco_touch_sensors():
     for name in ("door_handle", "mug", "screwdriver"):
-        scene = Scene.build(name, radius=R_SD if name == "screwdriver" else None)
+        scene = Scene.build(name, value=R_SD if name == "screwdriver" else None)
         toucher = Toucher(scene)
         for offset, action in _random_touches(name, 8, seed=11):
             scene.set_object_offset(offset)
@@ -195,7 +195,7 @@ def test_per_surface_forces_agree_with_mujoco_touch_sensors():
 
 @pytest.mark.parametrize("name", ["mug", "cup", "screwdriver"])
 def test_touches_displace_free_objects_by_less_than_a_millimetre(name):
-    scene = Scene.build(name, radius=R_SD if name == "screwdriver" else None)
+    scene = Scene.build(name, value=R_SD if name == "screwdriver" else None)
     toucher = Toucher(scene)
     rng = np.random.default_rng(5)
     touches = _random_touches(name, 40, seed=21, spread=0.0)

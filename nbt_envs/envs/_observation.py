@@ -58,14 +58,16 @@ def info(belief, spec, true_model: int, true_position: np.ndarray, touches: int,
     _, x_map = belief.map()
     pm = belief.model_probabilities()
     cov = belief.covariance()
+    est = spec.estimated_model(pm)
     estimate = {"mean": mean, "map": x_map, "model_probabilities": pm,
-                "model": spec.labels[int(np.argmax(pm))]}
+                "model": spec.labels[est]}
     true_state = {"position": true_position.copy(), "model": true_model,
                   "label": spec.labels[true_model]}
     out = {
         "true_state": true_state,
         "estimate": estimate,
         "error_mm": float(1000 * np.linalg.norm(mean - true_position)),
+        "model_correct": spec.model_correct(est, true_model),
         "position_std_mm": float(1000 * math.sqrt(max(float(np.trace(cov)), 0.0))),
         "entropy_bits": belief.entropy_bits(),
         "ig_bits": float(ig),

@@ -109,8 +109,8 @@ class TouchEnv(gym.Env):
 
     def _scene(self, m: int) -> Scene:
         if m not in self._scenes:
-            name, radius = self.spec_task.scenes[m]
-            self._scenes[m] = Scene.build(name, radius)
+            name, value = self.spec_task.scenes[m]
+            self._scenes[m] = Scene.build(name, value)
             self._touchers[m] = Toucher(self._scenes[m])
         return self._scenes[m]
 
@@ -143,7 +143,7 @@ class TouchEnv(gym.Env):
                              "'true_state'")
         inf = self.inference
         log_prior = priors.log_prior(options.get("prior"), inf.shape, inf.points,
-                                     self.spec_task.half_width)
+                                     self.spec_task.half_width, self.spec_task.model_prior)
         self.true_model, self.true_position = priors.true_state(
             options.get("true_state"), log_prior, inf.axes, inf.points, self.grid_spacing,
             self.spec_task.labels, self.np_random)
@@ -214,21 +214,22 @@ class TouchEnv(gym.Env):
             return np.ones(len(self.candidates), dtype=bool)
         return self._mask.copy()
 
-    def model_confidence(self) -> float:
-        """The probability that the reported model is right: of the most likely class, or
-        (a task with a ``parameter``) that the parameter lies within its tolerance of its
-        posterior mean, the estimate ``info`` reports (the screwdriver: the radius within
-        1 mm of it), so a resolved episode meets the success criterion with that chance."""
-        pm = self.belief.model_probabilities()
-        par = self.spec_task.parameter
-        if par is None:
-            return float(pm.max())
-        v = 1000 * np.asarray(par.values, dtype=float)
-        return float(pm[np.abs(v - pm @ v) <= par.tolerance_mm + 1e-9].sum())
+    def model_confidence(self, belief=None) -> float:
+        """P(the reported model is right) (:meth:`nbt_envs.task.TaskSpec.model_confidence`)
+        of ``belief`` (default: the env's own), so a resolved episode meets the success
+        criterion with that chance."""
+        pm = (self.belief if belief is None else belief).model_probabilities()
+        return self.spec_task.model_confidence(pm)
 
     def _resolved(self) -> bool:
-        std = math.sqrt(max(float(np.trace(self.belief.covariance())), 0.0))
-        return std <= self.threshold and self.model_confidence() >= self.model_threshold
+        return self.resolves(self.belief)
+
+    def resolves(self, belief) -> bool:
+        """The stopping rule: whether ``belief`` (a :class:`~nbt_envs.belief.Belief` over
+        this env's grid) has its position std (the root of the covariance's trace) within
+        ``threshold`` and its :meth:`model_confidence` at least ``model_threshold``."""
+        std = math.sqrt(max(float(np.trace(belief.covariance())), 0.0))
+        return std <= self.threshold and self.model_confidence(belief) >= self.model_threshold
 
     # --- observation and info -------------------------------------------------------
     def _observation(self, reading) -> dict:
