@@ -96,6 +96,7 @@ def _report(rows: list[dict], cols, json_path: str | None) -> int:
 
 def cmd_bench(args) -> int:
     from baselines import bench
+    from nbt_envs import task
 
     if args.json:
         check_writable_file(args.json)
@@ -108,7 +109,7 @@ def cmd_bench(args) -> int:
                 ("us_per_mj_step", "us/mj_step", ".1f"),
                 ("ratio_to_mj_step", "touch/raw mj_step", ".2f"), ("warnings", "warnings", "d")]
     elif args.what == "envs":
-        bar, tick = _progress(args.touches * 3, "steps")
+        bar, tick = _progress(args.touches * len(task.benchmark_tasks()), "steps")
         rows = bench.bench_envs(args.touches, args.seed, progress=tick)
         bar.close()
         cols = [("env", "env", ""), ("cells", "cells", "d"), ("candidates", "K", "d"),
@@ -117,7 +118,7 @@ def cmd_bench(args) -> int:
                 ("step_ms", "step median (ms)", ".1f"),
                 ("update_ms", "belief update median (ms)", ".1f")]
     elif args.what == "decide":
-        bar, tick = _progress(3, "tasks")
+        bar, tick = _progress(len(task.benchmark_tasks()), "tasks")
         rows = bench.bench_decide(seed=args.seed, progress=tick)
         bar.close()
         cols = [("env", "env", ""), ("cells", "cells", "d"), ("candidates", "K", "d"),
