@@ -148,8 +148,13 @@ def cmd_train(args) -> int:
 
     out = StagedOutput(args.out or f"results/train-{args.algo}-{args.env.split('/')[1]}")
     with out as folder:
-        res = train(args.algo, args.env, args.steps, args.seed, folder,
-                    action_set=args.action_set)
+        if args.ray is None:
+            res = train(args.algo, args.env, args.steps, args.seed, folder,
+                        action_set=args.action_set)
+        else:
+            from baselines.rl import train_on_ray
+            res = train_on_ray(args.ray, args.algo, args.env, args.steps, args.seed, folder,
+                               action_set=args.action_set)
     curve = res["curve"]
     if curve:
         tail = curve[-max(1, len(curve) // 10):]
@@ -276,7 +281,7 @@ def cmd_compare(args) -> int:
         res = cmp.compare(episodes, args.seed, folder, train=args.train,
                           train_steps=args.train_steps, max_touches=max_touches,
                           progress=bar.update, log=lambda m: tqdm.write(m),
-                          workers=args.workers)
+                          workers=args.workers, ray=args.ray)
     print(cmp.table(res["summary"]))
     if res["training"]:
         print("\nlearned comparators' training (learning_curves.png):")
@@ -361,6 +366,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=_seed, default=0)
     t.add_argument("--action-set", choices=["generated", "paper"], default="generated")
     t.add_argument("--out", help="output folder (default results/train-<algo>-<env>)")
+    t.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="train as a Ray task on the cluster at ADDRESS (a local Ray when no "
+                        "address is given); the same model (needs the ray extra)")
     t.set_defaults(func=cmd_train)
     c = sub.add_parser("compare", help="every agent on every task (the main job)")
     c.add_argument("--episodes", type=_positive_int, default=None,
@@ -378,6 +386,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                    help="processes running (task, agent) jobs side by side (default: every "
                         "core); the results do not depend on it")
+    c.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="run the (task, agent) jobs as Ray tasks on the cluster at ADDRESS "
+                        "(e.g. ray://head:10001 or auto), or on a local Ray of --workers "
+                        "CPUs when no address is given; the same results (needs the ray "
+                        "extra)")
     c.add_argument("--out", default="results", help="output folder (default results)")
     c.set_defaults(func=cmd_compare)
     d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")

@@ -65,11 +65,38 @@ def _run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touche
     return eps
 
 
+def _ray_jobs(jobs, episodes: int, seed: int, max_touches, address: str, workers: int,
+              progress=None) -> list:
+    """:func:`run_jobs` as Ray tasks, one CPU each, on the cluster at ``address`` or on a
+    local Ray of ``workers`` CPUs (``"local"``; :func:`baselines.cluster.ray_session`).
+    The results are those of the in-process run: a job depends on its seeds only."""
+    from baselines.cluster import ray_session
+
+    with ray_session(address, workers) as ray:
+        remote = ray.remote(num_cpus=1)(_run_job)
+        refs = [remote.remote(*job, episodes, seed, max_touches) for job in jobs]
+        where = {ref: k for k, ref in enumerate(refs)}
+        out = [None] * len(jobs)
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                out[where[ref]] = ray.get(ref)
+                if progress is not None:
+                    progress(episodes)
+        return out
+
+
 def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
-             progress=None) -> list:
+             progress=None, ray: str | None = None) -> list:
     """The episodes of each ``(env_id, agent, model)`` job, in the jobs' order: in this
     process (``workers`` 1) or over a pool of ``workers`` fresh processes (spawned, so no
-    state is shared), one job at a time each; ``progress(n)`` as jobs finish."""
+    state is shared), one job at a time each, or as Ray tasks (``ray``: a cluster's
+    address, or ``"local"``: :func:`_ray_jobs`); ``progress(n)`` as jobs finish."""
+    if ray is not None:
+        for env_id in dict.fromkeys(job[0] for job in jobs):
+            gym.make(env_id).close()        # warm this machine's disk cache first
+        return _ray_jobs(jobs, episodes, seed, max_touches, ray, workers, progress)
     if workers <= 1 or len(jobs) <= 1:
         out = []
         for job in jobs:
@@ -98,10 +125,12 @@ def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
 
 def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             train_steps: int | None = None, max_touches: int | None = None,
-            models: Path = MODELS, progress=None, log=print, workers: int = 1) -> dict:
+            models: Path = MODELS, progress=None, log=print, workers: int = 1,
+            ray: str | None = None) -> dict:
     """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...), one
     (task, agent) job at a time on each of ``workers`` processes (the results do not
-    depend on it, the decision times aside).
+    depend on it, the decision times aside), or as Ray tasks (``ray``: a cluster's address,
+    or ``"local"`` for a Ray of ``workers`` CPUs on this machine; the same results).
 
     ``train``: first retrain the learned comparators into ``out/models`` (never into the
     package), for ``train_steps`` steps each (default: :func:`shipped_steps`, the shipped
@@ -138,7 +167,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             stale[(env_id, name)] = "yes"
             stale_models.append(f"{name} on {env_id}: trained on env revision "
                                 f"{revision}, the env is at {task.ENV_REVISION}")
-    results = run_jobs(jobs, episodes, seed, max_touches, workers, progress)
+    results = run_jobs(jobs, episodes, seed, max_touches, workers, progress, ray=ray)
     for (env_id, name, _), eps in zip(jobs, results, strict=True):
         episodes_all.extend(eps)
         for row in summarize(eps, seed):

@@ -244,6 +244,38 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
     return {"files": files, "curve": curve, "record": record}
 
 
+def _train_files(algo: str, env_id: str, steps: int, seed: int, env_kwargs: dict) -> tuple:
+    # A Ray task: train into a temporary folder on whichever node runs it, and send the
+    # files back (the nodes need not share a file system).
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        res = train(algo, env_id, steps, seed, tmp, progress=False, **env_kwargs)
+        files = {Path(f).name: Path(f).read_bytes() for f in res["files"]}
+    return files, res["curve"], res["record"]
+
+
+def train_on_ray(address: str, algo: str, env_id: str, steps: int, seed: int,
+                 out: str | Path, **env_kwargs) -> dict:
+    """:func:`train` as a Ray task on the cluster at ``address`` (``"local"``: a Ray on
+    this machine; :func:`baselines.cluster.ray_session`); the files are written into
+    ``out`` here. Seeded and on one torch thread, it trains the same policy as in-process
+    (tested)."""
+    from baselines.cluster import ray_session
+
+    _algo_class(algo)                       # a clear error before any cluster starts
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with ray_session(address, 1) as ray:
+        task = ray.remote(num_cpus=1)(_train_files)
+        files, curve, record = ray.get(task.remote(algo, env_id, steps, seed, env_kwargs))
+    paths = []
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+        paths.append(str(out / name))
+    return {"files": paths, "curve": curve, "record": record}
+
+
 _POLICY_MODULES = {"ppo": "stable_baselines3.common.policies",
                    "dqn": "stable_baselines3.dqn.policies",
                    "maskable_ppo": "sb3_contrib.common.maskable.policies",

@@ -113,3 +113,29 @@ def test_training_record_and_plateau_verdicts(tmp_path):
         plateau(flat, window=0.7)
     with pytest.raises(ValueError, match="empty"):
         plateau([])
+
+
+def test_training_as_a_ray_task_trains_the_same_policy(tmp_path):
+    # issue 14: `train --ray` runs the training as a Ray task; seeded, on one torch thread,
+    # it learns exactly the in-process policy.
+    pytest.importorskip("ray")
+    pytest.importorskip("sb3_contrib")
+    import io
+    import zipfile
+
+    import torch
+
+    from baselines.rl import train, train_on_ray
+
+    def weights(path):
+        blob = zipfile.ZipFile(path).read("policy.pth")
+        return torch.load(io.BytesIO(blob), weights_only=True)
+
+    a = train("ppo", "nbt_envs/DoorHandle-v0", 128, 3, tmp_path / "here", progress=False)
+    b = train_on_ray("local", "ppo", "nbt_envs/DoorHandle-v0", 128, 3, tmp_path / "ray")
+    assert a["curve"] == b["curve"]
+    assert sorted(p.split("/")[-1] for p in a["files"]) == \
+        sorted(p.split("/")[-1] for p in b["files"])
+    pa, pb = weights(tmp_path / "here" / "model.zip"), weights(tmp_path / "ray" / "model.zip")
+    assert pa.keys() == pb.keys()
+    assert all(torch.equal(pa[k], pb[k]) for k in pa)

@@ -103,3 +103,33 @@ def test_compare_over_two_processes_gives_the_in_process_results(tmp_path):
     shipped = sum(cmp.model_path(a, e).is_file() for e in cmp.task_ids() for a in cmp.LEARNED)
     assert shipped == 3 * len(cmp.LEARNED)          # every task but MugCupYaw-v0
     assert len(got[1][0]) == len(cmp.task_ids()) * len(cmp.SIMPLE) + shipped
+
+
+def test_compare_on_a_local_ray_gives_the_in_process_results(tmp_path):
+    # issue 14: `compare --quick --ray` equals `compare --quick`, file for file (the
+    # decision times, wall clock, aside), on a local Ray of 2 CPUs.
+    pytest.importorskip("ray")
+    from baselines.cli import main
+
+    def files(out):
+        rows = [{k: v for k, v in r.items() if not k.startswith("decision_ms")}
+                for r in csv.DictReader(open(out / "episodes.csv"))]
+        summary = [r for r in csv.DictReader(open(out / "summary.csv"))
+                   if not r["metric"].startswith("decision_ms")]
+        return rows, summary
+
+    quick = ["compare", "--quick", "--episodes", "1", "--max-touches", "2"]
+    assert main([*quick, "--workers", "1", "--out", str(tmp_path / "here")]) == 0
+    assert main([*quick, "--workers", "2", "--ray", "--out", str(tmp_path / "ray")]) == 0
+    here, there = files(tmp_path / "here"), files(tmp_path / "ray")
+    assert here == there and len(here[0]) > 0
+    assert (tmp_path / "ray" / "training.csv").read_bytes() == \
+        (tmp_path / "here" / "training.csv").read_bytes()
+
+
+def test_a_bad_ray_address_is_a_clear_error(tmp_path):
+    pytest.importorskip("ray")
+    from baselines.cluster import ray_session
+    with pytest.raises(ValueError, match="non-empty string"):
+        with ray_session(""):
+            pass
