@@ -77,10 +77,10 @@ def _machine() -> str:
             f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}")
 
 
-def _progress(total: int, desc: str):
+def _progress(total: int, desc: str, unit: str = "touch"):
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=desc, unit="touch", leave=False)
+    bar = tqdm(total=total, desc=desc, unit=unit, leave=False)
     return bar, bar.update
 
 
@@ -118,7 +118,7 @@ def cmd_bench(args) -> int:
                 ("step_ms", "step median (ms)", ".1f"),
                 ("update_ms", "belief update median (ms)", ".1f")]
     elif args.what == "decide":
-        bar, tick = _progress(len(task.benchmark_tasks()), "tasks")
+        bar, tick = _progress(len(task.benchmark_tasks()), "decide", unit="task")
         rows = bench.bench_decide(seed=args.seed, progress=tick)
         bar.close()
         cols = [("env", "env", ""), ("cells", "cells", "d"), ("candidates", "K", "d"),
@@ -291,6 +291,28 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from baselines import sweep
+    from nbt_envs import task
+
+    envs = args.envs or [t.id for t in task.benchmark_tasks()]
+    n = len(args.algos) * len(envs) * len(args.seeds)
+    bar, tick = _progress(n, "sweep", unit="run")
+    staged = StagedOutput(args.out)
+    with staged as folder:
+        rows = sweep.sweep(args.algos, envs, args.seeds, args.steps, args.episodes, folder,
+                           workers=args.workers, ray=args.ray, progress=tick)
+    bar.close()
+    cols = [("algo", "algo", ""), ("task", "task", ""), ("seed", "seed", "d"),
+            ("steps", "steps", "d"), ("success", "success", ".2f"),
+            ("touches", "touches", ".2f"), ("error_mm", "error mm", ".2f"),
+            ("curve", "curve", "")]
+    print(_table(rows, cols))
+    print(f"machine: {_machine()}")
+    print(f"wrote sweep.csv, sweep.json and one folder per run into {args.out}")
+    return 0
+
+
 def cmd_diagnose(args) -> int:
     from baselines import diagnose
 
@@ -405,6 +427,26 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=_seed, default=0)
     d.add_argument("--json", help="also write the table as JSON to this path")
     d.set_defaults(func=cmd_diagnose)
+    w = sub.add_parser("sweep", help="learned comparators over seeds x algorithms x tasks: "
+                                     "each trained, then evaluated on held-out seeds")
+    w.add_argument("--algos", nargs="+", choices=LEARNED, default=list(LEARNED),
+                   help="algorithms (default: all four)")
+    w.add_argument("--envs", nargs="+", type=_env_id, default=None,
+                   help="tasks (default: every benchmark task)")
+    w.add_argument("--seeds", nargs="+", type=_seed, default=[0, 1, 2],
+                   help="training seeds (default 0 1 2)")
+    w.add_argument("--steps", type=_positive_int, default=50_000,
+                   help="training steps per run (default 50000)")
+    w.add_argument("--episodes", type=_positive_int, default=30,
+                   help="evaluation episodes per run, seeds from 10000 (default 30)")
+    w.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+                   help="runs side by side (default: every core)")
+    w.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="run as Ray tasks on the cluster at ADDRESS, or on a local Ray of "
+                        "--workers CPUs when no address is given (needs the ray extra)")
+    w.add_argument("--out", default="results/sweep", help="output folder (default "
+                                                          "results/sweep)")
+    w.set_defaults(func=cmd_sweep)
     f = sub.add_parser("figures", help="reproduce the papers' results (PNGs + figures.json)")
     f.add_argument("--out", default="results/figures", help="output folder")
     f.set_defaults(func=cmd_figures)

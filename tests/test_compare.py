@@ -133,3 +133,35 @@ def test_a_bad_ray_address_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="non-empty string"):
         with ray_session(""):
             pass
+
+
+def test_a_sweep_trains_and_evaluates_each_run_the_same_here_and_on_ray(tmp_path):
+    # issue 14: seeds x algorithms x tasks as Ray tasks; the rows equal the in-process
+    # ones but for the wall-clock columns.
+    pytest.importorskip("sb3_contrib")
+    from baselines import sweep
+
+    def rows(path):
+        return [{k: v for k, v in r.items() if k not in ("steps_per_s", "wall_s")}
+                for r in csv.DictReader(open(path))]
+
+    args = (["ppo"], ["DoorHandle-v0"], [0, 1], 64, 2)
+    sweep.sweep(*args, tmp_path / "here", workers=1)
+    got = rows(tmp_path / "here" / "sweep.csv")
+    assert [(r["algo"], r["task"], r["seed"]) for r in got] == \
+        [("ppo", "DoorHandle-v0", "0"), ("ppo", "DoorHandle-v0", "1")]
+    assert tuple(next(csv.reader(open(tmp_path / "here" / "sweep.csv")))) == sweep.COLUMNS
+    for seed in (0, 1):
+        folder = tmp_path / "here" / f"ppo-DoorHandle-v0-seed{seed}"
+        assert (folder / "model.zip").is_file() and (folder / "training.json").is_file()
+        eps = list(csv.DictReader(open(folder / "episodes.csv")))
+        assert [int(e["seed"]) for e in eps] == [sweep.EVAL_SEED, sweep.EVAL_SEED + 1]
+    for bad, match in ((([], ["DoorHandle-v0"], [0]), "algos must not be empty"),
+                       ((["sac"], ["DoorHandle-v0"], [0]), "'sac' is not one of"),
+                       ((["ppo"], ["DoorHandle-v0"], [0, 0]), "must not repeat"),
+                       ((["ppo"], ["DoorHandle-v0"], [-1]), "seeds must be integers")):
+        with pytest.raises(ValueError, match=match):
+            sweep.sweep(*bad, 64, 1, tmp_path / "bad")
+    pytest.importorskip("ray")
+    sweep.sweep(*args, tmp_path / "ray", workers=2, ray="local")
+    assert rows(tmp_path / "ray" / "sweep.csv") == got

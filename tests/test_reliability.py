@@ -470,7 +470,7 @@ def test_compare_train_writes_models_under_the_output_folder(tmp_path, monkeypat
 
 def test_the_precompute_is_the_same_on_one_thread_or_several(monkeypatch):
     monkeypatch.setenv("NBT_ENVS_CACHE", "off")
-    spec = task.get("mug_cup")
+    spec = task.get("door_handle")        # 68 templates: the threads split them too
     got = {}
     for threads in ("1", "3"):
         monkeypatch.setenv("NBT_ENVS_THREADS", threads)
