@@ -54,7 +54,7 @@ def model_path(algo: str, env_id: str, root: Path = MODELS) -> Path:
     return root / f"{algo}-{env_id.split('/')[1]}" / "model.zip"
 
 
-def _run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches) -> list:
+def run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches) -> list:
     """One agent on one task for ``episodes`` seeds, in a fresh env: the same episodes
     whichever process runs it (every episode is reset with its own seed)."""
     kwargs = {} if max_touches is None else {"max_touches": max_touches}
@@ -73,7 +73,7 @@ def _ray_jobs(jobs, episodes: int, seed: int, max_touches, address: str, workers
     from baselines.cluster import ray_session
 
     with ray_session(address, workers) as ray:
-        remote = ray.remote(num_cpus=1)(_run_job)
+        remote = ray.remote(num_cpus=1)(run_job)
         refs = [remote.remote(*job, episodes, seed, max_touches) for job in jobs]
         where = {ref: k for k, ref in enumerate(refs)}
         out = [None] * len(jobs)
@@ -100,7 +100,7 @@ def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
     if workers <= 1 or len(jobs) <= 1:
         out = []
         for job in jobs:
-            out.append(_run_job(*job, episodes, seed, max_touches))
+            out.append(run_job(*job, episodes, seed, max_touches))
             if progress is not None:
                 progress(episodes)
         return out
@@ -113,7 +113,7 @@ def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
         gym.make(env_id).close()
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
-        futures = {pool.submit(_run_job, *job, episodes, seed, max_touches): k
+        futures = {pool.submit(run_job, *job, episodes, seed, max_touches): k
                    for k, job in enumerate(jobs)}
         out = [None] * len(jobs)
         for f in as_completed(futures):

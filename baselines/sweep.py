@@ -28,12 +28,12 @@ the evaluation episodes; curve: the learning curve's plateau verdict)."""
 
 
 def _job(algo: str, env_id: str, seed: int, steps: int, episodes: int) -> tuple:
-    from baselines.compare import _run_job
+    from baselines.compare import run_job
     from baselines.rl import train, verdict
 
     with tempfile.TemporaryDirectory() as tmp:
         res = train(algo, env_id, steps, seed, tmp, progress=False)
-        eps = _run_job(env_id, algo, str(Path(tmp) / "model.zip"), episodes, EVAL_SEED, None)
+        eps = run_job(env_id, algo, str(Path(tmp) / "model.zip"), episodes, EVAL_SEED, None)
         files = {Path(f).name: Path(f).read_bytes() for f in res["files"]}
     rec = res["record"]
     row = {"algo": algo, "task": env_id.split("/")[1], "seed": seed, "steps": steps,
