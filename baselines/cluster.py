@@ -39,3 +39,44 @@ def ray_session(address: str, cpus: int = 1):
     finally:
         if started:
             ray.shutdown()
+
+
+def map_jobs(fn, jobs, workers: int = 1, ray: str | None = None, progress=None,
+             step: int = 1) -> list:
+    """``[fn(*job) for job in jobs]``, in the jobs' order: in this process (``workers`` 1,
+    or a single job), over a pool of ``workers`` fresh processes (spawned, so no state is
+    shared), or as Ray tasks of one CPU each (``ray``: a cluster's address, or ``"local"``
+    for a Ray of ``workers`` CPUs: :func:`ray_session`). ``progress(step)`` as each job
+    finishes. ``fn`` must be importable by name (a module-level function)."""
+    jobs = list(jobs)
+    out = [None] * len(jobs)
+
+    def done(k, value):
+        out[k] = value
+        if progress is not None:
+            progress(step)
+
+    if ray is not None:
+        with ray_session(ray, workers) as r:
+            remote = r.remote(num_cpus=1)(fn)
+            refs = [remote.remote(*job) for job in jobs]
+            where = {ref: k for k, ref in enumerate(refs)}
+            pending = list(refs)
+            while pending:
+                finished, pending = r.wait(pending, num_returns=1)
+                for ref in finished:
+                    done(where[ref], r.get(ref))
+        return out
+    if workers <= 1 or len(jobs) <= 1:
+        for k, job in enumerate(jobs):
+            done(k, fn(*job))
+        return out
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        futures = {pool.submit(fn, *job): k for k, job in enumerate(jobs)}
+        for f in as_completed(futures):
+            done(futures[f], f.result())
+    return out

@@ -65,62 +65,21 @@ def run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches
     return eps
 
 
-def _ray_jobs(jobs, episodes: int, seed: int, max_touches, address: str, workers: int,
-              progress=None) -> list:
-    """:func:`run_jobs` as Ray tasks, one CPU each, on the cluster at ``address`` or on a
-    local Ray of ``workers`` CPUs (``"local"``; :func:`baselines.cluster.ray_session`).
-    The results are those of the in-process run: a job depends on its seeds only."""
-    from baselines.cluster import ray_session
-
-    with ray_session(address, workers) as ray:
-        remote = ray.remote(num_cpus=1)(run_job)
-        refs = [remote.remote(*job, episodes, seed, max_touches) for job in jobs]
-        where = {ref: k for k, ref in enumerate(refs)}
-        out = [None] * len(jobs)
-        pending = list(refs)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                out[where[ref]] = ray.get(ref)
-                if progress is not None:
-                    progress(episodes)
-        return out
-
-
 def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
              progress=None, ray: str | None = None) -> list:
     """The episodes of each ``(env_id, agent, model)`` job, in the jobs' order: in this
-    process (``workers`` 1) or over a pool of ``workers`` fresh processes (spawned, so no
-    state is shared), one job at a time each, or as Ray tasks (``ray``: a cluster's
-    address, or ``"local"``: :func:`_ray_jobs`); ``progress(n)`` as jobs finish."""
-    if ray is not None:
-        for env_id in dict.fromkeys(job[0] for job in jobs):
-            gym.make(env_id).close()        # warm this machine's disk cache first
-        return _ray_jobs(jobs, episodes, seed, max_touches, ray, workers, progress)
-    if workers <= 1 or len(jobs) <= 1:
-        out = []
-        for job in jobs:
-            out.append(run_job(*job, episodes, seed, max_touches))
-            if progress is not None:
-                progress(episodes)
-        return out
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    process, over ``workers`` spawned processes, or as Ray tasks (``ray``: a cluster's
+    address, or ``"local"``), :func:`baselines.cluster.map_jobs`; the same results, a job
+    depending on its seeds only. ``progress(episodes)`` as jobs finish."""
+    from baselines.cluster import map_jobs
 
-    # Warm the disk cache here first, so the workers read the tables instead of each
-    # computing them (a no-op when they are cached or the cache is off).
-    for env_id in dict.fromkeys(job[0] for job in jobs):
-        gym.make(env_id).close()
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
-        futures = {pool.submit(run_job, *job, episodes, seed, max_touches): k
-                   for k, job in enumerate(jobs)}
-        out = [None] * len(jobs)
-        for f in as_completed(futures):
-            out[futures[f]] = f.result()
-            if progress is not None:
-                progress(episodes)
-    return out
+    if ray is not None or (workers > 1 and len(jobs) > 1):
+        # Warm this machine's disk cache first, so the workers read the tables instead of
+        # each computing them (a no-op when they are cached or the cache is off).
+        for env_id in dict.fromkeys(job[0] for job in jobs):
+            gym.make(env_id).close()
+    return map_jobs(run_job, [(*job, episodes, seed, max_touches) for job in jobs],
+                    workers, ray, progress, step=episodes)
 
 
 def compare(episodes: int, seed: int, out: str | Path, train: bool = False,

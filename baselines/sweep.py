@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from baselines.cluster import map_jobs
 from baselines.io import write_csv
 
 EVAL_SEED = 10_000
@@ -77,7 +78,7 @@ def sweep(algos, env_ids, seeds, steps: int, episodes: int, out: str | Path,
             raise ValueError(f"seeds must be integers >= 0, got {s!r}")
     jobs = [(a, e, int(s), int(steps), int(episodes)) for e in env_ids for a in algos
             for s in seeds]
-    results = _run(jobs, workers, ray, progress)
+    results = map_jobs(_job, jobs, workers, ray, progress)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -92,41 +93,3 @@ def sweep(algos, env_ids, seeds, steps: int, episodes: int, out: str | Path,
     (out / "sweep.json").write_text(json.dumps({"rows": rows, "eval_seed": EVAL_SEED},
                                                indent=1))
     return rows
-
-
-def _run(jobs, workers: int, ray: str | None, progress) -> list:
-    if ray is not None:
-        from baselines.cluster import ray_session
-
-        with ray_session(ray, workers) as r:
-            remote = r.remote(num_cpus=1)(_job)
-            refs = [remote.remote(*job) for job in jobs]
-            where = {ref: k for k, ref in enumerate(refs)}
-            out = [None] * len(jobs)
-            pending = list(refs)
-            while pending:
-                done, pending = r.wait(pending, num_returns=1)
-                for ref in done:
-                    out[where[ref]] = r.get(ref)
-                    if progress is not None:
-                        progress(1)
-            return out
-    if workers <= 1 or len(jobs) <= 1:
-        out = []
-        for job in jobs:
-            out.append(_job(*job))
-            if progress is not None:
-                progress(1)
-        return out
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
-        futures = {pool.submit(_job, *job): k for k, job in enumerate(jobs)}
-        out = [None] * len(jobs)
-        for f in as_completed(futures):
-            out[futures[f]] = f.result()
-            if progress is not None:
-                progress(1)
-    return out

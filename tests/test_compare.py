@@ -84,21 +84,23 @@ def test_shipped_comparators_match_their_documented_training():
             RLAgent(env, algo, folder / "model.zip")
 
 
+def _files(out):
+    # compare's episodes and summary, without the wall-clock decision times.
+    rows = [{k: v for k, v in r.items() if not k.startswith("decision_ms")}
+            for r in csv.DictReader(open(out / "episodes.csv"))]
+    summary = [r for r in csv.DictReader(open(out / "summary.csv"))
+               if not r["metric"].startswith("decision_ms")]
+    return rows, summary
+
+
 def test_compare_over_two_processes_gives_the_in_process_results(tmp_path):
     # The shipped comparators included: every (task, agent) job in a fresh spawned process
     # against all of them in this one. Everything but the wall-clock decision times agrees.
-    def files(out):
-        rows = [{k: v for k, v in r.items() if not k.startswith("decision_ms")}
-                for r in csv.DictReader(open(out / "episodes.csv"))]
-        summary = [r for r in csv.DictReader(open(out / "summary.csv"))
-                   if not r["metric"].startswith("decision_ms")]
-        return rows, summary
-
     got = {}
     for workers in (1, 2):
         out = tmp_path / f"w{workers}"
         cmp.compare(1, 5, out, max_touches=3, log=lambda m: None, workers=workers)
-        got[workers] = files(out)
+        got[workers] = _files(out)
     assert got[1] == got[2]
     shipped = sum(cmp.model_path(a, e).is_file() for e in cmp.task_ids() for a in cmp.LEARNED)
     assert shipped == 3 * len(cmp.LEARNED)          # every task but MugCupYaw-v0
@@ -111,17 +113,10 @@ def test_compare_on_a_local_ray_gives_the_in_process_results(tmp_path):
     pytest.importorskip("ray")
     from baselines.cli import main
 
-    def files(out):
-        rows = [{k: v for k, v in r.items() if not k.startswith("decision_ms")}
-                for r in csv.DictReader(open(out / "episodes.csv"))]
-        summary = [r for r in csv.DictReader(open(out / "summary.csv"))
-                   if not r["metric"].startswith("decision_ms")]
-        return rows, summary
-
     quick = ["compare", "--quick", "--episodes", "1", "--max-touches", "2"]
     assert main([*quick, "--workers", "1", "--out", str(tmp_path / "here")]) == 0
     assert main([*quick, "--workers", "2", "--ray", "--out", str(tmp_path / "ray")]) == 0
-    here, there = files(tmp_path / "here"), files(tmp_path / "ray")
+    here, there = _files(tmp_path / "here"), _files(tmp_path / "ray")
     assert here == there and len(here[0]) > 0
     assert (tmp_path / "ray" / "training.csv").read_bytes() == \
         (tmp_path / "here" / "training.csv").read_bytes()
