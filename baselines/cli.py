@@ -301,8 +301,12 @@ def cmd_sweep(args) -> int:
     staged = StagedOutput(args.out)
     with staged as folder:
         rows = sweep.sweep(args.algos, envs, args.seeds, args.steps, args.episodes, folder,
-                           workers=args.workers, ray=args.ray, progress=tick)
+                           workers=args.workers, ray=args.ray, progress=tick,
+                           eval_seed=args.eval_seed)
     bar.close()
+    if args.ship:
+        shipped = sweep.ship(args.out, args.ship)
+        print(f"shipped {len(shipped)} models (median seed by validation) into {args.ship}")
     cols = [("algo", "algo", ""), ("task", "task", ""), ("seed", "seed", "d"),
             ("steps", "steps", "d"), ("success", "success", ".2f"),
             ("touches", "touches", ".2f"), ("error_mm", "error mm", ".2f"),
@@ -435,10 +439,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="tasks (default: every benchmark task)")
     w.add_argument("--seeds", nargs="+", type=_seed, default=[0, 1, 2],
                    help="training seeds (default 0 1 2)")
-    w.add_argument("--steps", type=_positive_int, default=50_000,
-                   help="training steps per run (default 50000)")
+    w.add_argument("--steps", type=_positive_int, default=None,
+                   help="training steps per run (default: each algorithm's shipped budget, "
+                        "n_timesteps in baselines/zoo/<algo>.yml)")
     w.add_argument("--episodes", type=_positive_int, default=30,
-                   help="evaluation episodes per run, seeds from 10000 (default 30)")
+                   help="evaluation episodes per run (default 30)")
+    w.add_argument("--eval-seed", type=_seed, default=0,
+                   help="first evaluation seed (default 0: compare's episodes)")
+    w.add_argument("--ship", metavar="MODELS", default=None,
+                   help="then write the shipped comparators into MODELS: the median seed "
+                        "by validation return, every seed's records beside it")
     w.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                    help="runs side by side (default: every core)")
     w.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",

@@ -3,12 +3,13 @@
 * ``ppo``, ``dqn``: on :class:`~nbt_envs.wrappers.BeliefFeatures` (the same belief NBT
   uses, summarised);
 * ``maskable_ppo``: the same, with ``action_masks()`` (sb3-contrib's MaskablePPO);
-* ``recurrent_ppo``: on the raw readings (the latest reading and action,
-  :class:`~nbt_envs.wrappers.TouchHistory` with ``k=1``), an LSTM policy keeping the history.
+* ``recurrent_ppo``: on the raw readings (the latest reading and the action that took
+  it, :class:`~nbt_envs.wrappers.ReadingAndAction`), an LSTM policy keeping the history.
 
 They train on :class:`~nbt_envs.wrappers.EntropyReward` (entropy reduction minus 0.5 bit
-per touch): the env's KL reward does not telescope, and a first PPO run learned to
-stretch episodes to the touch limit to collect it.
+per touch, which telescopes). Their hyperparameters, wrappers and budgets are RL Zoo
+files (:mod:`baselines.zoo`); :func:`train` is a thin layer over Stable-Baselines3 that
+keeps the checkpoint best on held-out validation seeds (SB3's ``EvalCallback``).
 
 A model zip holds pickles, so SB3's loader runs whatever a crafted file carries;
 :class:`RLAgent` loads weights and plain data instead (:func:`load_policy`), and SB3's
@@ -28,7 +29,7 @@ import nbt_envs  # registers the ids
 from baselines.io import moving_mean, save_figure, write_csv
 from nbt_envs.envs.base import as_touch_env
 from nbt_envs.task import ENV_REVISION
-from nbt_envs.wrappers import BeliefFeatures, EntropyReward, TouchHistory
+from nbt_envs.wrappers import BeliefFeatures, ReadingAndAction
 
 ALGOS: tuple[str, ...] = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
 """The learned comparators, by algorithm (the one list: the command line and
@@ -56,44 +57,52 @@ def _algo_class(algo: str):
 
 
 def features(algo: str, env: gym.Env) -> gym.Env:
-    """The observation wrapper the algorithm learns on."""
+    """The observation wrapper the algorithm learns on (the last ``env_wrapper`` of its
+    hyperparameter file; tested to agree)."""
     if algo == "recurrent_ppo":
-        return TouchHistory(env, k=1)
+        return ReadingAndAction(env)
     return BeliefFeatures(env)
 
 
 TOUCH_COST = 0.5
-"""Bits charged per touch in the training reward (:class:`EntropyReward`)."""
+"""Bits charged per touch in the training reward (:class:`EntropyReward`; the files in
+:mod:`baselines.zoo` set it, tested to agree)."""
 PLATEAU_BATCH = 100
 """Bootstrap resamples :func:`plateau` draws at a time (bounds its memory)."""
+VALIDATION_SEED = 20_000
+"""The validation episodes' first seed: every evaluation of a training run resets its
+validation env to ``VALIDATION_SEED`` (the same episodes each time), held out from the
+training episodes and from the sweep's and compare's evaluation seeds."""
+VALIDATION_EPISODES = 20
+EVALUATIONS = 8
+"""Validation evaluations per training run (every ``steps // EVALUATIONS`` steps)."""
+
+
+def config(algo: str, env_id: str) -> dict:
+    """``algo``'s RL Zoo entry for ``env_id`` (:func:`baselines.zoo.hyperparameters`)."""
+    from baselines.zoo import hyperparameters
+
+    _algo_class(algo)
+    return hyperparameters(algo, task_id(env_id))
+
+
+def task_id(env_id: str) -> str:
+    """The registered id of a task given by id or short name."""
+    from nbt_envs import task
+    return task.get(env_id).id
 
 
 def make_env(algo: str, env_id: str, **env_kwargs) -> gym.Env:
-    """The training env of ``algo``: the task, the training reward (entropy reduction
-    minus a touch cost, :class:`~nbt_envs.wrappers.EntropyReward`), its feature wrapper,
-    SB3's Monitor, and for MaskablePPO the action masker."""
+    """The training env of ``algo``: the task, the wrappers of its hyperparameter file
+    (the training reward, :class:`~nbt_envs.wrappers.EntropyReward`, and the features),
+    then SB3's Monitor. MaskablePPO reads the masks through the wrappers
+    (``env.get_wrapper_attr("action_masks")``), as RL Zoo's env would give them."""
     _require()
     from stable_baselines3.common.monitor import Monitor
-    env = Monitor(features(algo, EntropyReward(gym.make(env_id, **env_kwargs), TOUCH_COST)))
-    if algo == "maskable_ppo":
-        from sb3_contrib.common.wrappers import ActionMasker
-        env = ActionMasker(env, lambda e: e.unwrapped.action_masks())
-    return env
 
-
-def _hyper(algo: str, steps: int) -> dict:
-    # Small, documented defaults sized for the tasks' short episodes (<= 10 touches).
-    if algo == "dqn":
-        return {"learning_starts": min(500, max(steps // 10, 1)), "buffer_size": 50_000,
-                "exploration_fraction": 0.3, "target_update_interval": 500,
-                "train_freq": 4, "batch_size": 64}
-    n_steps = 256 if steps >= 2048 else max(32, steps // 4)
-    hyper = {"n_steps": n_steps, "batch_size": min(64, n_steps), "ent_coef": 0.01}
-    if algo == "recurrent_ppo":
-        # A 64-unit LSTM: episodes are at most a few dozen steps, and sb3-contrib's
-        # default 256 units made a 4x slower learner and 11-15 MB model files.
-        hyper["policy_kwargs"] = {"lstm_hidden_size": 64}
-    return hyper
+    from baselines.zoo import wrap
+    return Monitor(wrap(gym.make(task_id(env_id), **env_kwargs),
+                        config(algo, env_id).get("env_wrapper")))
 
 
 def plateau(curve: list[dict], window: float = 0.2, tolerance: float | None = None,
@@ -154,16 +163,59 @@ def _try_plateau(curve, seed):
         return None      # too short a training to judge
 
 
-def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
-          progress: bool = True, **env_kwargs) -> dict:
-    """Train ``algo`` on ``env_id`` for ``steps`` env steps, seeded; write ``model.zip``,
-    ``learning_curve.csv`` (per episode: steps so far, reward, touches) and
-    ``learning_curve.png`` (with matplotlib) and ``training.json`` (the command's
-    arguments, versions, wall time and :func:`plateau`) into ``out``. Returns the paths,
-    the curve and the training record."""
+def _evaluation_callback(algo: str, eval_env, every: int, episodes: int, folder: Path):
+    """SB3's ``EvalCallback`` (sb3-contrib's ``MaskableEvalCallback`` for MaskablePPO,
+    which evaluates with the masks) saving the best checkpoint to ``folder``, with the
+    validation env reset to :data:`VALIDATION_SEED` before each evaluation, so every
+    checkpoint is judged on the same episodes."""
+    if algo == "maskable_ppo":
+        from sb3_contrib.common.maskable.callbacks import MaskableEvalCallback as Base
+    else:
+        from stable_baselines3.common.callbacks import EvalCallback as Base
+
+    class SameEpisodes(Base):
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(VALIDATION_SEED)
+                self.eval_env.action_space.seed(VALIDATION_SEED)
+            return super()._on_step()
+
+    return SameEpisodes(eval_env, n_eval_episodes=episodes, eval_freq=every,
+                        best_model_save_path=str(folder), log_path=str(folder / "evaluations"),
+                        deterministic=True, verbose=0, warn=False)
+
+
+def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
+          out: str | Path = "results/train", progress: bool = True,
+          validation_episodes: int = VALIDATION_EPISODES, evaluations: int = EVALUATIONS,
+          **env_kwargs) -> dict:
+    """Train ``algo`` on ``env_id`` for ``steps`` env steps (None: the shipped budget,
+    ``n_timesteps`` of its RL Zoo file), seeded, with the file's hyperparameters and
+    wrappers. ``evaluations`` times during training the policy is evaluated
+    (deterministic) on ``validation_episodes`` held-out episodes (seeds from
+    :data:`VALIDATION_SEED`, the same ones each time), and the best checkpoint is kept.
+
+    Writes into ``out``: ``model.zip`` (the best checkpoint on validation),
+    ``evaluations.csv`` (per evaluation: steps, mean and std of the validation return,
+    mean episode length), ``learning_curve.csv`` (per training episode: steps so far,
+    reward, touches), ``learning_curve.png`` (with matplotlib) and ``training.json`` (the
+    arguments, hyperparameters, versions, wall time, the validation record and
+    :func:`plateau`'s verdict on the learning curve). Returns the paths, the curve and
+    the record."""
     cls = _algo_class(algo)
+    env_id = task_id(env_id)
+    cfg = config(algo, env_id)
+    steps = int(cfg["n_timesteps"]) if steps is None else steps
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+    for name, v in (("validation_episodes", validation_episodes),
+                    ("evaluations", evaluations)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    if evaluations > steps:
+        raise ValueError(f"evaluations must be <= steps ({steps}), got {evaluations}")
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     # One thread: the policies are small, and training runs side by side on few cores.
     torch.set_num_threads(1)
@@ -199,23 +251,41 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
             if self.bar is not None:
                 self.bar.close()
 
-    policy = "MlpLstmPolicy" if algo == "recurrent_ppo" else "MlpPolicy"
-    hyper = _hyper(algo, steps)
-    model = cls(policy, env, seed=seed, verbose=0, device="cpu", **hyper)
-    start = time.perf_counter()
-    model.learn(total_timesteps=steps, callback=Curve())
-    wall = time.perf_counter() - start
+    hyper = {k: v for k, v in cfg.items() if k not in ("n_timesteps", "policy", "env_wrapper")}
+    every = max(steps // evaluations, 1)
+    with _quiet_eval_warnings():
+        evaluator = _evaluation_callback(algo, make_env(algo, env_id, **env_kwargs), every,
+                                         validation_episodes, out)
+        model = cls(cfg["policy"], env, seed=seed, verbose=0, device="cpu", **hyper)
+        start = time.perf_counter()
+        model.learn(total_timesteps=steps, callback=CallbackList([Curve(), evaluator]))
+        wall = time.perf_counter() - start
     model_path = out / "model.zip"
-    model.save(model_path)
+    (out / "best_model.zip").replace(model_path)
+    (out / "evaluations.npz").unlink(missing_ok=True)      # its content is evaluations.csv
+    evals = [{"timesteps": int(t), "mean_return": round(float(np.mean(r)), 4),
+              "std_return": round(float(np.std(r)), 4),
+              "mean_length": round(float(np.mean(n)), 3)}
+             for t, r, n in zip(evaluator.evaluations_timesteps, evaluator.evaluations_results,
+                                evaluator.evaluations_length, strict=True)]
+    best = max(evals, key=lambda e: e["mean_return"])       # the first of equals, as SB3
     write_csv(out / "learning_curve.csv", curve, ["timesteps", "reward", "touches"])
-    files = [str(model_path), str(out / "learning_curve.csv")]
+    write_csv(out / "evaluations.csv", evals, ["timesteps", "mean_return", "std_return",
+                                               "mean_length"])
+    files = [str(model_path), str(out / "learning_curve.csv"), str(out / "evaluations.csv")]
     import sb3_contrib
     import stable_baselines3
     record = {"algo": algo, "env": env_id, "steps": int(steps), "seed": int(seed),
-              "env_kwargs": env_kwargs, "policy": policy, "hyperparameters": hyper,
+              "env_kwargs": env_kwargs, "policy": cfg["policy"], "hyperparameters": hyper,
+              "env_wrapper": cfg.get("env_wrapper"),
+              "config": f"baselines/zoo/{Path(_zoo_file(algo)).name}",
               "env_revision": ENV_REVISION,
               "touch_cost": TOUCH_COST, "episodes": len(curve), "wall_s": round(wall, 1),
               "steps_per_s": round(steps / wall, 1),
+              "validation": {"seed": VALIDATION_SEED, "episodes": int(validation_episodes),
+                             "every": every, "best_timesteps": best["timesteps"],
+                             "best_mean_return": best["mean_return"],
+                             "final_mean_return": evals[-1]["mean_return"]},
               "versions": {"stable_baselines3": stable_baselines3.__version__,
                            "sb3_contrib": sb3_contrib.__version__,
                            "torch": torch.__version__, "nbt_envs": nbt_envs.__version__},
@@ -229,19 +299,47 @@ def train(algo: str, env_id: str, steps: int, seed: int, out: str | Path,
         import matplotlib.pyplot as plt
         if curve:
             t = np.array([c["timesteps"] for c in curve])
-            fig, ax = plt.subplots(1, 2, figsize=(8, 3))
-            for a, key in zip(ax, ("reward", "touches"), strict=True):
+            fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
+            for a, key, label in zip(ax, ("reward", "touches"),
+                                     ("episode return [bits]", "touches per episode"),
+                                     strict=True):
                 v = np.array([c[key] for c in curve], dtype=float)
-                a.plot(t, v, ".", alpha=0.3)
-                a.plot(*moving_mean(t, v, 20), "-")
-                a.set_xlabel("steps")
-                a.set_ylabel(key)
-            fig.suptitle(f"{algo} on {env_id}")
+                a.plot(t, v, ".", alpha=0.25, color="0.6", label="training episode")
+                a.plot(*moving_mean(t, v, 20), "-", color="C0", label="moving mean (20)")
+                a.set_xlabel("training steps")
+                a.set_ylabel(label)
+            et = [e["timesteps"] for e in evals]
+            ax[0].plot(et, [e["mean_return"] for e in evals], "s--", color="C1",
+                       label=f"validation mean ({validation_episodes} episodes)")
+            ax[0].axvline(best["timesteps"], color="C1", ls=":", label="kept checkpoint")
+            ax[1].plot(et, [e["mean_length"] for e in evals], "s--", color="C1")
+            ax[0].legend(fontsize=7)
+            fig.suptitle(f"{algo} on {env_id}, seed {seed}")
+            fig.tight_layout()
             save_figure(fig, out / "learning_curve.png")
+            plt.close(fig)
             files.append(str(out / "learning_curve.png"))
     except ImportError:
         pass
     return {"files": files, "curve": curve, "record": record}
+
+
+def _zoo_file(algo: str) -> Path:
+    from baselines.zoo import config_path
+    return config_path(algo)
+
+
+class _quiet_eval_warnings:
+    # EvalCallback warns when the train and eval envs' wrappers differ by type; they are
+    # built by the same function here.
+    def __enter__(self):
+        import warnings
+        self._ctx = warnings.catch_warnings()
+        self._ctx.__enter__()
+        warnings.filterwarnings("ignore", message=".*Training and eval env are not of the same")
+
+    def __exit__(self, *exc):
+        return self._ctx.__exit__(*exc)
 
 
 def _train_files(algo: str, env_id: str, steps: int, seed: int, env_kwargs: dict) -> tuple:
@@ -388,13 +486,11 @@ class RLAgent:
     def reset(self) -> None:
         self._state = None
         self._start = np.ones((1,), dtype=bool)
-        if isinstance(self.wrapper, TouchHistory):
-            self.wrapper.clear()
         self._last = None
 
     def act(self, obs, info=None) -> int:
-        if isinstance(self.wrapper, TouchHistory):
-            feats = self.wrapper.record(obs, self._last)
+        if isinstance(self.wrapper, ReadingAndAction):
+            feats = self.wrapper.features(obs, self._last)
         else:
             feats = self.wrapper.observation(obs)
         kwargs = {"deterministic": True}

@@ -3,10 +3,15 @@ and then evaluated on held-out seeds, in this process, on local processes, or as
 on a cluster (:mod:`baselines.cluster`).
 
 Every (algorithm, task, seed) is one job: train (:func:`baselines.rl.train`, seeded, one
-torch thread) into a temporary folder on whichever machine runs it, evaluate the final
-model on ``episodes`` seeds from :data:`EVAL_SEED` (never a training seed), and send back
-the files and the episodes. The results do not depend on where a job ran (tested: a
-local Ray against this process), the wall-clock columns aside.
+torch thread, keeping the checkpoint best on the validation seeds) into a temporary folder
+on whichever machine runs it, evaluate that checkpoint on ``episodes`` seeds from
+``eval_seed`` (by default ``compare``'s: 0, 1, ...), and send back the files and the
+episodes. The results do not depend on where a job ran (tested: a local Ray against this
+process), the wall-clock columns aside.
+
+:func:`ship` turns a sweep into the shipped comparators: per algorithm and task, the
+median seed by validation return is the shipped model, and every seed's training record
+and evaluation episodes go beside it (``compare`` reports them across seeds).
 """
 
 from __future__ import annotations
@@ -20,29 +25,36 @@ import numpy as np
 from baselines.cluster import map_jobs
 from baselines.io import write_csv
 
-EVAL_SEED = 10_000
-"""The first evaluation seed: episodes ``EVAL_SEED, EVAL_SEED + 1, ...`` (held out)."""
+EVAL_SEED = 0
+"""The default first evaluation seed: ``compare``'s episodes (0, 1, ...), so the shipped
+seed's evaluation is the very episodes ``compare`` runs. Training starts its episodes
+from its own seed and continues the stream; validation uses
+:data:`baselines.rl.VALIDATION_SEED` onwards."""
 COLUMNS = ("algo", "task", "seed", "steps", "episodes", "success", "touches", "error_mm",
-           "model_correct", "curve", "steps_per_s", "wall_s")
+           "model_correct", "validation_return", "best_timesteps", "curve", "steps_per_s",
+           "wall_s")
 """The columns of ``sweep.csv`` (one row per job; success .. model_correct are means over
-the evaluation episodes; curve: the learning curve's plateau verdict)."""
+the evaluation episodes; validation_return: the kept checkpoint's mean validation return,
+best_timesteps its step; curve: the learning curve's plateau verdict)."""
 
 
-def _job(algo: str, env_id: str, seed: int, steps: int, episodes: int) -> tuple:
+def _job(algo: str, env_id: str, seed: int, steps, episodes: int, eval_seed: int) -> tuple:
     from baselines.compare import run_job
     from baselines.rl import train, verdict
 
     with tempfile.TemporaryDirectory() as tmp:
         res = train(algo, env_id, steps, seed, tmp, progress=False)
-        eps = run_job(env_id, algo, str(Path(tmp) / "model.zip"), episodes, EVAL_SEED, None)
+        eps = run_job(env_id, algo, str(Path(tmp) / "model.zip"), episodes, eval_seed, None)
         files = {Path(f).name: Path(f).read_bytes() for f in res["files"]}
     rec = res["record"]
-    row = {"algo": algo, "task": env_id.split("/")[1], "seed": seed, "steps": steps,
+    row = {"algo": algo, "task": env_id.split("/")[1], "seed": seed, "steps": rec["steps"],
            "episodes": episodes,
            "success": float(np.mean([e.success for e in eps])),
            "touches": float(np.mean([e.touches for e in eps])),
            "error_mm": float(np.mean([e.error_mm for e in eps])),
            "model_correct": float(np.mean([e.model_correct for e in eps])),
+           "validation_return": rec["validation"]["best_mean_return"],
+           "best_timesteps": rec["validation"]["best_timesteps"],
            "curve": "" if rec["plateau"] is None else verdict(rec["plateau"]),
            "steps_per_s": rec["steps_per_s"], "wall_s": rec["wall_s"]}
     return files, row, [e.row() for e in eps]
@@ -61,10 +73,13 @@ def _check(name: str, values, allowed=None) -> list:
     return values
 
 
-def sweep(algos, env_ids, seeds, steps: int, episodes: int, out: str | Path,
-          workers: int = 1, ray: str | None = None, progress=None) -> list[dict]:
-    """Train and evaluate every (algo, task, seed); write ``out/<algo>-<task>-seed<k>/``
-    (the training's files and ``episodes.csv``), ``out/sweep.csv`` and ``sweep.json``.
+def sweep(algos, env_ids, seeds, steps: int | None, episodes: int, out: str | Path,
+          workers: int = 1, ray: str | None = None, progress=None,
+          eval_seed: int = EVAL_SEED) -> list[dict]:
+    """Train and evaluate every (algo, task, seed) for ``steps`` steps (None: each
+    algorithm's shipped budget, its RL Zoo file's ``n_timesteps``); write
+    ``out/<algo>-<task>-seed<k>/`` (the training's files and ``episodes.csv``),
+    ``out/sweep.csv`` and ``sweep.json``.
     ``workers`` local processes side by side (spawned), or Ray tasks (``ray``: a cluster's
     address, or ``"local"`` for a Ray of ``workers`` CPUs). Returns the rows."""
     from baselines.rl import ALGOS
@@ -76,8 +91,14 @@ def sweep(algos, env_ids, seeds, steps: int, episodes: int, out: str | Path,
     for s in seeds:
         if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
             raise ValueError(f"seeds must be integers >= 0, got {s!r}")
-    jobs = [(a, e, int(s), int(steps), int(episodes)) for e in env_ids for a in algos
-            for s in seeds]
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
+                              or steps < 1):
+        raise ValueError(f"steps must be an integer >= 1 or None, got {steps!r}")
+    if isinstance(eval_seed, bool) or not isinstance(eval_seed, (int, np.integer)) \
+            or eval_seed < 0:
+        raise ValueError(f"eval_seed must be an integer >= 0, got {eval_seed!r}")
+    jobs = [(a, e, int(s), None if steps is None else int(steps), int(episodes),
+             int(eval_seed)) for e in env_ids for a in algos for s in seeds]
     results = map_jobs(_job, jobs, workers, ray, progress)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -90,6 +111,59 @@ def sweep(algos, env_ids, seeds, steps: int, episodes: int, out: str | Path,
         write_csv(folder / "episodes.csv", eps, list(eps[0]) if eps else [])
         rows.append(row)
     write_csv(out / "sweep.csv", rows, COLUMNS)
-    (out / "sweep.json").write_text(json.dumps({"rows": rows, "eval_seed": EVAL_SEED},
+    (out / "sweep.json").write_text(json.dumps({"rows": rows, "eval_seed": int(eval_seed)},
                                                indent=1))
     return rows
+
+
+SEED_FILES = ("training.json", "learning_curve.csv", "evaluations.csv", "episodes.csv")
+"""What :func:`ship` keeps of every seed (all but the model: one model per algorithm and
+task is shipped)."""
+
+
+def median_seed(rows: list[dict]) -> dict:
+    """The row of the median seed by validation return (of an odd count the middle one;
+    of an even count the lower middle; ties broken by the lower seed)."""
+    order = sorted(rows, key=lambda r: (float(r["validation_return"]), int(r["seed"])))
+    return order[(len(order) - 1) // 2]
+
+
+def ship(swept: str | Path, models: str | Path) -> list[dict]:
+    """The shipped comparators from the sweep in ``swept``: for each (algorithm, task),
+    ``models/<algo>-<task>/`` gets the median seed's (:func:`median_seed`) model, training
+    record and curves, ``seeds/seed<k>/`` with every seed's :data:`SEED_FILES`, and
+    ``seeds.csv`` (the sweep's rows, with ``shipped`` marking the chosen seed). Returns
+    the shipped rows."""
+    import csv
+    import shutil
+
+    swept, models = Path(swept), Path(models)
+    if not (swept / "sweep.csv").is_file():
+        raise ValueError(f"no sweep.csv in {str(swept)!r} (run nbt-bench sweep first)")
+    with open(swept / "sweep.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["algo"], r["task"]), []).append(r)
+    shipped = []
+    for (algo, name), group in groups.items():
+        pick = median_seed(group)
+        dest = models / f"{algo}-{name}"
+        if dest.exists():
+            shutil.rmtree(dest)
+        (dest / "seeds").mkdir(parents=True)
+        for r in group:
+            src = swept / f"{algo}-{name}-seed{r['seed']}"
+            (dest / "seeds" / f"seed{r['seed']}").mkdir()
+            for file in SEED_FILES:
+                if (src / file).is_file():
+                    shutil.copy2(src / file, dest / "seeds" / f"seed{r['seed']}" / file)
+        src = swept / f"{algo}-{name}-seed{pick['seed']}"
+        for file in ("model.zip", "training.json", "learning_curve.csv", "learning_curve.png",
+                     "evaluations.csv"):
+            if (src / file).is_file():
+                shutil.copy2(src / file, dest / file)
+        write_csv(dest / "seeds.csv", [{**r, "shipped": int(r is pick)} for r in group],
+                  [*COLUMNS, "shipped"])
+        shipped.append(pick)
+    return shipped

@@ -3,10 +3,13 @@
 * :class:`BeliefFeatures`: the env's belief summarised (posterior mean and
   covariance, entropy, model marginal, touches used), so a learned agent acts on
   the same belief as NBT.
-* :class:`TouchHistory`: the last ``k`` raw readings and actions, flattened, for
-  agents that act on readings only.
+* :class:`ReadingAndAction`: the latest raw reading and the action that took it, for
+  agents that act on readings only (:func:`reading_history`: the last ``k`` of them,
+  through Gymnasium's frame stack).
+* :class:`EntropyReward`: the training reward of the learned comparators.
 
-Both give a flat ``Box`` of float32, as Stable-Baselines3 policies expect.
+The observation wrappers give a flat ``Box`` of float32, as Stable-Baselines3 policies
+expect.
 """
 
 from __future__ import annotations
@@ -50,53 +53,62 @@ class BeliefFeatures(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             .astype(np.float32)
 
 
-class TouchHistory(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
-    """Observation = the last ``k`` (reading, one-hot action) pairs, oldest first, zeros
-    before the first touches. A reading is the env's Dict observation flattened."""
+class ReadingAndAction(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Observation = the latest reading (the env's Dict observation flattened,
+    ``gymnasium.spaces.flatten``) followed by a one-hot of the action that took it (all
+    zeros after ``reset``). For agents that act on readings only; a history of ``k`` of
+    them is Gymnasium's own frame stack, :func:`reading_history`.
 
-    def __init__(self, env: gym.Env, k: int = 4):
-        gym.utils.RecordConstructorArgs.__init__(self, k=k)
+    Kept hand-written because no Gymnasium wrapper adds the action to the observation;
+    :meth:`features` computes the same vector without stepping, for an agent that drives
+    the env itself.
+    """
+
+    def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
         gym.ObservationWrapper.__init__(self, env)
         as_touch_env(env)
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 100:
-            raise ValueError(f"k must be an integer in [1, 100], got {k!r}")
-        self.k = int(k)
         self._inner = env.observation_space
         self._n_actions = int(env.action_space.n)
         self._reading = int(spaces.flatdim(self._inner))
-        n = self.k * (self._reading + self._n_actions)
+        n = self._reading + self._n_actions
         self.observation_space = spaces.Box(-np.inf, np.inf, (n,), np.float32)
-        self._history = np.zeros((self.k, self._reading + self._n_actions), dtype=np.float32)
         self._last_action = None
 
     def reset(self, **kwargs):
-        self.clear()
+        self._last_action = None
         return super().reset(**kwargs)
 
     def step(self, action):
         self._last_action = int(action)
         return super().step(action)
 
-    def clear(self) -> None:
-        """Forget the history (the start of an episode)."""
-        self._history[:] = 0.0
-        self._last_action = None
-
-    def record(self, observation, action: int | None) -> np.ndarray:
-        """The features after ``observation``, the reading of ``action`` (None: the
-        reset's observation, which adds no row): for an agent that drives the env itself
-        and keeps this wrapper only to compute its inputs."""
-        self._last_action = None if action is None else int(action)
-        return self.observation(observation)
+    def features(self, observation, action: int | None) -> np.ndarray:
+        """The vector for ``observation``, the reading of ``action`` (None: the reset's)."""
+        out = np.zeros(self._reading + self._n_actions, dtype=np.float32)
+        out[:self._reading] = spaces.flatten(self._inner, observation)
+        if action is not None:
+            if not 0 <= int(action) < self._n_actions:
+                raise ValueError(f"action must be in [0, {self._n_actions}), got {action!r}")
+            out[self._reading + int(action)] = 1.0
+        return out
 
     def observation(self, observation):
-        if self._last_action is not None:
-            row = np.zeros(self._reading + self._n_actions, dtype=np.float32)
-            row[:self._reading] = spaces.flatten(self._inner, observation)
-            row[self._reading + self._last_action] = 1.0
-            self._history = np.roll(self._history, -1, axis=0)
-            self._history[-1] = row
-        return self._history.ravel().copy()
+        return self.features(observation, self._last_action)
+
+
+def reading_history(env: gym.Env, k: int = 4) -> gym.Env:
+    """The last ``k`` :class:`ReadingAndAction` vectors, oldest first and zeros before the
+    episode's start, flattened into one ``Box``: Gymnasium's
+    ``FrameStackObservation(padding_type="zero")`` and ``FlattenObservation`` over
+    :class:`ReadingAndAction` (``k=1`` is that wrapper alone)."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 100:
+        raise ValueError(f"k must be an integer in [1, 100], got {k!r}")
+    env = ReadingAndAction(env)
+    if k == 1:
+        return env
+    from gymnasium.wrappers import FlattenObservation, FrameStackObservation
+    return FlattenObservation(FrameStackObservation(env, int(k), padding_type="zero"))
 
 
 class EntropyReward(gym.Wrapper, gym.utils.RecordConstructorArgs):

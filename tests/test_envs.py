@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import nbt_envs
-from nbt_envs.wrappers import BeliefFeatures, TouchHistory
+from nbt_envs.wrappers import BeliefFeatures, ReadingAndAction, reading_history
 
 IDS = nbt_envs.ENV_IDS
 DOOR = "nbt_envs/DoorHandle-v0"
@@ -42,7 +42,7 @@ def _random_episode(env, rng, seed, options=None):
 
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("action_set", ["paper", "generated"])
-@pytest.mark.parametrize("wrapper", [None, BeliefFeatures, TouchHistory])
+@pytest.mark.parametrize("wrapper", [None, BeliefFeatures, ReadingAndAction])
 def test_gymnasium_and_sb3_checkers_pass(env_id, action_set, wrapper):
     sb3_check = pytest.importorskip("stable_baselines3.common.env_checker").check_env
     env = gym.make(env_id, action_set=action_set, max_touches=3)
@@ -369,3 +369,26 @@ def test_the_spec_says_when_the_env_truncates():
             w = w.env
         again = gym.make(env.spec)                   # a spec re-made keeps its limit
         assert again.spec.max_episode_steps == n and again.unwrapped.max_touches == n
+
+
+def test_reading_history_is_gymnasiums_frame_stack_of_readings_and_actions():
+    """k=3: the last three (reading, one-hot action) vectors, zeros before the start,
+    each equal to ReadingAndAction.features of the raw step (an independent recompute)."""
+    raw = gym.make(DOOR, max_touches=4)
+    env = reading_history(gym.make(DOOR, max_touches=4), k=3)
+    inner = ReadingAndAction(gym.make(DOOR, max_touches=4))
+    n = inner.observation_space.shape[0]
+    obs, info = env.reset(seed=3)
+    robs, _ = raw.reset(seed=3)
+    want = [np.zeros(n, np.float32)] * 2 + [inner.features(robs, None)]
+    assert np.array_equal(obs, np.concatenate(want))
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        a = int(rng.choice(np.flatnonzero(info["action_mask"])))
+        obs, _, _, _, info = env.step(a)
+        robs, *_ = raw.step(a)
+        want = want[1:] + [inner.features(robs, a)]
+        assert np.array_equal(obs, np.concatenate(want))
+        assert obs[len(obs) - n:][-inner._n_actions:].argmax() == a
+    with pytest.raises(ValueError, match="k must be"):
+        reading_history(raw, k=0)

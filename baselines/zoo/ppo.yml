@@ -1,0 +1,20 @@
+# RL Zoo hyperparameters of PPO on the nbt-envs tasks: the one source of them.
+# `nbt-bench train --algo ppo` reads this file; so does RL Zoo:
+#   python -m rl_zoo3.train --algo ppo --env nbt_envs/DoorHandle-v0 --gym-packages nbt_envs \
+#       -conf baselines/zoo/ppo.yml --seed 0 --eval-freq 1250 --eval-episodes 20
+# Every task shares the settings below (YAML aliases); n_timesteps is the shipped budget.
+# The wrappers: the training reward (entropy reduction minus 0.5 bit per touch, which
+# telescopes: it cannot be farmed) and the features the policy sees.
+nbt_envs/DoorHandle-v0: &ppo
+  n_timesteps: 10000
+  policy: 'MlpPolicy'
+  n_steps: 256
+  batch_size: 64
+  ent_coef: 0.01
+  env_wrapper:
+    - nbt_envs.wrappers.EntropyReward:
+        touch_cost: 0.5
+    - nbt_envs.wrappers.BeliefFeatures
+nbt_envs/Screwdriver-v0: *ppo
+nbt_envs/MugCup-v0: *ppo
+nbt_envs/MugCupYaw-v0: *ppo
