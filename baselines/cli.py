@@ -18,12 +18,27 @@ from pathlib import Path
 
 import numpy as np
 
-import nbt_envs  # noqa: F401  (registers the tasks)
+import nbt_envs
 from baselines.agents import AGENTS, LEARNED, make_agent
 from baselines.io import StagedOutput, check_writable_file, write_file_atomically
 
 
+class _Help(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless the text already states it."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.option_strings and "default" not in text and not any(
+                action.default is v for v in (None, False, True, argparse.SUPPRESS)):
+            text += " (default: %(default)s)"
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, no usage dump
         self.exit(2, f"nbt-bench: error: {message}\n")
 
@@ -158,7 +173,8 @@ def cmd_train(args) -> int:
     curve = res["curve"]
     if curve:
         tail = curve[-max(1, len(curve) // 10):]
-        print(f"{args.algo} on {args.env}: {len(curve)} episodes in {args.steps} steps; last "
+        print(f"{args.algo} on {args.env}: {len(curve)} episodes in {res['record']['steps']} "
+              f"steps; last "
               f"10%: reward {np.mean([c['reward'] for c in tail]):.2f}, touches "
               f"{np.mean([c['touches'] for c in tail]):.2f}")
     p = res["record"]["plateau"]
@@ -286,6 +302,13 @@ def cmd_compare(args) -> int:
     if res["training"]:
         print("\nlearned comparators' training (learning_curves.png):")
         print(cmp.training_table(res["training"]))
+    if res["seeds"]:
+        print("\nlearned comparators across their training seeds (seeds.csv; * shipped):")
+        print(cmp.seeds_table(res["seeds"]))
+    if res["aggregate"]:
+        print("\nacross tasks, rliable's estimates [95% stratified-bootstrap CI] "
+              "(aggregate.csv):")
+        print(cmp.aggregate_table(res["aggregate"]))
     print(f"machine: {_machine()}")
     print(f"wrote {', '.join(res['files'])} into {args.out}")
     return 0
@@ -351,6 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     ids = ", ".join(t.env_id for t in task.tasks())
     parser = _Parser(prog="nbt-bench", description="nbt-envs benchmark tools")
+    parser.add_argument("--version", action="version",
+                        version=f"%(prog)s {nbt_envs.__version__}",
+                        help="print the installed nbt-envs version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     b = sub.add_parser("bench", help="speed benchmarks")
     b.add_argument("what", choices=["touch", "scenes", "envs", "decide"],
@@ -359,16 +385,19 @@ def build_parser() -> argparse.ArgumentParser:
                         "decide: NBT's scoring of all candidates")
     b.add_argument("--touches", type=_positive_int, default=300,
                    help="touches per scene (touch) or steps per task (envs, try 60)")
-    b.add_argument("--seed", type=_seed, default=0)
+    b.add_argument("--seed", type=_seed, default=0, help="seed of the touches and episodes")
     b.add_argument("--json", help="also write the table as JSON to this path")
     b.set_defaults(func=cmd_bench)
     r = sub.add_parser("run", help="run one agent on one task for N episodes")
     r.add_argument("--env", type=_env_id, required=True, help=f"a registered task: {ids}")
-    r.add_argument("--agent", choices=AGENTS, default="nbt")
-    r.add_argument("--episodes", type=_positive_int, default=50)
-    r.add_argument("--seed", type=_seed, default=0)
-    r.add_argument("--action-set", choices=["generated", "paper"], default="generated")
-    r.add_argument("--max-touches", type=_positive_int, default=None)
+    r.add_argument("--agent", choices=AGENTS, default="nbt", help="the agent to run")
+    r.add_argument("--episodes", type=_positive_int, default=50, help="episodes to run")
+    r.add_argument("--seed", type=_seed, default=0,
+                   help="first episode's seed (episode i is reset with seed + i)")
+    r.add_argument("--action-set", choices=["generated", "paper"], default="generated",
+                   help="the candidates: generated from the model's normals, or the paper's 3")
+    r.add_argument("--max-touches", type=_positive_int, default=None,
+                   help="touch budget per episode (default: the task's)")
     r.add_argument("--no-reaim", action="store_true",
                    help="keep the candidates aimed at the prior's mean (reaim=False): the "
                         "fixed set, to measure what re-aiming at the belief does")
@@ -386,11 +415,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record the first episode as an MP4 into <out>/video (needs moviepy)")
     r.set_defaults(func=cmd_run)
     t = sub.add_parser("train", help="train an SB3 comparator")
-    t.add_argument("--algo", choices=LEARNED, required=True)
+    t.add_argument("--algo", choices=LEARNED, required=True,
+                   help="the algorithm (hyperparameters from baselines/zoo/<algo>.yml)")
     t.add_argument("--env", type=_env_id, required=True, help=f"a registered task: {ids}")
-    t.add_argument("--steps", type=_positive_int, default=50_000)
-    t.add_argument("--seed", type=_seed, default=0)
-    t.add_argument("--action-set", choices=["generated", "paper"], default="generated")
+    t.add_argument("--steps", type=_positive_int, default=None,
+                   help="training steps (default: the shipped budget, n_timesteps in the "
+                        "algorithm's RL Zoo file)")
+    t.add_argument("--seed", type=_seed, default=0, help="training seed")
+    t.add_argument("--action-set", choices=["generated", "paper"], default="generated",
+                   help="the candidates: generated from the model's normals, or the paper's 3")
     t.add_argument("--out", help="output folder (default results/train-<algo>-<env>)")
     t.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                    help="train as a Ray task on the cluster at ADDRESS (a local Ray when no "
@@ -399,16 +432,18 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compare", help="every agent on every task (the main job)")
     c.add_argument("--episodes", type=_positive_int, default=None,
                    help="seeds per agent and task (default 30; 3 with --quick)")
-    c.add_argument("--seed", type=_seed, default=0)
+    c.add_argument("--seed", type=_seed, default=0,
+                   help="first episode's seed (episode i is reset with seed + i)")
     c.add_argument("--quick", action="store_true",
                    help="smoke version: 3 episodes of at most 5 touches")
-    c.add_argument("--max-touches", type=_positive_int, default=None)
+    c.add_argument("--max-touches", type=_positive_int, default=None,
+                   help="touch budget per episode (default: each task's)")
     c.add_argument("--train", action="store_true",
                    help="retrain the learned comparators first, into <out>/models (the "
                         "shipped ones stay as they are), and compare those")
     c.add_argument("--train-steps", type=_positive_int, default=None,
                    help="steps per comparator with --train (default: the shipped budgets, "
-                        "100k door and mug, 50k screwdriver)")
+                        "n_timesteps in baselines/zoo/<algo>.yml)")
     c.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                    help="processes running (task, agent) jobs side by side (default: every "
                         "core); the results do not depend on it")
@@ -428,7 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("-n", type=_positive_int, default=None,
                    help="touches per task (tactile, default 400) or episodes (truth, 50; "
                         "motion, 30 per agent)")
-    d.add_argument("--seed", type=_seed, default=0)
+    d.add_argument("--seed", type=_seed, default=0, help="seed of the touches and episodes")
     d.add_argument("--json", help="also write the table as JSON to this path")
     d.set_defaults(func=cmd_diagnose)
     w = sub.add_parser("sweep", help="learned comparators over seeds x algorithms x tasks: "

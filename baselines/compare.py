@@ -1,11 +1,14 @@
 """``nbt-bench compare``: every agent on every task, the benchmark's main job.
 
-Agents: NBT, random, scripted, and the learned comparators from the models shipped in
-``baselines/models/<algo>-<task>/model.zip`` (``--train`` retrains them first). Writes
-``summary.csv``, ``summary.json``, ``episodes.csv`` and three plots into the output
-folder, and prints the table with 95% bootstrap intervals of the mean; then, for the
-learned comparators, ``training.csv`` and ``learning_curves.png`` (their budgets and
-whether their learning curves had flattened).
+Agents: NBT, the planner, random, scripted, and the learned comparators from the models
+shipped in ``baselines/models/<algo>-<task>/model.zip`` (the median of three training
+seeds by validation return; ``--train`` retrains them first). Writes ``summary.csv``,
+``summary.json``, ``episodes.csv`` and three plots into the output folder, and prints the
+table with 95% bootstrap intervals of the mean; then, for the learned comparators,
+``training.csv`` and ``learning_curves.png`` (their budgets and whether their learning
+curves had flattened) and ``seeds.csv`` (every training seed's evaluation, from the
+records shipped beside the models); and ``aggregate.csv`` with its plots, rliable's
+aggregates across tasks (:mod:`baselines.aggregate`).
 """
 
 from __future__ import annotations
@@ -31,10 +34,16 @@ def task_ids() -> tuple[str, ...]:
 
 
 def shipped_steps(algo: str, env_id: str) -> int:
-    """The training steps of the shipped ``algo`` model on ``env_id``: the task's budget
-    (:attr:`nbt_envs.task.TaskSpec.train_steps`, longer for a comparator whose curve
-    still rose), trained by ``nbt-bench train --algo A --env E --steps N --seed 0``."""
-    return task.get(env_id).steps_for(algo)
+    """The training steps of the shipped ``algo`` model on ``env_id``: ``n_timesteps`` of
+    its RL Zoo file (``baselines/zoo/<algo>.yml``), trained by ``nbt-bench sweep --seeds
+    0 1 2 --ship baselines/models`` (``nbt-bench train --algo A --env E --seed K`` trains
+    one seed of it)."""
+    from baselines.rl import config
+    return int(config(algo, env_id)["n_timesteps"])
+
+
+TRAINING_SEEDS = (0, 1, 2)
+"""The training seeds of every shipped comparator (and of ``compare --train``)."""
 
 
 SUMMARY_COLUMNS = ("task", "agent", "metric", "mean", "median", "ci95_low", "ci95_high", "n",
@@ -92,20 +101,18 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     or ``"local"`` for a Ray of ``workers`` CPUs on this machine; the same results).
 
     ``train``: first retrain the learned comparators into ``out/models`` (never into the
-    package), for ``train_steps`` steps each (default: :func:`shipped_steps`, the shipped
-    budgets: hours of CPU), and compare those."""
+    package) as they were shipped: :data:`TRAINING_SEEDS` each, evaluated on this
+    comparison's episodes, the median seed by validation kept (:func:`baselines.sweep.ship`),
+    for ``train_steps`` steps each (default: :func:`shipped_steps`, the shipped budgets:
+    hours of CPU), and compare those."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if train:
+        from baselines import sweep
         models = out / "models"
-        from baselines.rl import train as train_one
-        for env_id in task_ids():
-            for algo in LEARNED:
-                path = model_path(algo, env_id, models)
-                steps = shipped_steps(algo, env_id) if train_steps is None else train_steps
-                train_one(algo, env_id, steps, seed, path.parent, progress=False)
-                if progress is not None:
-                    progress(0)
+        sweep.sweep(LEARNED, task_ids(), TRAINING_SEEDS, train_steps, episodes, out / "sweep",
+                    workers=workers, ray=ray, eval_seed=seed)
+        sweep.ship(out / "sweep", models)
     episodes_all, summary, skipped, stale_models = [], [], [], []
     jobs = []                            # (env_id, agent, model), in the table's order
     for env_id in task_ids():
@@ -150,8 +157,67 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
         write_csv(out / "training.csv", training, TRAINING_COLUMNS)
         files.append("training.csv")
         files.extend(_curves_plot(models, out))
+    seeds, seed_episodes = seed_records(models, seed, episodes, max_touches)
+    if seeds:
+        write_csv(out / "seeds.csv", seeds, SEED_COLUMNS)
+        files.append("seeds.csv")
+    rows = [e.row() for e in episodes_all] + seed_episodes
+    aggregate = []
+    try:
+        from baselines import aggregate as agg
+        matrices = agg.score_matrices(rows, list(task_ids()))
+        if matrices:
+            files.extend(agg.write(matrices, max(int(e["touches"]) for e in rows), out))
+            aggregate = agg.aggregates(matrices)
+    except ValueError as err:        # rliable missing: the rest stands
+        log(f"no aggregates: {err}")
     return {"summary": summary, "files": files, "skipped": skipped, "training": training,
-            "stale": stale_models}
+            "stale": stale_models, "seeds": seeds, "aggregate": aggregate}
+
+
+SEED_COLUMNS = ("task", "agent", "seed", "shipped", "steps", "validation_return",
+                "best_timesteps", "curve", "episodes", "success", "touches", "error_mm",
+                "model_correct")
+"""The columns of ``seeds.csv``: one row per learned comparator, task and training seed."""
+
+
+def seed_records(models: Path, seed: int, episodes: int, max_touches) -> tuple[list, list]:
+    """Every training seed of every learned comparator in ``models``: the rows of its
+    ``seeds.csv`` (validation, curve, and the evaluation on held-out episodes), and, where
+    that evaluation ran on exactly this comparison's episodes (the same seeds and count,
+    the task's own budget), its episodes under the agent ``<algo> (N seeds)`` for the
+    aggregates."""
+    rows, eps = [], []
+    for env_id in task_ids():
+        name = env_id.split("/")[1]
+        for algo in LEARNED:
+            folder = model_path(algo, env_id, models).parent
+            if not (folder / "seeds.csv").is_file():
+                continue
+            with open(folder / "seeds.csv", newline="") as f:
+                recs = list(csv.DictReader(f))
+            for r in recs:
+                rows.append({"task": name, "agent": algo, **{k: r[k] for k in SEED_COLUMNS
+                                                               if k in r and k != "task"}})
+            if max_touches is not None:
+                continue
+            runs = []
+            for r in recs:
+                path = folder / "seeds" / f"seed{r['seed']}" / "episodes.csv"
+                if not path.is_file():
+                    runs = []
+                    break
+                with open(path, newline="") as f:
+                    runs.append(list(csv.DictReader(f)))
+            want = list(range(seed, seed + episodes))
+            if runs and all(sorted(int(e["seed"]) for e in run) == want for run in runs):
+                label = f"{algo} ({len(runs)} seeds)"
+                for k, run in enumerate(runs):
+                    for e in run:
+                        eps.append({"agent": label, "env": env_id,
+                                    "seed": k * episodes + int(e["seed"]) - seed,
+                                    "success": e["success"], "touches": e["touches"]})
+    return rows, eps
 
 
 TRAINING_COLUMNS = ("task", "agent", "steps", "episodes", "wall_s", "last_reward",
@@ -201,6 +267,46 @@ def training_table(rows: list[dict]) -> str:
         lines.append(f"| {r['task']} | {r['agent']} | {r['steps']:,} | {r['episodes']:,} | "
                      f"{r['last_reward']:.2f} | {r['difference']:+.2f} [{r['ci95_low']:+.2f}, "
                      f"{r['ci95_high']:+.2f}] | {r['verdict']} |")
+    return "\n".join(lines)
+
+
+def seeds_table(rows: list[dict]) -> str:
+    """The terminal table of :func:`seed_records`: per learned comparator and task, every
+    training seed's success and mean touches on its evaluation episodes (* the shipped
+    seed), their mean across seeds, and the curves' verdicts."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["task"], r["agent"]), []).append(r)
+    lines = ["| task | agent | success per seed | mean success | touches per seed | "
+             "mean touches | curves |", "|---|---|---|---|---|---|---|"]
+    for (name, agent), rs in groups.items():
+        rs = sorted(rs, key=lambda r: int(r["seed"]))
+        mark = ["*" if str(r.get("shipped")) == "1" else "" for r in rs]
+        succ = [100 * float(r["success"]) for r in rs]
+        touch = [float(r["touches"]) for r in rs]
+        lines.append(
+            f"| {name} | {agent} | "
+            + " / ".join(f"{v:.0f}%{m}" for v, m in zip(succ, mark, strict=True))
+            + f" | {np.mean(succ):.0f}% | "
+            + " / ".join(f"{v:.2f}{m}" for v, m in zip(touch, mark, strict=True))
+            + f" | {np.mean(touch):.2f} | " + ", ".join(r["curve"] or "-" for r in rs) + " |")
+    return "\n".join(lines)
+
+
+def aggregate_table(rows: list[dict]) -> str:
+    """The terminal table of :func:`baselines.aggregate.aggregates`."""
+    by: dict = {}
+    for r in rows:
+        by.setdefault(r["agent"], {})[r["metric"]] = r
+    lines = ["| agent | success mean | success IQM | optimality gap | touches mean | "
+             "touches IQM |", "|---|---|---|---|---|---|"]
+    for agent, m in by.items():
+        cells = []
+        for key in ("success_mean", "success_iqm", "success_optimality_gap", "touches_mean",
+                    "touches_iqm"):
+            r = m[key]
+            cells.append(f"{r['estimate']:.2f} [{r['ci95_low']:.2f}, {r['ci95_high']:.2f}]")
+        lines.append(f"| {agent} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

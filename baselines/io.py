@@ -21,12 +21,14 @@ def write_csv(path: str | Path, rows: list[dict], fieldnames=None) -> None:
         w.writerows(rows)
 
 
-def save_figure(fig, path: str | Path, dpi: int = 100) -> None:
-    """Lay out, save and close a matplotlib figure."""
+def save_figure(fig, path: str | Path, dpi: int = 200, pdf: bool = False) -> None:
+    """Lay out, save (PNG at ``dpi``; ``pdf``: a PDF beside it) and close a figure."""
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
+    if pdf:
+        fig.savefig(Path(path).with_suffix(".pdf"))
     plt.close(fig)
 
 

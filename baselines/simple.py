@@ -3,23 +3,26 @@
 from __future__ import annotations
 
 import numpy as np
+from gymnasium import spaces
 
 from nbt_envs.envs.base import as_touch_env
 
 
 class RandomAgent:
-    """Uniform over the unmasked candidates, from its own seeded generator."""
+    """Uniform over the unmasked candidates: Gymnasium's ``Discrete.sample(mask=...)`` on
+    a copy of the action space seeded with ``seed`` (its own generator, so the env's
+    action space and the episodes' seeds are left alone). With every candidate masked it
+    returns 0, as ``Discrete.sample`` does."""
 
     def __init__(self, env, seed: int | None = None):
         self.env = as_touch_env(env)
-        self.rng = np.random.default_rng(seed)
+        self.space = spaces.Discrete(int(self.env.action_space.n), seed=seed)
 
     def reset(self) -> None:
         """Start of an episode."""
 
     def act(self, obs=None, info=None) -> int:
-        allowed = np.flatnonzero(self.env.action_masks())
-        return int(self.rng.choice(allowed)) if len(allowed) else 0
+        return int(self.space.sample(mask=self.env.action_masks().astype(np.int8)))
 
 
 class ScriptedAgent:

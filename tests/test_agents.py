@@ -139,3 +139,21 @@ def test_training_as_a_ray_task_trains_the_same_policy(tmp_path):
     pa, pb = weights(tmp_path / "here" / "model.zip"), weights(tmp_path / "ray" / "model.zip")
     assert pa.keys() == pb.keys()
     assert all(torch.equal(pa[k], pb[k]) for k in pa)
+
+
+def test_random_agent_is_uniform_over_the_unmasked_and_seeded():
+    """Gymnasium's masked sample: only unmasked candidates, each about equally often
+    (counts within 5 binomial standard deviations of n/k), the same draws per seed."""
+    env = gym.make("nbt_envs/DoorHandle-v0").unwrapped
+    mask = np.zeros(env.action_space.n, dtype=bool)
+    mask[[1, 5, 6, 40]] = True
+    env.action_masks = lambda: mask
+    a, b = RandomAgent(env, seed=3), RandomAgent(env, seed=3)
+    draws = np.array([a.act() for _ in range(4000)])
+    assert np.array_equal(draws, [b.act() for _ in range(4000)])
+    assert set(draws) <= {1, 5, 6, 40}
+    counts = np.bincount(draws, minlength=env.action_space.n)[[1, 5, 6, 40]]
+    n, p = len(draws), 1 / 4
+    assert np.all(np.abs(counts - n * p) < 5 * np.sqrt(n * p * (1 - p))), counts
+    mask[:] = False
+    assert a.act() == 0
