@@ -275,7 +275,8 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
     files = [str(model_path), str(out / "learning_curve.csv"), str(out / "evaluations.csv")]
     import sb3_contrib
     import stable_baselines3
-    record = {"algo": algo, "env": env_id, "steps": int(steps), "seed": int(seed),
+    record = {"algo": algo, "env": env_id, "steps": int(steps),
+              "trained_timesteps": int(model.num_timesteps), "seed": int(seed),
               "env_kwargs": env_kwargs, "policy": cfg["policy"], "hyperparameters": hyper,
               "env_wrapper": cfg.get("env_wrapper"),
               "config": f"baselines/zoo/{Path(_zoo_file(algo)).name}",

@@ -38,12 +38,14 @@ the evaluation episodes; validation_return: the kept checkpoint's mean validatio
 best_timesteps its step; curve: the learning curve's plateau verdict)."""
 
 
-def _job(algo: str, env_id: str, seed: int, steps, episodes: int, eval_seed: int) -> tuple:
+def _job(algo: str, env_id: str, seed: int, steps, episodes: int, eval_seed: int,
+         validation_episodes: int) -> tuple:
     from baselines.compare import run_job
     from baselines.rl import train, verdict
 
     with tempfile.TemporaryDirectory() as tmp:
-        res = train(algo, env_id, steps, seed, tmp, progress=False)
+        res = train(algo, env_id, steps, seed, tmp, progress=False,
+                    validation_episodes=validation_episodes)
         eps = run_job(env_id, algo, str(Path(tmp) / "model.zip"), episodes, eval_seed, None)
         files = {Path(f).name: Path(f).read_bytes() for f in res["files"]}
     rec = res["record"]
@@ -75,15 +77,19 @@ def _check(name: str, values, allowed=None) -> list:
 
 def sweep(algos, env_ids, seeds, steps: int | None, episodes: int, out: str | Path,
           workers: int = 1, ray: str | None = None, progress=None,
-          eval_seed: int = EVAL_SEED) -> list[dict]:
+          eval_seed: int = EVAL_SEED, validation_episodes: int | None = None) -> list[dict]:
     """Train and evaluate every (algo, task, seed) for ``steps`` steps (None: each
     algorithm's shipped budget, its RL Zoo file's ``n_timesteps``); write
     ``out/<algo>-<task>-seed<k>/`` (the training's files and ``episodes.csv``),
-    ``out/sweep.csv`` and ``sweep.json``.
+    ``out/sweep.csv`` and ``sweep.json``. ``validation_episodes``: per evaluation of the
+    checkpoints (default :data:`baselines.rl.VALIDATION_EPISODES`).
     ``workers`` local processes side by side (spawned), or Ray tasks (``ray``: a cluster's
     address, or ``"local"`` for a Ray of ``workers`` CPUs). Returns the rows."""
-    from baselines.rl import ALGOS
+    from baselines.rl import ALGOS, VALIDATION_EPISODES
     from nbt_envs import task
+
+    if validation_episodes is None:
+        validation_episodes = VALIDATION_EPISODES
 
     algos = _check("algos", algos, ALGOS)
     env_ids = [task.get(e).id for e in _check("envs", env_ids)]
@@ -98,7 +104,8 @@ def sweep(algos, env_ids, seeds, steps: int | None, episodes: int, out: str | Pa
             or eval_seed < 0:
         raise ValueError(f"eval_seed must be an integer >= 0, got {eval_seed!r}")
     jobs = [(a, e, int(s), None if steps is None else int(steps), int(episodes),
-             int(eval_seed)) for e in env_ids for a in algos for s in seeds]
+             int(eval_seed), int(validation_episodes)) for e in env_ids for a in algos
+            for s in seeds]
     results = map_jobs(_job, jobs, workers, ray, progress)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

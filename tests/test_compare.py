@@ -15,7 +15,8 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     models = tmp_path / "models"
     # One learned comparator, trained a few steps, stands for the shipped ones.
     train("ppo", "nbt_envs/DoorHandle-v0", 200, 0, cmp.model_path("ppo", "nbt_envs/DoorHandle-v0",
-                                                                 models).parent, progress=False)
+                                                                 models).parent, progress=False,
+          validation_episodes=1, evaluations=1)
     res = cmp.compare(1, 0, tmp_path / "out", max_touches=2, models=models, log=lambda m: None)
     out = tmp_path / "out"
     for name in ("summary.csv", "summary.json", "episodes.csv", "touches.png", "entropy.png",
@@ -42,6 +43,12 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
         [("DoorHandle-v0", "ppo", "200")]
     assert train_rows[0]["verdict"] in ("declining", "flat", "still improving", "undecided")
     assert "| DoorHandle-v0 | ppo | 200 |" in cmp.training_table(res["training"])
+    # rliable's aggregates: the agents that ran every task (not the door-only ppo).
+    agg = list(csv.DictReader(open(out / "aggregate.csv")))
+    assert {r["agent"] for r in agg} == set(cmp.SIMPLE)
+    assert {r["tasks"] for r in agg} == {str(len(cmp.task_ids()))}
+    for name in ("aggregate_intervals.png", "aggregate_intervals.pdf", "performance_profile.png"):
+        assert (out / name).is_file(), name
 
 
 def test_shipped_comparators_match_their_documented_training():
@@ -103,7 +110,7 @@ def test_compare_over_two_processes_gives_the_in_process_results(tmp_path):
         got[workers] = _files(out)
     assert got[1] == got[2]
     shipped = sum(cmp.model_path(a, e).is_file() for e in cmp.task_ids() for a in cmp.LEARNED)
-    assert shipped == 3 * len(cmp.LEARNED)          # every task but MugCupYaw-v0
+    assert shipped == len(cmp.task_ids()) * len(cmp.LEARNED)
     assert len(got[1][0]) == len(cmp.task_ids()) * len(cmp.SIMPLE) + shipped
 
 
@@ -141,7 +148,7 @@ def test_a_sweep_trains_and_evaluates_each_run_the_same_here_and_on_ray(tmp_path
                 for r in csv.DictReader(open(path))]
 
     args = (["ppo"], ["DoorHandle-v0"], [0, 1], 64, 2)
-    sweep.sweep(*args, tmp_path / "here", workers=1)
+    sweep.sweep(*args, tmp_path / "here", workers=1, validation_episodes=1)
     got = rows(tmp_path / "here" / "sweep.csv")
     assert [(r["algo"], r["task"], r["seed"]) for r in got] == \
         [("ppo", "DoorHandle-v0", "0"), ("ppo", "DoorHandle-v0", "1")]
@@ -156,7 +163,7 @@ def test_a_sweep_trains_and_evaluates_each_run_the_same_here_and_on_ray(tmp_path
                        ((["ppo"], ["DoorHandle-v0"], [0, 0]), "must not repeat"),
                        ((["ppo"], ["DoorHandle-v0"], [-1]), "seeds must be integers")):
         with pytest.raises(ValueError, match=match):
-            sweep.sweep(*bad, 64, 1, tmp_path / "bad")
+            sweep.sweep(*bad, 64, 1, tmp_path / "bad", validation_episodes=1)
     pytest.importorskip("ray")
-    sweep.sweep(*args, tmp_path / "ray", workers=2, ray="local")
+    sweep.sweep(*args, tmp_path / "ray", workers=2, ray="local", validation_episodes=1)
     assert rows(tmp_path / "ray" / "sweep.csv") == got

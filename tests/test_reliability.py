@@ -452,20 +452,22 @@ def test_a_read_only_install_with_an_unwritable_home_imports(tmp_path):
 # --- 12. training never writes into the package -------------------------------------------
 
 def test_compare_train_writes_models_under_the_output_folder(tmp_path, monkeypatch):
+    # --train sweeps the comparators (each run trains into a temporary folder) and ships
+    # them into <out>/models: never into the package.
     pytest.importorskip("sb3_contrib")
     from baselines import compare as cmp
-    from baselines import rl
+    from baselines import sweep
     seen = []
 
-    def fake_train(algo, env_id, steps, seed, out, progress=True, **kw):
-        seen.append(Path(out))
-        raise KeyboardInterrupt        # stop after the first: only the path matters here
+    def fake_sweep(algos, env_ids, seeds, steps, episodes, out, **kw):
+        seen.append(("sweep", Path(out), tuple(seeds), steps))
+        raise KeyboardInterrupt        # stop here: only the paths matter
 
-    monkeypatch.setattr(rl, "train", fake_train)
+    monkeypatch.setattr(sweep, "sweep", fake_sweep)
     with pytest.raises(KeyboardInterrupt):
         cmp.compare(1, 0, tmp_path / "out", train=True, train_steps=10)
-    assert seen and seen[0].is_relative_to(tmp_path / "out" / "models")
-    assert not seen[0].is_relative_to(ROOT / "baselines")
+    assert seen == [("sweep", tmp_path / "out" / "sweep", cmp.TRAINING_SEEDS, 10)]
+    assert not seen[0][1].is_relative_to(ROOT / "baselines")
 
 
 def test_the_precompute_is_the_same_on_one_thread_or_several(monkeypatch):

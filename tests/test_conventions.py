@@ -1,0 +1,77 @@
+"""The package's conventions: one version, the licence and citation files, typed
+markers, help with defaults on every option, and the README's first snippet running as
+written."""
+
+import argparse
+import importlib.metadata
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import nbt_envs
+from baselines.cli import build_parser, main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_one_version_everywhere(capsys):
+    assert importlib.metadata.version("nbt-envs") == nbt_envs.__version__
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"nbt-bench {nbt_envs.__version__}"
+    cff = (ROOT / "CITATION.cff").read_text()
+    assert re.search(r"^version: (\S+)$", cff, re.M).group(1) == nbt_envs.__version__
+    assert 'dynamic = ["version"]' in (ROOT / "pyproject.toml").read_text()
+
+
+def test_licence_citation_and_typed_markers_ship():
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+    cff = (ROOT / "CITATION.cff").read_text()
+    assert "The Next Best Touch for Model-Based Localization" in cff and "Hebert" in cff
+    for package in ("nbt_envs", "baselines"):
+        assert (ROOT / package / "py.typed").is_file()
+    meta = importlib.metadata.metadata("nbt-envs")
+    assert "Typing :: Typed" in meta.get_all("Classifier")
+
+
+def _subparsers(parser):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            yield from action.choices.items()
+
+
+def test_every_option_has_help_that_states_its_default():
+    for name, sub in _subparsers(build_parser()):
+        for action in sub._actions:
+            if not action.option_strings or action.dest == "help":
+                continue
+            text = sub.formatter_class("x")._get_help_string(action)
+            assert action.help, f"{name} {action.option_strings[0]} has no help"
+            if not any(action.default is v for v in (None, False)):
+                assert "default" in text, f"{name} {action.option_strings[0]}: {text!r}"
+
+
+def test_the_readmes_first_snippet_runs_as_written():
+    readme = (ROOT / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", readme, re.S).group(1)
+    assert "action_mask" in code
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = done.stdout.strip().splitlines()
+    assert lines and [int(x.split()[0]) for x in lines] == list(range(1, len(lines) + 1))
+
+
+def test_the_module_id_form_needs_no_import():
+    code = ("import gymnasium as gym, sys\n"
+            "env = gym.make('nbt_envs:nbt_envs/DoorHandle-v0')\n"
+            "assert 'nbt_envs' in sys.modules\n"
+            "print(env.unwrapped.spec.id)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "nbt_envs/DoorHandle-v0"
