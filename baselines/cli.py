@@ -288,6 +288,10 @@ def cmd_compare(args) -> int:
 
     from baselines import compare as cmp
 
+    if args.record is not None:
+        if not args.record.endswith(".md"):
+            raise ValueError(f"--record must name a Markdown file (.md), got {args.record!r}")
+        check_writable_file(args.record, "--record")
     episodes = args.episodes if args.episodes is not None else (3 if args.quick else 30)
     max_touches = args.max_touches if args.max_touches is not None else \
         (5 if args.quick else None)
@@ -298,18 +302,24 @@ def cmd_compare(args) -> int:
                           train_steps=args.train_steps, max_touches=max_touches,
                           progress=bar.update, log=lambda m: tqdm.write(m),
                           workers=args.workers, ray=args.ray)
-    print(cmp.table(res["summary"]))
+    tables = [("", cmp.table(res["summary"]))]
     if res["training"]:
-        print("\nlearned comparators' training (learning_curves.png):")
-        print(cmp.training_table(res["training"]))
+        tables.append(("Learned comparators' training, the shipped seed (learning_curves.png):",
+                       cmp.training_table(res["training"])))
     if res["seeds"]:
-        print("\nlearned comparators across their training seeds (seeds.csv; * shipped):")
-        print(cmp.seeds_table(res["seeds"]))
+        tables.append(("Learned comparators across their training seeds, each evaluated on "
+                       "held-out episodes (seeds.csv; * the shipped seed):",
+                       cmp.seeds_table(res["seeds"])))
     if res["aggregate"]:
-        print("\nacross tasks, rliable's estimates [95% stratified-bootstrap CI] "
-              "(aggregate.csv):")
-        print(cmp.aggregate_table(res["aggregate"]))
+        tables.append(("Across tasks, rliable's estimates [95% stratified-bootstrap CI] "
+                       "(aggregate.csv):", cmp.aggregate_table(res["aggregate"])))
+    for i, (caption, text) in enumerate(tables):
+        print(("\n" if i else "") + (caption + "\n" if caption else "") + text)
     print(f"machine: {_machine()}")
+    if args.record:
+        from baselines import record
+        path = record.write(args.record, "nbt-bench " + " ".join(args.argv), tables)
+        print(f"wrote the record {path}")
     print(f"wrote {', '.join(res['files'])} into {args.out}")
     return 0
 
@@ -452,6 +462,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(e.g. ray://head:10001 or auto), or on a local Ray of --workers "
                         "CPUs when no address is given; the same results (needs the ray "
                         "extra)")
+    c.add_argument("--record", metavar="PATH.md", default=None,
+                   help="also write the tables as a Markdown record (the command, commit, "
+                        "machine and versions first) to PATH.md, e.g. docs/results/compare.md")
     c.add_argument("--out", default="results", help="output folder (default results)")
     c.set_defaults(func=cmd_compare)
     d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")
@@ -502,6 +515,7 @@ def main(argv: list[str] | None = None) -> int:
     import os
     os.environ.setdefault("MUJOCO_GL", "egl")       # headless rendering (before mujoco loads)
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         return args.func(args)
     except ValueError as err:

@@ -115,7 +115,11 @@ def plateau(curve: list[dict], window: float = 0.2, tolerance: float | None = No
     :data:`TOUCH_COST` / 2 bits per episode), so any further gain is worth less than
     half a touch. ``still_improving``: the whole interval is above 0. ``declining``: the
     whole interval is below 0 (the learner got worse: the final policy is not its best).
-    A noisy curve can be none of these (the interval is too wide to tell)."""
+    A noisy curve can be none of these (the interval is too wide to tell).
+
+    Hand-written because neither SB3 nor RL Zoo judges a curve's end: SB3's
+    ``StopTrainingOnNoModelImprovement`` stops after a count of evaluations without a new
+    best, with no interval, and says nothing about a finished run."""
     if not 0 < window <= 0.5:
         raise ValueError(f"window must be in (0, 0.5], got {window!r}")
     tolerance = TOUCH_COST / 2 if tolerance is None else tolerance

@@ -52,43 +52,46 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
 
 
 def test_shipped_comparators_match_their_documented_training():
-    # Each shipped model's training record agrees with the documented budget and
-    # command, and the model loads for its task (spaces checked by RLAgent).
+    """Every task ships all four comparators, each the median of its three training seeds
+    by validation return, trained at this env revision on the budget of its RL Zoo file,
+    with every seed's record (validation, plateau verdict, evaluation episodes) beside it;
+    and the shipped seed's recorded evaluation is what the shipped model does now."""
     pytest.importorskip("sb3_contrib")
-    import warnings
-
     import gymnasium as gym
 
+    from baselines import sweep
     from baselines.rl import RLAgent
+    from nbt_envs.metrics import run_episode
     from nbt_envs.task import ENV_REVISION
-    stale = [str(cmp.model_path(a, e)) for e in cmp.task_ids() for a in cmp.LEARNED
-             if cmp.trained_revision(cmp.model_path(a, e)) != ENV_REVISION]
-    if stale:
-        warnings.warn(f"{len(stale)} shipped comparators were trained on an earlier env "
-                      f"revision than {ENV_REVISION}: nbt-bench compare marks them stale; "
-                      "retrain them", stacklevel=1)
-    # MugCupYaw-v0 is new: its comparators are not trained yet (compare skips them and says
-    # so). Every other task ships all four.
-    untrained = [e for e in cmp.task_ids()
-                 if not any(cmp.model_path(a, e).is_file() for a in cmp.LEARNED)]
-    assert untrained == ["nbt_envs/MugCupYaw-v0"], untrained
-    warnings.warn(f"no shipped comparators for {', '.join(untrained)}: nbt-bench compare skips "
-                  "them; train them (nbt-bench train or compare --train)", stacklevel=1)
     for env_id in cmp.task_ids():
-        if env_id in untrained:
-            continue
         env = gym.make(env_id)
         for algo in cmp.LEARNED:
             folder = cmp.model_path(algo, env_id).parent
             rec = json.loads((folder / "training.json").read_text())
-            assert (rec["algo"], rec["env"], rec["seed"]) == (algo, env_id, 0)
+            assert (rec["algo"], rec["env"]) == (algo, env_id)
             assert rec["steps"] == cmp.shipped_steps(algo, env_id)
-            assert rec["env_kwargs"] == {"action_set": "generated"}
+            assert rec["env_revision"] == ENV_REVISION
+            assert rec["env_kwargs"] == {}
+            seeds = list(csv.DictReader(open(folder / "seeds.csv")))
+            assert sorted(int(r["seed"]) for r in seeds) == list(cmp.TRAINING_SEEDS)
+            pick = sweep.median_seed(seeds)
+            assert [r["seed"] for r in seeds if r["shipped"] == "1"] == [pick["seed"]]
+            assert rec["seed"] == int(pick["seed"])
+            for r in seeds:
+                sub = folder / "seeds" / f"seed{r['seed']}"
+                srec = json.loads((sub / "training.json").read_text())
+                assert srec["validation"]["best_mean_return"] == float(r["validation_return"])
+                assert srec["plateau"] is not None
+                eps = list(csv.DictReader(open(sub / "episodes.csv")))
+                assert [int(e["seed"]) for e in eps] == list(range(int(r["episodes"])))
             curve = list(csv.DictReader(open(folder / "learning_curve.csv")))
-            # PPO finishes its last rollout of n_steps.
-            last = rec["steps"] + rec["hyperparameters"].get("n_steps", 0)
-            assert int(curve[-1]["timesteps"]) <= last and len(curve) == rec["episodes"]
-            RLAgent(env, algo, folder / "model.zip")
+            assert len(curve) == rec["episodes"]
+            # The shipped model replays the first episodes of its seed's evaluation.
+            agent = RLAgent(env, algo, folder / "model.zip")
+            sub = folder / "seeds" / f"seed{rec['seed']}"
+            for e in list(csv.DictReader(open(sub / "episodes.csv")))[:2]:
+                got = run_episode(env, agent, int(e["seed"]), env_id, algo)
+                assert (got.touches, got.success) == (int(e["touches"]), e["success"] == "True")
 
 
 def _files(out):

@@ -1,0 +1,122 @@
+"""Results that regenerate: a command's tables written as a Markdown *record* (the
+command line, the commit, the machine and the versions, then the tables), committed
+under ``docs/results/``, and held verbatim in the README between markers::
+
+    <!-- record: docs/results/compare.md -->
+    ...the file's content...
+    <!-- /record -->
+
+``nbt-bench compare --record docs/results/compare.md`` writes one;
+``python -m baselines.record README.md`` copies every record into its block, and the
+tests check that the README's blocks equal the files (``tests/test_records.py``).
+"""
+
+from __future__ import annotations
+
+import platform
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BLOCK = re.compile(r"(<!-- record: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(<!-- /record -->)", re.S)
+"""A record's block in a Markdown file."""
+PROVENANCE = "Provenance:"
+"""The first word of a record's line that names the commit (the one line a rerun at a
+later commit changes)."""
+
+
+def commit() -> str:
+    """The short commit of the checkout this code runs from, ``+dirty`` when tracked files
+    differ from it, or ``unknown`` outside a git checkout."""
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
+                              timeout=30)
+    try:
+        head = git("rev-parse", "--short=12", "HEAD")
+        if head.returncode != 0:
+            return "unknown"
+        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return head.stdout.strip() + ("+dirty" if dirty else "")
+
+
+def versions() -> str:
+    """The versions the numbers depend on, one line."""
+    import importlib.metadata as md
+
+    names = ("nbt-envs", "mujoco", "gymnasium", "numpy", "numba", "stable-baselines3",
+             "sb3-contrib", "torch", "rliable")
+    parts = []
+    for name in names:
+        try:
+            parts.append(f"{name} {md.version(name)}")
+        except md.PackageNotFoundError:
+            continue
+    return ", ".join(parts)
+
+
+def machine() -> str:
+    import os
+    return (f"{platform.machine()}, {os.cpu_count()} cores, Python "
+            f"{platform.python_version()}, {platform.system()}")
+
+
+def render(command: str, tables: list[tuple[str, str]]) -> str:
+    """A record: ``command`` (as a user types it), provenance, versions, then each
+    ``(caption, markdown table)``."""
+    lines = [f"Command: `{command}`", "",
+             f"{PROVENANCE} commit {commit()}; machine {machine()}", "",
+             f"Versions: {versions()}", ""]
+    for caption, table in tables:
+        if caption:
+            lines += [caption, ""]
+        lines += [table.rstrip("\n"), ""]
+    return "\n".join(lines)
+
+
+def write(path: str | Path, command: str, tables: list[tuple[str, str]]) -> Path:
+    """Write the record of ``command``'s ``tables`` to ``path``."""
+    path = Path(path)
+    if path.suffix != ".md":
+        raise ValueError(f"a record is a Markdown file (.md), got {str(path)!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(render(command, tables))
+    return path
+
+
+def blocks(text: str) -> list[tuple[str, str]]:
+    """The ``(path, body)`` of every record block in a Markdown text."""
+    return [(m["path"], m["body"]) for m in BLOCK.finditer(text)]
+
+
+def sync(markdown: str | Path, root: str | Path = ROOT) -> list[str]:
+    """Replace every record block's body in ``markdown`` with its file (relative to
+    ``root``); returns the paths copied."""
+    markdown, root = Path(markdown), Path(root)
+    text = markdown.read_text()
+    done = []
+
+    def fill(m):
+        file = root / m["path"]
+        if not file.is_file():
+            raise ValueError(f"{markdown.name} names the record {m['path']!r}, which does "
+                             "not exist")
+        done.append(m["path"])
+        return m.group(1) + file.read_text() + m.group(4)
+
+    markdown.write_text(BLOCK.sub(fill, text))
+    return done
+
+
+def without_provenance(text: str) -> str:
+    """A record with its provenance line (commit and machine) left out."""
+    return "\n".join(line for line in text.split("\n") if not line.startswith(PROVENANCE))
+
+
+if __name__ == "__main__":
+    for target in sys.argv[1:] or ["README.md"]:
+        for p in sync(target):
+            print(f"{target}: {p}")
