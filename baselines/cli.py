@@ -99,20 +99,34 @@ def _progress(total: int, desc: str, unit: str = "touch"):
     return bar, bar.update
 
 
-def _report(rows: list[dict], cols, json_path: str | None) -> int:
-    """Print a benchmark's table and the machine; also write them as JSON if asked."""
-    print(_table(rows, cols))
+def _report(rows: list[dict], cols, json_path: str | None, args=None) -> int:
+    """Print a benchmark's table and the machine; also write them as JSON, and as a
+    Markdown record (``--record``), if asked."""
+    text = _table(rows, cols)
+    print(text)
     print(f"machine: {_machine()}")
     if json_path:
         write_file_atomically(json_path, json.dumps({"machine": _machine(), "rows": rows},
                                                     indent=2))
+    if args is not None and getattr(args, "record", None):
+        from baselines import record
+        path = record.write(args.record, "nbt-bench " + " ".join(args.argv), [("", text)])
+        print(f"wrote the record {path}")
     return 0
+
+
+def _check_record(args) -> None:
+    if getattr(args, "record", None) is not None:
+        if not args.record.endswith(".md"):
+            raise ValueError(f"--record must name a Markdown file (.md), got {args.record!r}")
+        check_writable_file(args.record, "--record")
 
 
 def cmd_bench(args) -> int:
     from baselines import bench
     from nbt_envs import task
 
+    _check_record(args)
     if args.json:
         check_writable_file(args.json)
     if args.what == "touch":
@@ -145,7 +159,7 @@ def cmd_bench(args) -> int:
     else:
         rows = bench.bench_scenes()
         cols = [("composer", "composition", ""), ("ms_per_variant", "ms", ".1f")]
-    return _report(rows, cols, args.json)
+    return _report(rows, cols, args.json, args)
 
 
 def _env_id(text: str) -> str:
@@ -288,20 +302,20 @@ def cmd_compare(args) -> int:
 
     from baselines import compare as cmp
 
-    if args.record is not None:
-        if not args.record.endswith(".md"):
-            raise ValueError(f"--record must name a Markdown file (.md), got {args.record!r}")
-        check_writable_file(args.record, "--record")
+    _check_record(args)
     episodes = args.episodes if args.episodes is not None else (3 if args.quick else 30)
     max_touches = args.max_touches if args.max_touches is not None else \
         (5 if args.quick else None)
-    total = episodes * len(cmp.task_ids()) * (len(cmp.SIMPLE) + len(cmp.LEARNED))
+    agents = args.agents or list(AGENTS)
+    tasks = args.tasks or list(cmp.task_ids())
+    total = episodes * len(tasks) * len(agents)
     staged = StagedOutput(args.out)
     with staged as folder, tqdm(total=total, desc="compare", unit="episode", leave=False) as bar:
         res = cmp.compare(episodes, args.seed, folder, train=args.train,
                           train_steps=args.train_steps, max_touches=max_touches,
                           progress=bar.update, log=lambda m: tqdm.write(m),
-                          workers=args.workers, ray=args.ray)
+                          workers=args.workers, ray=args.ray, agents=agents, tasks=tasks,
+                          action_set=args.action_set, whole_reading=args.whole_reading)
     tables = [("", cmp.table(res["summary"]))]
     if res["training"]:
         tables.append(("Learned comparators' training, the shipped seed (learning_curves.png):",
@@ -353,6 +367,7 @@ def cmd_sweep(args) -> int:
 def cmd_diagnose(args) -> int:
     from baselines import diagnose
 
+    _check_record(args)
     if args.json:
         check_writable_file(args.json)
     n = args.n or {"tactile": 400, "truth": 50, "motion": 30}[args.what]
@@ -376,7 +391,7 @@ def cmd_diagnose(args) -> int:
                 ("lost", f"true cell below the {diagnose.TAIL:g} quantile", "d"),
                 ("lost_share", "share", ".1%"),
                 ("min_mass_below", "least mass below the true cell", ".2e")]
-    return _report(rows, cols, args.json)
+    return _report(rows, cols, args.json, args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -397,6 +412,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="touches per scene (touch) or steps per task (envs, try 60)")
     b.add_argument("--seed", type=_seed, default=0, help="seed of the touches and episodes")
     b.add_argument("--json", help="also write the table as JSON to this path")
+    b.add_argument("--record", metavar="PATH.md", default=None,
+                   help="also write the table as a Markdown record (command, commit, machine, "
+                        "versions) to PATH.md")
     b.set_defaults(func=cmd_bench)
     r = sub.add_parser("run", help="run one agent on one task for N episodes")
     r.add_argument("--env", type=_env_id, required=True, help=f"a registered task: {ids}")
@@ -462,6 +480,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "(e.g. ray://head:10001 or auto), or on a local Ray of --workers "
                         "CPUs when no address is given; the same results (needs the ray "
                         "extra)")
+    c.add_argument("--agents", nargs="+", choices=AGENTS, default=None,
+                   help="agents to run (default: all)")
+    c.add_argument("--tasks", nargs="+", type=_env_id, default=None,
+                   help="tasks to run (default: every benchmark task)")
+    c.add_argument("--action-set", choices=["generated", "paper"], default="generated",
+                   help="the candidates (the learned comparators need the generated ones)")
+    c.add_argument("--whole-reading", action="store_true",
+                   help="NBT scores the information of the whole reading (the stop and the "
+                        "tactile reading's class) instead of the stop alone")
     c.add_argument("--record", metavar="PATH.md", default=None,
                    help="also write the tables as a Markdown record (the command, commit, "
                         "machine and versions first) to PATH.md, e.g. docs/results/compare.md")
@@ -478,6 +505,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "motion, 30 per agent)")
     d.add_argument("--seed", type=_seed, default=0, help="seed of the touches and episodes")
     d.add_argument("--json", help="also write the table as JSON to this path")
+    d.add_argument("--record", metavar="PATH.md", default=None,
+                   help="also write the table as a Markdown record (command, commit, machine, "
+                        "versions) to PATH.md")
     d.set_defaults(func=cmd_diagnose)
     w = sub.add_parser("sweep", help="learned comparators over seeds x algorithms x tasks: "
                                      "each trained, then evaluated on held-out seeds")

@@ -63,19 +63,25 @@ def model_path(algo: str, env_id: str, root: Path = MODELS) -> Path:
     return root / f"{algo}-{env_id.split('/')[1]}" / "model.zip"
 
 
-def run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches) -> list:
-    """One agent on one task for ``episodes`` seeds, in a fresh env: the same episodes
-    whichever process runs it (every episode is reset with its own seed)."""
-    kwargs = {} if max_touches is None else {"max_touches": max_touches}
+def run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches,
+            env_kwargs: dict | None = None, whole_reading: bool = False) -> list:
+    """One agent on one task for ``episodes`` seeds, in a fresh env (``env_kwargs``, and
+    ``max_touches`` when not None): the same episodes whichever process runs it (every
+    episode is reset with its own seed). ``whole_reading``: NBT scores the information of
+    the whole reading."""
+    kwargs = dict(env_kwargs or {})
+    if max_touches is not None:
+        kwargs["max_touches"] = max_touches
     env = gym.make(env_id, **kwargs)
-    agent = make_agent(name, env, seed, model)
+    agent = make_agent(name, env, seed, model, tactile=whole_reading and name == "nbt")
     eps = [run_episode(env, agent, seed + i, env_id, name) for i in range(episodes)]
     env.close()
     return eps
 
 
 def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
-             progress=None, ray: str | None = None) -> list:
+             progress=None, ray: str | None = None, env_kwargs: dict | None = None,
+             whole_reading: bool = False) -> list:
     """The episodes of each ``(env_id, agent, model)`` job, in the jobs' order: in this
     process, over ``workers`` spawned processes, or as Ray tasks (``ray``: a cluster's
     address, or ``"local"``), :func:`baselines.cluster.map_jobs`; the same results, a job
@@ -87,14 +93,15 @@ def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
         # each computing them (a no-op when they are cached or the cache is off).
         for env_id in dict.fromkeys(job[0] for job in jobs):
             gym.make(env_id).close()
-    return map_jobs(run_job, [(*job, episodes, seed, max_touches) for job in jobs],
-                    workers, ray, progress, step=episodes)
+    return map_jobs(run_job, [(*job, episodes, seed, max_touches, env_kwargs, whole_reading)
+                              for job in jobs], workers, ray, progress, step=episodes)
 
 
 def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             train_steps: int | None = None, max_touches: int | None = None,
             models: Path = MODELS, progress=None, log=print, workers: int = 1,
-            ray: str | None = None) -> dict:
+            ray: str | None = None, agents=None, tasks=None, action_set: str = "generated",
+            whole_reading: bool = False) -> dict:
     """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...), one
     (task, agent) job at a time on each of ``workers`` processes (the results do not
     depend on it, the decision times aside), or as Ray tasks (``ray``: a cluster's address,
@@ -104,19 +111,34 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     package) as they were shipped: :data:`TRAINING_SEEDS` each, evaluated on this
     comparison's episodes, the median seed by validation kept (:func:`baselines.sweep.ship`),
     for ``train_steps`` steps each (default: :func:`shipped_steps`, the shipped budgets:
-    hours of CPU), and compare those."""
+    hours of CPU), and compare those.
+
+    ``agents`` / ``tasks``: a subset of :data:`baselines.agents.AGENTS` / of the benchmark's
+    tasks (default all); ``action_set``: the candidates (the learned comparators exist for
+    the generated ones only); ``whole_reading``: NBT scores the whole reading's
+    information."""
+    from baselines.agents import AGENTS
+    agents = list(AGENTS) if agents is None else _subset("agents", agents, AGENTS)
+    tasks = list(task_ids()) if tasks is None else _subset(
+        "tasks", [task.get(t).id for t in tasks], task_ids())
+    if action_set not in ("generated", "paper"):
+        raise ValueError(f"action_set must be 'generated' or 'paper', got {action_set!r}")
+    if action_set != "generated" and any(a in LEARNED for a in agents):
+        raise ValueError("the learned comparators are trained on the generated candidates: "
+                         f"leave them out of agents with action_set={action_set!r}")
+    env_kwargs = {} if action_set == "generated" else {"action_set": action_set}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if train:
         from baselines import sweep
         models = out / "models"
-        sweep.sweep(LEARNED, task_ids(), TRAINING_SEEDS, train_steps, episodes, out / "sweep",
-                    workers=workers, ray=ray, eval_seed=seed)
+        sweep.sweep([a for a in LEARNED if a in agents], tasks, TRAINING_SEEDS, train_steps,
+                    episodes, out / "sweep", workers=workers, ray=ray, eval_seed=seed)
         sweep.ship(out / "sweep", models)
     episodes_all, summary, skipped, stale_models = [], [], [], []
     jobs = []                            # (env_id, agent, model), in the table's order
-    for env_id in task_ids():
-        for name in (*SIMPLE, *LEARNED):
+    for env_id in tasks:
+        for name in [a for a in (*SIMPLE, *LEARNED) if a in agents]:
             model = None
             if name in LEARNED:
                 model = model_path(name, env_id, models)
@@ -133,7 +155,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             stale[(env_id, name)] = "yes"
             stale_models.append(f"{name} on {env_id}: trained on env revision "
                                 f"{revision}, the env is at {task.ENV_REVISION}")
-    results = run_jobs(jobs, episodes, seed, max_touches, workers, progress, ray=ray)
+    results = run_jobs(jobs, episodes, seed, max_touches, workers, progress, ray=ray,
+                       env_kwargs=env_kwargs, whole_reading=whole_reading)
     for (env_id, name, _), eps in zip(jobs, results, strict=True):
         episodes_all.extend(eps)
         for row in summarize(eps, seed):
@@ -147,17 +170,21 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     write_csv(out / "episodes.csv", [e.row() for e in episodes_all])
     (out / "summary.json").write_text(json.dumps({
         "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
+        "agents": agents, "tasks": tasks, "action_set": action_set,
+        "whole_reading": whole_reading,
         "stale": stale_models, "env_revision": task.ENV_REVISION,
         "summary": summary, "entropy_bits": [
             {"task": e.env, "agent": e.agent, "seed": e.seed, "entropy_bits": e.entropy_bits}
             for e in episodes_all]}, indent=1))
     files = ["summary.csv", "summary.json", "episodes.csv", *_plots(episodes_all, summary, out)]
-    training = training_summary(models)
+    learned = [a for a in LEARNED if a in agents]
+    training = [r for r in training_summary(models)
+                if r["agent"] in learned and f"nbt_envs/{r['task']}" in tasks]
     if training:
         write_csv(out / "training.csv", training, TRAINING_COLUMNS)
         files.append("training.csv")
         files.extend(_curves_plot(models, out))
-    seeds, seed_episodes = seed_records(models, seed, episodes, max_touches)
+    seeds, seed_episodes = seed_records(models, seed, episodes, max_touches, learned, tasks)
     if seeds:
         write_csv(out / "seeds.csv", seeds, SEED_COLUMNS)
         files.append("seeds.csv")
@@ -165,7 +192,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     aggregate = []
     try:
         from baselines import aggregate as agg
-        matrices = agg.score_matrices(rows, list(task_ids()))
+        matrices = agg.score_matrices(rows, tasks)
         if matrices:
             files.extend(agg.write(matrices, max(int(e["touches"]) for e in rows), out))
             aggregate = agg.aggregates(matrices)
@@ -175,22 +202,32 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             "stale": stale_models, "seeds": seeds, "aggregate": aggregate}
 
 
+def _subset(name: str, values, allowed) -> list:
+    values = list(values)
+    bad = [v for v in values if v not in allowed]
+    if not values or bad:
+        raise ValueError(f"{name} must be a non-empty subset of {', '.join(allowed)}, got "
+                         f"{values!r}")
+    return [v for v in allowed if v in values]          # in the table's order
+
+
 SEED_COLUMNS = ("task", "agent", "seed", "shipped", "steps", "validation_return",
                 "best_timesteps", "curve", "episodes", "success", "touches", "error_mm",
                 "model_correct")
 """The columns of ``seeds.csv``: one row per learned comparator, task and training seed."""
 
 
-def seed_records(models: Path, seed: int, episodes: int, max_touches) -> tuple[list, list]:
+def seed_records(models: Path, seed: int, episodes: int, max_touches, algos=LEARNED,
+                 tasks=None) -> tuple[list, list]:
     """Every training seed of every learned comparator in ``models``: the rows of its
     ``seeds.csv`` (validation, curve, and the evaluation on held-out episodes), and, where
     that evaluation ran on exactly this comparison's episodes (the same seeds and count,
     the task's own budget), its episodes under the agent ``<algo> (N seeds)`` for the
     aggregates."""
     rows, eps = [], []
-    for env_id in task_ids():
+    for env_id in task_ids() if tasks is None else tasks:
         name = env_id.split("/")[1]
-        for algo in LEARNED:
+        for algo in algos:
             folder = model_path(algo, env_id, models).parent
             if not (folder / "seeds.csv").is_file():
                 continue
