@@ -81,19 +81,6 @@ def test_run_records_a_video_of_the_first_episode(tmp_path):
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
 
 
-@pytest.mark.slow
-def test_rl_zoo_trains_a_few_hundred_steps(tmp_path):
-    pytest.importorskip("rl_zoo3")
-    from pathlib import Path
-    conf = Path(__file__).resolve().parent.parent / "rl_zoo" / "ppo.yml"
-    proc = subprocess.run([sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env",
-                           "nbt_envs/DoorHandle-v0", "--gym-packages", "nbt_envs", "-conf",
-                           str(conf), "-f", str(tmp_path), "--seed", "0", "--eval-freq", "-1",
-                           "-n", "200"], capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    assert list(tmp_path.glob("ppo/*/nbt_envs-DoorHandle-v0.zip"))
-
-
 def test_run_without_reaiming_keeps_the_prior_aim(tmp_path, capsys):
     runs = {}
     for flag in ([], ["--no-reaim"]):

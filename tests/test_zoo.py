@@ -15,9 +15,9 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("yaml")
 
-from baselines import rl, sweep, zoo  # noqa: E402
-from nbt_envs import task  # noqa: E402
-from nbt_envs.wrappers import EntropyReward  # noqa: E402
+from baselines import rl, sweep, zoo
+from nbt_envs import task
+from nbt_envs.wrappers import EntropyReward
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -72,8 +72,11 @@ def test_the_kept_checkpoint_is_the_best_on_the_validation_episodes(tmp_path):
         rl.train("ppo", "DoorHandle-v0", 2, 0, tmp_path / "x", evaluations=3)
 
 
-@pytest.mark.parametrize("module, algo", [("baselines.zoo", "ppo_mask"),
-                                          ("rl_zoo3.train", "ppo_lstm")])
+@pytest.mark.parametrize("module, algo", [
+    ("baselines.zoo", "ppo_mask"),
+    pytest.param("rl_zoo3.train", "ppo_lstm", marks=pytest.mark.slow),
+    pytest.param("rl_zoo3.train", "ppo", marks=pytest.mark.slow),
+    pytest.param("rl_zoo3.train", "dqn", marks=pytest.mark.slow)])
 def test_rl_zoo_trains_from_the_files(tmp_path, module, algo):
     pytest.importorskip("rl_zoo3")
     cmd = [sys.executable, "-m", module, "--algo", algo, "--env", "nbt_envs/DoorHandle-v0",
