@@ -196,6 +196,8 @@ def write(matrices: dict, max_touches: int, out: str | Path, reps: int = REPS,
         ax.plot(taus, p, ls=styles[i % len(styles)], marker=markers[i % len(markers)],
                 color=colors[i], label=agent, ms=4)
         ax.fill_between(taus, lo, hi, color=colors[i], alpha=0.12)
+    from matplotlib.ticker import MaxNLocator
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("touch budget tau [touches]")
     ax.set_ylabel("fraction of episodes that succeed\nwithin tau touches")
     ax.set_ylim(0, 1.02)

@@ -347,6 +347,19 @@ def aggregate_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+MARKERS = "osD^vP*Xhp<>"
+STYLES = ("-", "--", "-.", ":")
+
+
+def _style(i: int, n: int) -> dict:
+    """Line i of n: a viridis colour, a marker and a dash style of its own."""
+    import matplotlib
+
+    color = matplotlib.colormaps["viridis"](0.9 * i / max(n - 1, 1))
+    return {"color": color, "marker": MARKERS[i % len(MARKERS)],
+            "linestyle": STYLES[i % len(STYLES)]}
+
+
 def _curves_plot(models: Path, out: Path) -> list[str]:
     try:
         import matplotlib
@@ -356,25 +369,29 @@ def _curves_plot(models: Path, out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     ids = task_ids()
-    fig, axes = plt.subplots(2, len(ids), figsize=(5 * len(ids), 6), squeeze=False)
+    fig, axes = plt.subplots(2, len(ids), figsize=(4.6 * len(ids), 6.4), squeeze=False)
     for j, env_id in enumerate(ids):
-        for algo in LEARNED:
+        for i, algo in enumerate(LEARNED):
             path = model_path(algo, env_id, models).parent / "learning_curve.csv"
             if not path.is_file():
                 continue
             curve = _curve(path)
             t = np.array([c["timesteps"] for c in curve], dtype=float)
-            for i, key in enumerate(("reward", "touches")):
+            for k, key in enumerate(("reward", "touches")):
                 v = np.array([c[key] for c in curve], dtype=float)
-                axes[i][j].plot(*moving_mean(t, v, 25), label=algo)   # over 4% of episodes
-        axes[0][j].set_title(env_id.split("/")[1])
-        axes[0][j].set_ylabel("training reward [bits] (moving mean)")
-        axes[1][j].set_ylabel("touches (moving mean)")
+                x, y = moving_mean(t, v, 25)                      # over 4% of episodes
+                axes[k][j].plot(x, y, label=algo, markevery=max(len(x) // 8, 1), ms=4,
+                                **_style(i, len(LEARNED)))
+        axes[0][j].set_title(f"{env_id.split('/')[1]}: the shipped seed's training")
+        axes[0][j].set_ylabel("training return [bits per episode]\n(moving mean)")
+        axes[1][j].set_ylabel("touches per episode (moving mean)")
         axes[1][j].set_xlabel("training steps")
+        for ax in axes[:, j]:
+            ax.grid(alpha=0.3)
     for ax in axes[0]:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-    save_figure(fig, out / "learning_curves.png")
+    save_figure(fig, out / "learning_curves.png", pdf=True)
     return ["learning_curves.png"]
 
 
@@ -411,21 +428,28 @@ def _plots(episodes, summary, out: Path) -> list[str]:
 
     tasks = list(dict.fromkeys(e.env for e in episodes))
     agents = list(dict.fromkeys(e.agent for e in episodes))
+    colors = {a: _style(i, len(agents))["color"] for i, a in enumerate(agents)}
     files = []
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
+    width = 4.6 * len(tasks)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(width, 3.8), squeeze=False)
     for ax, tid in zip(axes[0], tasks, strict=True):
         data = [[e.touches for e in episodes if e.env == tid and e.agent == a] for a in agents]
         keep = [i for i, d in enumerate(data) if d]
-        ax.boxplot([data[i] for i in keep], tick_labels=[agents[i] for i in keep])
+        box = ax.boxplot([data[i] for i in keep], tick_labels=[agents[i] for i in keep],
+                         patch_artist=True)
+        for patch, i in zip(box["boxes"], keep, strict=True):
+            patch.set_facecolor(colors[agents[i]])
+            patch.set_alpha(0.6)
         ax.set_title(tid.split("/")[1])
-        ax.set_ylabel("touches")
+        ax.set_ylabel("touches per episode")
         ax.tick_params(axis="x", rotation=45)
-    save_figure(fig, out / "touches.png")
+        ax.grid(axis="y", alpha=0.3)
+    save_figure(fig, out / "touches.png", pdf=True)
     files.append("touches.png")
 
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(width, 3.8), squeeze=False)
     for ax, tid in zip(axes[0], tasks, strict=True):
-        for a in agents:
+        for i, a in enumerate(agents):
             runs = [e.entropy_bits for e in episodes if e.env == tid and e.agent == a]
             if not runs:
                 continue
@@ -434,27 +458,30 @@ def _plots(episodes, summary, out: Path) -> list[str]:
             mean = arr.mean(axis=0)
             lo, hi = np.percentile(arr, 25, axis=0), np.percentile(arr, 75, axis=0)
             x = np.arange(n)
-            ax.plot(x, mean, label=a)
-            ax.fill_between(x, lo, hi, alpha=0.15)
+            ax.plot(x, mean, label=a, ms=4, **_style(i, len(agents)))
+            ax.fill_between(x, lo, hi, alpha=0.12, color=colors[a])
         ax.set_title(tid.split("/")[1])
-        ax.set_xlabel("touch")
-        ax.set_ylabel("entropy [bits] (mean, 25-75%)")
+        ax.set_xlabel("touches")
+        ax.set_ylabel("belief entropy [bits]\n(mean; band: 25-75%)")
+        ax.grid(alpha=0.3)
     axes[0][-1].legend(fontsize=7)
-    save_figure(fig, out / "entropy.png")
+    save_figure(fig, out / "entropy.png", pdf=True)
     files.append("entropy.png")
 
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(width, 3.8), squeeze=False)
     for ax, tid in zip(axes[0], tasks, strict=True):
         rows = [r for r in summary if r["task"] == tid.split("/")[1] and r["metric"] == "success"]
         names = [r["agent"] for r in rows]
         mean = np.array([r["mean"] for r in rows])
         err = np.array([[r["mean"] - r["ci95_low"] for r in rows],
                         [r["ci95_high"] - r["mean"] for r in rows]])
-        ax.bar(names, mean, yerr=np.nan_to_num(err), capsize=3)
+        ax.bar(names, mean, yerr=np.nan_to_num(err), capsize=3,
+               color=[colors.get(n, "0.5") for n in names])
         ax.set_ylim(0, 1.05)
         ax.set_title(tid.split("/")[1])
-        ax.set_ylabel("success rate (95% CI)")
+        ax.set_ylabel("success rate (bars: 95% CI)")
         ax.tick_params(axis="x", rotation=45)
-    save_figure(fig, out / "success.png")
+        ax.grid(axis="y", alpha=0.3)
+    save_figure(fig, out / "success.png", pdf=True)
     files.append("success.png")
     return files
