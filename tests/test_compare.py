@@ -130,6 +130,8 @@ def test_compare_on_a_local_ray_gives_the_in_process_results(tmp_path):
     assert here == there and len(here[0]) > 0
     assert (tmp_path / "ray" / "training.csv").read_bytes() == \
         (tmp_path / "here" / "training.csv").read_bytes()
+    for name in ("aggregate.csv", "seeds.csv"):
+        assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "here" / name).read_bytes()
 
 
 def test_a_bad_ray_address_is_a_clear_error(tmp_path):
