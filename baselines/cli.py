@@ -16,6 +16,7 @@ import platform
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 import nbt_envs
@@ -188,6 +189,52 @@ def cmd_train(args) -> int:
     return 0
 
 
+class MotionVideo(gym.Wrapper):
+    """The first episode as an MP4 of every frame the ``rgb_array_list`` render returns:
+    each touch's motion (the hand moving and stopping) and its posterior, at ``fps``.
+    Hand-written: Gymnasium's ``RecordVideo`` keeps only the last frame of such a list per
+    step. Needs moviepy (the video extra)."""
+
+    def __init__(self, env, path: str | Path, fps: int = 6):
+        super().__init__(env)
+        if env.render_mode != "rgb_array_list":
+            raise ValueError(f"MotionVideo needs render_mode='rgb_array_list', got "
+                             f"{env.render_mode!r}")
+        self.path, self.fps = Path(path), int(fps)
+        self.frames: list = []
+        self.episode = -1
+
+    def reset(self, **kwargs):
+        self._write()
+        out = self.env.reset(**kwargs)
+        self.episode += 1
+        self._grab()
+        return out
+
+    def step(self, action):
+        out = self.env.step(action)
+        self._grab()
+        return out
+
+    def _grab(self):
+        frames = self.env.render()
+        if self.episode == 0:
+            self.frames.extend(frames)
+
+    def _write(self):
+        if self.episode == 0 and self.frames:
+            from moviepy import ImageSequenceClip
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            ImageSequenceClip(self.frames, fps=self.fps).write_videofile(str(self.path),
+                                                                         logger=None)
+        self.frames = []
+
+    def close(self):
+        self._write()
+        self.episode = -1
+        super().close()
+
+
 def cmd_run(args) -> int:
     staged = StagedOutput(args.out or f"results/run-{args.env.split('/')[1]}-{args.agent}")
     with staged as out:
@@ -197,7 +244,6 @@ def cmd_run(args) -> int:
 
 
 def _run_into(args, out: Path) -> None:
-    import gymnasium as gym
     from tqdm import tqdm
 
     from baselines.io import write_csv
@@ -211,13 +257,10 @@ def _run_into(args, out: Path) -> None:
             import moviepy  # noqa: F401
         except ImportError:
             raise ValueError('--video needs moviepy: pip install ".[video]"') from None
-        kwargs["render_mode"] = "rgb_array"
+        kwargs["render_mode"] = "rgb_array_list"
     env = gym.make(args.env, action_set=args.action_set, **kwargs)
     if args.video:
-        # The first episode as an MP4 (Gymnasium's RecordVideo on the rgb_array render).
-        env = gym.wrappers.RecordVideo(env, str(out / "video"), episode_trigger=lambda i: i == 0,
-                                       name_prefix=f"{args.agent}-{args.env.split('/')[1]}",
-                                       disable_logger=True)
+        env = MotionVideo(env, out / "video" / f"{args.agent}-{args.env.split('/')[1]}.mp4")
     model = args.model
     if model is None and args.agent in LEARNED:
         # The shipped comparator (trained on the generated candidates, default settings).

@@ -155,12 +155,16 @@ class Toucher:
         return plan
 
     def execute(self, action: TouchAction, noise: SensorNoise | None = None,
-                rng: np.random.Generator | None = None) -> TouchReading:
+                rng: np.random.Generator | None = None, observer=None) -> TouchReading:
         """Run ``action`` as a guarded move and return the readings.
 
         ``noise`` defaults to noise-free; a noisy model needs ``rng`` (a
-        ``numpy.random.Generator``: all randomness comes from it).
+        ``numpy.random.Generator``: all randomness comes from it). ``observer(k)``, if
+        given, is called at the start pose (k = 0) and after each sample k of the motion,
+        with the scene's data live (for frames of the motion; it must not change it).
         """
+        if observer is not None and not callable(observer):
+            raise ValueError(f"observer must be callable or None, got {observer!r}")
         if not isinstance(action, TouchAction):
             raise ValueError(f"action must be a TouchAction, got {type(action).__name__}")
         noise = SensorNoise() if noise is None else noise
@@ -191,6 +195,8 @@ class Toucher:
         blocked = self._penetrating()
         contact = max(sd[t0:t1].tolist()) > thr
         fired = blocked or (contact if u is None else noise.detect(contact, u[0]))
+        if observer is not None:
+            observer(0)
         while not fired and k < last:
             if change[k]:
                 d.act[hand.act_adr[:3]] = pos[k] - hand.home
@@ -216,6 +222,8 @@ class Toucher:
                 step(m, d, n - done)
                 done = n
             steps += done
+            if observer is not None:
+                observer(k)
         return self._read(action, noise, rng, k, fired, steps, blocked)
 
     def _penetrating(self) -> bool:

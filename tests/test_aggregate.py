@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("rliable")
 
-from baselines import aggregate as agg  # noqa: E402
+from baselines import aggregate as agg
 
 
 def _episodes(rng, agents, tasks, runs):

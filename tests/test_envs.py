@@ -149,6 +149,59 @@ def test_render_rgb_array_headless():
     env.close()
 
 
+def test_render_size_camera_and_the_frames_of_the_touch_motion():
+    """width / height / camera_name; rgb_array_list returns the motion's frames (the hand
+    at different places) and the posterior's, and rendering leaves the episode as it is."""
+    env = gym.make(DOOR, render_mode="rgb_array_list", width=160, height=120, touch_frames=4)
+    plain = gym.make(DOOR)
+    obs, info = env.reset(seed=4)
+    pobs, pinfo = plain.reset(seed=4)
+    first = env.render()
+    assert len(first) == 1 and first[0].shape == (120, 160, 3)
+    assert env.render() == []                    # the frames since the last call
+    for _ in range(2):
+        a = int(np.flatnonzero(info["action_mask"])[0])
+        obs, r, *_, info = env.step(a)
+        pobs, pr, *_, pinfo = plain.step(a)
+        _same(obs, pobs)
+        assert r == pr and info["error_mm"] == pinfo["error_mm"]
+        frames = env.render()
+        assert 2 <= len(frames) <= 4 + 2
+        moved = [np.abs(frames[i].astype(int) - frames[i + 1]).sum()
+                 for i in range(len(frames) - 1)]
+        assert max(moved) > 0
+    for bad, match in (({"width": 8}, "width"), ({"height": 10 ** 5}, "height"),
+                       ({"camera_name": ""}, "camera_name"), ({"touch_frames": 0},
+                                                              "touch_frames")):
+        with pytest.raises(ValueError, match=match):
+            gym.make(DOOR, render_mode="rgb_array", **bad)
+    with pytest.raises(ValueError, match="nowhere"):
+        bad = gym.make(DOOR, render_mode="rgb_array", camera_name="nowhere")
+        bad.reset(seed=0)
+        bad.render()
+
+
+def test_the_belief_is_drawn_as_the_cells_that_hold_95_percent_of_its_mass():
+    from nbt_envs.envs._render import MAX_BLOCKS, density_boxes, viridis
+    rng = np.random.default_rng(0)
+    axes = [np.arange(n) * 0.002 for n in (20, 15, 10)]
+    p = rng.random((20, 15, 10)) ** 8
+    centres, halves, w, f = density_boxes(p, axes, mass=0.95, max_blocks=10 ** 6)
+    assert f == 1 and w.max() == 1.0 and np.all(w > 0)
+    # An independent count: the fewest cells, densest first, whose mass reaches 95%.
+    s = np.sort(p.ravel())[::-1]
+    assert len(centres) == int(np.searchsorted(np.cumsum(s), 0.95 * s.sum())) + 1
+    assert np.allclose(halves, 0.001)
+    # A uniform belief is pooled into blocks that tile the whole box.
+    c, h, w, f = density_boxes(np.ones((33, 33, 33)), [np.arange(33) * 0.0025] * 3)
+    assert f > 1 and len(c) <= MAX_BLOCKS and np.allclose(w.max(), 1.0)
+    lo, hi = (c - h).min(axis=0), (c + h).max(axis=0)
+    assert np.all(hi - lo >= 0.9 * 33 * 0.0025)          # it fills the box, not a line
+    mpl = pytest.importorskip("matplotlib")
+    x = np.linspace(0, 1, 101)
+    assert np.abs(viridis(x) - mpl.colormaps["viridis"](x)[:, :3]).max() < 0.015
+
+
 def test_a_masked_candidate_is_a_flagged_no_op():
     env = gym.make("nbt_envs/Screwdriver-v0").unwrapped
     _obs, info = env.reset(seed=0, options={"true_state": {"position": [0, 0, 0.02], "model": 6}})

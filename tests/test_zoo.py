@@ -15,9 +15,9 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("yaml")
 
-from baselines import rl, sweep, zoo  # noqa: E402
-from nbt_envs import task  # noqa: E402
-from nbt_envs.wrappers import EntropyReward  # noqa: E402
+from baselines import rl, sweep, zoo
+from nbt_envs import task
+from nbt_envs.wrappers import EntropyReward
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -55,7 +55,8 @@ class TouchEnv(gym.Env):
     """Base class of the touch tasks; see the task classes for the full documentation.
     ``task`` names a registered task (:mod:`nbt_envs.task`) for an env without a class."""
 
-    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 4}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "rgb_array_list"],
+                                "render_fps": 4}
     spec_task: TaskSpec | None = None
 
     def __init__(self, alpha: float = 0.005, beta: float = 0.02, sigma_p: float = 0.001,
@@ -63,12 +64,14 @@ class TouchEnv(gym.Env):
                  gamma: float = 0.0, action_set: str = "generated", render_mode: str | None = None,
                  threshold: float = 0.003, model_threshold: float = 0.95,
                  max_memory_gb: float = 1.0, diffusion=None, reward: str = "entropy",
-                 reaim: bool = True, task: str | None = None):
+                 reaim: bool = True, task: str | None = None, width: int = 480,
+                 height: int = 360, camera_name: str = "viewer", touch_frames: int = 12):
         self._kwargs = dict(alpha=alpha, beta=beta, sigma_p=sigma_p, sigma_n=sigma_n,
                             grid_spacing=grid_spacing, max_touches=max_touches, gamma=gamma,
                             action_set=action_set, render_mode=render_mode, threshold=threshold,
                             model_threshold=model_threshold, max_memory_gb=max_memory_gb,
-                            diffusion=diffusion, reward=reward, reaim=reaim)
+                            diffusion=diffusion, reward=reward, reaim=reaim, width=width,
+                            height=height, camera_name=camera_name, touch_frames=touch_frames)
         if task is not None:
             self._kwargs["task"] = task
             self.spec_task = get(task)
@@ -81,8 +84,12 @@ class TouchEnv(gym.Env):
         self.action_set = check_choice("action_set", action_set, ACTION_SETS)
         self.reward = check_choice("reward", reward, REWARDS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ValueError(f"render_mode must be None, 'rgb_array' or 'rgb_array_list', "
+                             f"got {render_mode!r}")
         self.render_mode = render_mode
+        self.width = check_int("width", width, 16, 4096)
+        self.height = check_int("height", height, 16, 4096)
+        self.touch_frames = check_int("touch_frames", touch_frames, 1, 1000)
         self.threshold = check_number("threshold", threshold, 0.0, 0.1, lo_open=True)
         self.model_threshold = check_number("model_threshold", model_threshold, 0.0, 1.0,
                                             lo_open=True)
@@ -101,7 +108,11 @@ class TouchEnv(gym.Env):
         self.observation_space = _observation.observation_space()
         self._scenes: dict[int, Scene] = {}
         self._touchers: dict[int, Toucher] = {}
-        self._renderer = SceneRenderer()
+        if not isinstance(camera_name, str) or not camera_name:
+            raise ValueError(f"camera_name must be a camera's name, got {camera_name!r}")
+        self.camera_name = camera_name
+        self._renderer = SceneRenderer(self.height, self.width, camera_name)
+        self._frames: list = []
         self.belief: Belief | None = None
         self._last_reading: TouchReading | None = None
         self._done = True
@@ -163,6 +174,8 @@ class TouchEnv(gym.Env):
         self._done = False
         self._reset_called = True
         self._last_reading = None
+        if self.render_mode == "rgb_array_list":
+            self._frames = [self._frame()]
         return self._observation(None), self._info(ig=0.0, valid=True, cost=0.0)
 
     def step(self, action):
@@ -177,12 +190,23 @@ class TouchEnv(gym.Env):
             # collide); the step counts towards max_touches, the belief is unchanged.
             truncated = self.steps >= self.max_touches
             self._done = truncated
+            if self.render_mode == "rgb_array_list":
+                self._frames.append(self._frame())
             return (self._observation(self._last_reading), 0.0, False, truncated,
                     self._info(ig=0.0, valid=False, cost=0.0))
         cand = self.candidates[a]
         if self.touches > 0:
             self.belief.diffuse(self._shares)   # Eq. 1: the last touch may have moved it
-        reading = self._touchers[self.true_model].execute(cand, self.noise, self.np_random)
+        observer = None
+        if self.render_mode == "rgb_array_list":
+            # Frames of the motion (the belief before this touch), then the posterior's.
+            every = max(1, (cand.T - 1) // self.touch_frames)
+
+            def observer(k):
+                if k % every == 0:
+                    self._frames.append(self._frame())
+        reading = self._touchers[self.true_model].execute(cand, self.noise, self.np_random,
+                                                          observer=observer)
         # The object's actual pose now (a touch may nudge a free object).
         offset, at = self._placed
         self.true_position = offset + (self._scenes[self.true_model].object_position() - at)
@@ -205,6 +229,8 @@ class TouchEnv(gym.Env):
         terminated = self._resolved()
         truncated = (not terminated) and self.steps >= self.max_touches
         self._done = terminated or truncated
+        if self.render_mode == "rgb_array_list":
+            self._frames.append(self._frame())
         return (self._observation(reading), float(reward), bool(terminated), bool(truncated),
                 self._info(ig=ig, valid=True, cost=cand.path_length))
 
@@ -245,12 +271,23 @@ class TouchEnv(gym.Env):
 
     # --- rendering ------------------------------------------------------------------
     def render(self):
-        if self.render_mode != "rgb_array":
+        """``rgb_array``: the frame now, (height, width, 3) uint8 from ``camera_name``,
+        the belief drawn as a density (:mod:`nbt_envs.envs._render`). ``rgb_array_list``:
+        the frames since the last call: at reset one, then per touch ``touch_frames`` of
+        the hand moving and stopping and one after the update (a masked no-op adds one),
+        so Gymnasium's ``RecordVideo`` shows the touches themselves."""
+        if self.render_mode is None:
             return None
         if not self._reset_called:
             raise RuntimeError("render() called before reset()")
+        if self.render_mode == "rgb_array_list":
+            frames, self._frames = self._frames, []
+            return frames
+        return self._frame()
+
+    def _frame(self) -> np.ndarray:
         return self._renderer.frame(self._scene(self.true_model), self.belief,
-                                    self.inference.origin, self.inference.points)
+                                    self.inference.origin, self.inference.axes)
 
     def close(self):
         self._renderer.close()
