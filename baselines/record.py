@@ -27,9 +27,13 @@ PROVENANCE = "Provenance:"
 later commit changes)."""
 
 
+CODE = ("nbt_envs", "baselines", "pyproject.toml")
+"""The paths whose content the numbers depend on (the docs and the tests do not)."""
+
+
 def commit() -> str:
-    """The short commit of the checkout this code runs from, ``+dirty`` when tracked files
-    differ from it, or ``unknown`` outside a git checkout."""
+    """The short commit of the checkout this code runs from, ``+dirty`` when a tracked
+    file of :data:`CODE` differs from it, or ``unknown`` outside a git checkout."""
     def git(*args):
         return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
                               timeout=30)
@@ -37,7 +41,7 @@ def commit() -> str:
         head = git("rev-parse", "--short=12", "HEAD")
         if head.returncode != 0:
             return "unknown"
-        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", *CODE).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return head.stdout.strip() + ("+dirty" if dirty else "")
