@@ -9,7 +9,10 @@ An agent is ``Agent(env, seed=..., **options)`` with ``act(obs, info) -> int`` a
 
 from __future__ import annotations
 
+import gymnasium as gym
+
 from baselines.rl import ALGOS
+from nbt_envs.metrics import run_episode
 
 SIMPLE: tuple[str, ...] = ("nbt", "planner", "random", "scripted")
 """Agents that need no model."""
@@ -44,3 +47,19 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
         from baselines.simple import ScriptedAgent
         return ScriptedAgent(env, seed=seed)
     raise ValueError(f"unknown agent {name!r}: choose from {', '.join(AGENTS)}")
+
+
+def run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches,
+            env_kwargs: dict | None = None, whole_reading: bool = False) -> list:
+    """One agent on one task for ``episodes`` seeds, in a fresh env (``env_kwargs``, and
+    ``max_touches`` when not None): the same episodes whichever process runs it (every
+    episode is reset with its own seed). ``whole_reading``: NBT scores the information of
+    the whole reading."""
+    kwargs = dict(env_kwargs or {})
+    if max_touches is not None:
+        kwargs["max_touches"] = max_touches
+    env = gym.make(env_id, **kwargs)
+    agent = make_agent(name, env, seed, model, tactile=whole_reading and name == "nbt")
+    eps = [run_episode(env, agent, seed + i, env_id, name) for i in range(episodes)]
+    env.close()
+    return eps

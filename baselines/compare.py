@@ -20,10 +20,10 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from baselines.agents import LEARNED, SIMPLE, make_agent
+from baselines.agents import LEARNED, SIMPLE, run_job
 from baselines.io import moving_mean, save_figure, write_csv
 from nbt_envs import task
-from nbt_envs.metrics import run_episode, summarize
+from nbt_envs.metrics import summarize
 
 MODELS = Path(__file__).resolve().parent / "models"
 
@@ -61,22 +61,6 @@ def trained_revision(model: Path) -> int:
 def model_path(algo: str, env_id: str, root: Path = MODELS) -> Path:
     """Where the shipped model of ``algo`` on ``env_id`` lives."""
     return root / f"{algo}-{env_id.split('/')[1]}" / "model.zip"
-
-
-def run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches,
-            env_kwargs: dict | None = None, whole_reading: bool = False) -> list:
-    """One agent on one task for ``episodes`` seeds, in a fresh env (``env_kwargs``, and
-    ``max_touches`` when not None): the same episodes whichever process runs it (every
-    episode is reset with its own seed). ``whole_reading``: NBT scores the information of
-    the whole reading."""
-    kwargs = dict(env_kwargs or {})
-    if max_touches is not None:
-        kwargs["max_touches"] = max_touches
-    env = gym.make(env_id, **kwargs)
-    agent = make_agent(name, env, seed, model, tactile=whole_reading and name == "nbt")
-    eps = [run_episode(env, agent, seed + i, env_id, name) for i in range(episodes)]
-    env.close()
-    return eps
 
 
 def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,

@@ -40,7 +40,7 @@ best_timesteps its step; curve: the learning curve's plateau verdict)."""
 
 def _job(algo: str, env_id: str, seed: int, steps, episodes: int, eval_seed: int,
          validation_episodes: int) -> tuple:
-    from baselines.compare import run_job
+    from baselines.agents import run_job
     from baselines.rl import train, verdict
 
     with tempfile.TemporaryDirectory() as tmp:

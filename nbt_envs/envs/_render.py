@@ -153,3 +153,63 @@ class SceneRenderer:
         self._renderer = None
         self._model = None
         self._empty = None
+
+
+class Frames:
+    """What ``render()`` returns for ``env``'s render mode. ``rgb_array``: the frame now,
+    (height, width, 3) uint8 from ``camera_name``, the belief drawn as a density.
+    ``rgb_array_list``: the frames since the last call: at reset one, then per touch up to
+    ``touch_frames`` of the hand moving and stopping (the belief before the touch) and one
+    after the update (a masked no-op adds one), so a video shows the touches themselves.
+    Rendering reads the scene and never changes it."""
+
+    def __init__(self, env, width: int, height: int, camera_name: str, touch_frames: int):
+        from nbt_envs._checks import check_int
+
+        self.env = env
+        self.width = check_int("width", width, 16, 4096)
+        self.height = check_int("height", height, 16, 4096)
+        self.touch_frames = check_int("touch_frames", touch_frames, 1, 1000)
+        if not isinstance(camera_name, str) or not camera_name:
+            raise ValueError(f"camera_name must be a camera's name, got {camera_name!r}")
+        self.camera_name = camera_name
+        self.renderer = SceneRenderer(self.height, self.width, camera_name)
+        self.pending: list = []
+
+    @property
+    def listing(self) -> bool:
+        return self.env.render_mode == "rgb_array_list"
+
+    def frame(self) -> np.ndarray:
+        e = self.env
+        return self.renderer.frame(e._scene(e.true_model), e.belief, e.inference.origin,
+                                   e.inference.axes)
+
+    def start(self) -> None:
+        """At reset."""
+        self.pending = [self.frame()] if self.listing else []
+
+    def add(self) -> None:
+        """After a step."""
+        if self.listing:
+            self.pending.append(self.frame())
+
+    def observer(self, action):
+        """The touch's ``observer`` (None unless listing): a frame every few samples."""
+        if not self.listing:
+            return None
+        every = max(1, (action.T - 1) // self.touch_frames)
+
+        def observe(k):
+            if k % every == 0:
+                self.pending.append(self.frame())
+        return observe
+
+    def render(self):
+        if self.listing:
+            frames, self.pending = self.pending, []
+            return frames
+        return self.frame()
+
+    def close(self) -> None:
+        self.renderer.close()

@@ -29,7 +29,7 @@ from nbt_envs._checks import (
 )
 from nbt_envs.belief import Belief, diffusion_share
 from nbt_envs.envs import _observation
-from nbt_envs.envs._render import SceneRenderer
+from nbt_envs.envs._render import Frames
 from nbt_envs.inference import InferenceModel
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import MeasurementModel, SensorNoise
@@ -55,8 +55,7 @@ class TouchEnv(gym.Env):
     """Base class of the touch tasks; see the task classes for the full documentation.
     ``task`` names a registered task (:mod:`nbt_envs.task`) for an env without a class."""
 
-    metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "rgb_array_list"],
-                                "render_fps": 4}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "rgb_array_list"], "render_fps": 4}
     spec_task: TaskSpec | None = None
 
     def __init__(self, alpha: float = 0.005, beta: float = 0.02, sigma_p: float = 0.001,
@@ -66,12 +65,8 @@ class TouchEnv(gym.Env):
                  max_memory_gb: float = 1.0, diffusion=None, reward: str = "entropy",
                  reaim: bool = True, task: str | None = None, width: int = 480,
                  height: int = 360, camera_name: str = "viewer", touch_frames: int = 12):
-        self._kwargs = dict(alpha=alpha, beta=beta, sigma_p=sigma_p, sigma_n=sigma_n,
-                            grid_spacing=grid_spacing, max_touches=max_touches, gamma=gamma,
-                            action_set=action_set, render_mode=render_mode, threshold=threshold,
-                            model_threshold=model_threshold, max_memory_gb=max_memory_gb,
-                            diffusion=diffusion, reward=reward, reaim=reaim, width=width,
-                            height=height, camera_name=camera_name, touch_frames=touch_frames)
+        # Every keyword but task (added below when given): the pickle rebuilds from them.
+        self._kwargs = {k: v for k, v in locals().items() if k not in ("self", "task", "__class__")}
         if task is not None:
             self._kwargs["task"] = task
             self.spec_task = get(task)
@@ -87,9 +82,7 @@ class TouchEnv(gym.Env):
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'rgb_array_list', "
                              f"got {render_mode!r}")
         self.render_mode = render_mode
-        self.width = check_int("width", width, 16, 4096)
-        self.height = check_int("height", height, 16, 4096)
-        self.touch_frames = check_int("touch_frames", touch_frames, 1, 1000)
+
         self.threshold = check_number("threshold", threshold, 0.0, 0.1, lo_open=True)
         self.model_threshold = check_number("model_threshold", model_threshold, 0.0, 1.0,
                                             lo_open=True)
@@ -108,11 +101,7 @@ class TouchEnv(gym.Env):
         self.observation_space = _observation.observation_space()
         self._scenes: dict[int, Scene] = {}
         self._touchers: dict[int, Toucher] = {}
-        if not isinstance(camera_name, str) or not camera_name:
-            raise ValueError(f"camera_name must be a camera's name, got {camera_name!r}")
-        self.camera_name = camera_name
-        self._renderer = SceneRenderer(self.height, self.width, camera_name)
-        self._frames: list = []
+        self._frames = Frames(self, width, height, camera_name, touch_frames)
         self.belief: Belief | None = None
         self._last_reading: TouchReading | None = None
         self._done = True
@@ -174,8 +163,7 @@ class TouchEnv(gym.Env):
         self._done = False
         self._reset_called = True
         self._last_reading = None
-        if self.render_mode == "rgb_array_list":
-            self._frames = [self._frame()]
+        self._frames.start()
         return self._observation(None), self._info(ig=0.0, valid=True, cost=0.0)
 
     def step(self, action):
@@ -190,23 +178,14 @@ class TouchEnv(gym.Env):
             # collide); the step counts towards max_touches, the belief is unchanged.
             truncated = self.steps >= self.max_touches
             self._done = truncated
-            if self.render_mode == "rgb_array_list":
-                self._frames.append(self._frame())
+            self._frames.add()
             return (self._observation(self._last_reading), 0.0, False, truncated,
                     self._info(ig=0.0, valid=False, cost=0.0))
         cand = self.candidates[a]
         if self.touches > 0:
             self.belief.diffuse(self._shares)   # Eq. 1: the last touch may have moved it
-        observer = None
-        if self.render_mode == "rgb_array_list":
-            # Frames of the motion (the belief before this touch), then the posterior's.
-            every = max(1, (cand.T - 1) // self.touch_frames)
-
-            def observer(k):
-                if k % every == 0:
-                    self._frames.append(self._frame())
-        reading = self._touchers[self.true_model].execute(cand, self.noise, self.np_random,
-                                                          observer=observer)
+        reading = self._touchers[self.true_model].execute(
+            cand, self.noise, self.np_random, observer=self._frames.observer(cand))
         # The object's actual pose now (a touch may nudge a free object).
         offset, at = self._placed
         self.true_position = offset + (self._scenes[self.true_model].object_position() - at)
@@ -229,8 +208,7 @@ class TouchEnv(gym.Env):
         terminated = self._resolved()
         truncated = (not terminated) and self.steps >= self.max_touches
         self._done = terminated or truncated
-        if self.render_mode == "rgb_array_list":
-            self._frames.append(self._frame())
+        self._frames.add()
         return (self._observation(reading), float(reward), bool(terminated), bool(truncated),
                 self._info(ig=ig, valid=True, cost=cand.path_length))
 
@@ -271,26 +249,13 @@ class TouchEnv(gym.Env):
 
     # --- rendering ------------------------------------------------------------------
     def render(self):
-        """``rgb_array``: the frame now, (height, width, 3) uint8 from ``camera_name``,
-        the belief drawn as a density (:mod:`nbt_envs.envs._render`). ``rgb_array_list``:
-        the frames since the last call: at reset one, then per touch ``touch_frames`` of
-        the hand moving and stopping and one after the update (a masked no-op adds one),
-        so Gymnasium's ``RecordVideo`` shows the touches themselves."""
-        if self.render_mode is None:
-            return None
-        if not self._reset_called:
+        """The frame, or the frames since the last call (:class:`._render.Frames`)."""
+        if self.render_mode is not None and not self._reset_called:
             raise RuntimeError("render() called before reset()")
-        if self.render_mode == "rgb_array_list":
-            frames, self._frames = self._frames, []
-            return frames
-        return self._frame()
-
-    def _frame(self) -> np.ndarray:
-        return self._renderer.frame(self._scene(self.true_model), self.belief,
-                                    self.inference.origin, self.inference.axes)
+        return None if self.render_mode is None else self._frames.render()
 
     def close(self):
-        self._renderer.close()
+        self._frames.close()
 
     # --- pickling (MjModel/MjData are rebuilt, never pickled) -----------------------
     def __getstate__(self):
@@ -300,14 +265,12 @@ class TouchEnv(gym.Env):
             kind = mujoco.mjtState.mjSTATE_INTEGRATION
             sim = np.empty(mujoco.mj_stateSize(scene.model, kind))
             mujoco.mj_getState(scene.model, scene.data, sim, kind)
-            state.update(
-                rng=self.np_random.bit_generator.state, true_model=self.true_model,
-                true_position=self.true_position, placed=self._placed,
-                belief=self.belief.log.copy(),
-                probs=np.array(self.belief.probs), touches=self.touches, steps=self.steps,
-                path_length=self.path_length, done=self._done, reading=self._last_reading,
-                entropy=self._entropy,
-                sim=sim)
+            state.update(rng=self.np_random.bit_generator.state, true_model=self.true_model,
+                         true_position=self.true_position, placed=self._placed,
+                         belief=self.belief.log.copy(), probs=np.array(self.belief.probs),
+                         touches=self.touches, steps=self.steps, path_length=self.path_length,
+                         done=self._done, reading=self._last_reading, entropy=self._entropy,
+                         sim=sim)
         return state
 
     def __setstate__(self, state):
@@ -322,9 +285,9 @@ class TouchEnv(gym.Env):
         self.inference.reaim(self.belief)
         self._mask = self.inference.masks(self.belief)
         self._entropy = state["entropy"]
-        self.touches, self.steps = state["touches"], state["steps"]
+        self.touches, self.steps, self._last_reading = (state[k] for k in
+                                                        ("touches", "steps", "reading"))
         self.path_length, self._done = state["path_length"], state["done"]
-        self._last_reading = state["reading"]
         scene = self._scene(self.true_model)
         mujoco.mj_resetData(scene.model, scene.data)
         mujoco.mj_setState(scene.model, scene.data, state["sim"],
