@@ -70,7 +70,7 @@ def test_a_short_training_saves_a_model_that_loads_and_evaluates(algo, tmp_path)
     pytest.importorskip("sb3_contrib")
     from baselines.rl import RLAgent, train
     res = train(algo, "nbt_envs/DoorHandle-v0", 200, 0, tmp_path, progress=False,
-                action_set="paper", max_touches=3)
+                action_set="paper", max_touches=3, validation_episodes=2, evaluations=2)
     assert (tmp_path / "model.zip").is_file() and (tmp_path / "learning_curve.csv").is_file()
     assert res["curve"] and all(c["touches"] <= 3 for c in res["curve"])
     env = gym.make("nbt_envs/DoorHandle-v0", action_set="paper", max_touches=3)
@@ -86,11 +86,13 @@ def test_training_record_and_plateau_verdicts(tmp_path):
     pytest.importorskip("sb3_contrib")
     import json
 
-    from baselines.rl import plateau, train, verdict
+    from baselines.rl import config, plateau, train, verdict
+    from baselines.zoo import TRAINER_KEYS
     train("ppo", "nbt_envs/DoorHandle-v0", 200, 0, tmp_path, progress=False,
-          action_set="paper", max_touches=3)
+          action_set="paper", max_touches=3, validation_episodes=2, evaluations=2)
     rec = json.loads((tmp_path / "training.json").read_text())
-    assert rec["steps"] == 200 and rec["algo"] == "ppo" and rec["hyperparameters"]["n_steps"] == 50
+    want = {k: v for k, v in config("ppo", "DoorHandle-v0").items() if k not in TRAINER_KEYS}
+    assert rec["steps"] == 200 and rec["algo"] == "ppo" and rec["hyperparameters"] == want
 
     rng = np.random.default_rng(0)
     t = np.arange(1, 4001) * 10
