@@ -6,7 +6,8 @@ A *run* is one evaluation episode: an agent's scores on a task are the episodes 
 there (for the learned comparators across their training seeds, ``<agent> (N seeds)``,
 where every seed's evaluation on the same episodes is on record), and the stratified
 bootstrap resamples the runs within each task. Every estimate is rliable's own function
-(``rliable.metrics``), every interval its ``StratifiedBootstrap`` as
+(``rliable.metrics``; the IQM, :func:`iqm`, is its arithmetic without scipy's per-call
+overhead, equal bit for bit), every interval its ``StratifiedBootstrap`` as
 ``rliable.library.get_interval_estimates`` runs it, with one change: rliable 1.2 draws
 the resamples from NumPy's global generator whatever ``random_state`` says, so
 :class:`_SeededStratifiedBootstrap` draws them from its own seeded ``Generator``; the
@@ -101,13 +102,26 @@ def _truth(v) -> bool:
     return bool(v)
 
 
+def iqm(scores: np.ndarray) -> float:
+    """The interquartile mean over runs and tasks: rliable's ``aggregate_iqm``
+    (``scipy.stats.trim_mean(scores, 0.25, axis=None)``) with scipy's own arithmetic (the
+    same partition and mean, so the same bits; tested), without the per-call argument
+    handling that made it 80% of a bootstrap's time."""
+    a = np.asarray(scores, dtype=float).ravel()
+    if a.size == 0:
+        return float("nan")
+    low = int(0.25 * a.size)
+    high = a.size - low
+    return np.mean(np.partition(a, (low, high - 1))[low:high])
+
+
 def aggregates(matrices: dict, reps: int = REPS, seed: int = SEED) -> list[dict]:
     """The rows of ``aggregate.csv``: per agent, every :data:`ESTIMATES` pair with its 95%
     stratified-bootstrap interval (rliable's ``get_interval_estimates``, percentile)."""
     _require()
     from rliable import metrics
 
-    funcs = {"mean": metrics.aggregate_mean, "iqm": metrics.aggregate_iqm,
+    funcs = {"mean": metrics.aggregate_mean, "iqm": iqm,
              "optimality_gap": metrics.aggregate_optimality_gap}
     rows = []
     for score in ("success", "touches"):

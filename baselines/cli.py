@@ -358,7 +358,8 @@ def cmd_compare(args) -> int:
                           train_steps=args.train_steps, max_touches=max_touches,
                           progress=bar.update, log=lambda m: tqdm.write(m),
                           workers=args.workers, ray=args.ray, agents=agents, tasks=tasks,
-                          action_set=args.action_set, whole_reading=args.whole_reading)
+                          action_set=args.action_set, whole_reading=args.whole_reading,
+                          reaim=not args.no_reaim)
     tables = [("", cmp.table(res["summary"]))]
     if res["training"]:
         tables.append(("Learned comparators' training, the shipped seed (learning_curves.png):",
@@ -532,6 +533,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--whole-reading", action="store_true",
                    help="NBT scores the information of the whole reading (the stop and the "
                         "tactile reading's class) instead of the stop alone")
+    c.add_argument("--no-reaim", action="store_true",
+                   help="keep the candidates aimed at the prior's mean (the env's "
+                        "reaim=False; not for the learned comparators)")
     c.add_argument("--record", metavar="PATH.md", default=None,
                    help="also write the tables as a Markdown record (the command, commit, "
                         "machine and versions first) to PATH.md, e.g. docs/results/compare.md")

@@ -85,7 +85,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             train_steps: int | None = None, max_touches: int | None = None,
             models: Path = MODELS, progress=None, log=print, workers: int = 1,
             ray: str | None = None, agents=None, tasks=None, action_set: str = "generated",
-            whole_reading: bool = False) -> dict:
+            whole_reading: bool = False, reaim: bool = True) -> dict:
     """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...), one
     (task, agent) job at a time on each of ``workers`` processes (the results do not
     depend on it, the decision times aside), or as Ray tasks (``ray``: a cluster's address,
@@ -100,7 +100,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     ``agents`` / ``tasks``: a subset of :data:`baselines.agents.AGENTS` / of the benchmark's
     tasks (default all); ``action_set``: the candidates (the learned comparators exist for
     the generated ones only); ``whole_reading``: NBT scores the whole reading's
-    information."""
+    information; ``reaim=False``: the candidates stay aimed at the prior's mean (the env's
+    ``reaim``; the learned comparators are trained with re-aiming)."""
     from baselines.agents import AGENTS
     agents = list(AGENTS) if agents is None else _subset("agents", agents, AGENTS)
     tasks = list(task_ids()) if tasks is None else _subset(
@@ -110,7 +111,14 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     if action_set != "generated" and any(a in LEARNED for a in agents):
         raise ValueError("the learned comparators are trained on the generated candidates: "
                          f"leave them out of agents with action_set={action_set!r}")
+    if not isinstance(reaim, bool):
+        raise TypeError(f"reaim must be True or False, got {reaim!r}")
+    if not reaim and any(a in LEARNED for a in agents):
+        raise ValueError("the learned comparators are trained with re-aimed candidates: "
+                         "leave them out of agents with reaim=False")
     env_kwargs = {} if action_set == "generated" else {"action_set": action_set}
+    if not reaim:
+        env_kwargs["reaim"] = False
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if train:
@@ -155,7 +163,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     (out / "summary.json").write_text(json.dumps({
         "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
         "agents": agents, "tasks": tasks, "action_set": action_set,
-        "whole_reading": whole_reading,
+        "whole_reading": whole_reading, "reaim": reaim,
         "stale": stale_models, "env_revision": task.ENV_REVISION,
         "summary": summary, "entropy_bits": [
             {"task": e.env, "agent": e.agent, "seed": e.seed, "entropy_bits": e.entropy_bits}

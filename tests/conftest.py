@@ -67,3 +67,78 @@ def simulated_stops(sim, toucher, action, offsets) -> np.ndarray:
         r = toucher.execute(action)
         out.append(r.stop_index if r.stopped else action.T)
     return np.array(out)
+
+
+# --- the reliability record ----------------------------------------------------------------
+# ``pytest tests/test_reliability.py tests/test_faults.py --reliability-record PATH.md``
+# writes the README's reliability tables from the run itself: every test marked
+# ``@pytest.mark.tried(table, what)`` adds the cases it tried (one per test, or what it
+# counted with the ``tally`` fixture: a loop's trials, hypothesis's examples) and, if it
+# failed, one failure to its row.
+
+import pytest  # noqa: E402
+
+TABLES = {"inputs": ("what", "tried", "failed"),
+          "faults": ("fault injected", "trials", "failed (data lost or a half-written "
+                                                 "file accepted)")}
+_TALLY = pytest.StashKey[list]()
+_ROWS = pytest.StashKey[dict]()
+
+
+def pytest_addoption(parser):
+    parser.addoption("--reliability-record", metavar="PATH.md", default=None,
+                     help="write the tried/failed tables of the tests marked 'tried' as a "
+                          "Markdown record to PATH.md")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "tried(table, what): a reliability case, counted in "
+                                       "the record of --reliability-record")
+    config.stash[_ROWS] = {}
+
+
+@pytest.fixture
+def tally(request):
+    """``tally(n=1)``: this test tried ``n`` more cases (its ``tried`` row counts them
+    instead of 1)."""
+    counts = request.node.stash.setdefault(_TALLY, [0])
+
+    def add(n: int = 1) -> None:
+        counts[0] += n
+    return add
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    report = yield
+    mark = item.get_closest_marker("tried")
+    if mark is not None and (report.when == "call" or (report.when == "setup"
+                                                         and not report.passed)):
+        if report.skipped:
+            return report
+        table, what = mark.args
+        if table not in TABLES:
+            raise ValueError(f"tried marker of {item.nodeid}: table {table!r} is not one of "
+                             f"{sorted(TABLES)}")
+        row = item.config.stash[_ROWS].setdefault((table, what), [0, 0])
+        counted = item.stash.get(_TALLY, [0])[0]
+        row[0] += counted if counted else 1
+        row[1] += int(report.failed)
+    return report
+
+
+def pytest_sessionfinish(session, exitstatus):
+    path = session.config.getoption("--reliability-record")
+    if not path:
+        return
+    from baselines import record
+    rows = session.config.stash[_ROWS]
+    tables = []
+    for table, head in TABLES.items():
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += [f"| {what} | {tried} | {failed} |"
+                  for (t, what), (tried, failed) in rows.items() if t == table]
+        if len(lines) > 2:
+            tables.append(("", "\n".join(lines)))
+    args = " ".join(str(a) for a in session.config.invocation_params.args)
+    record.write(path, f"pytest {args}", tables)

@@ -53,6 +53,18 @@ def test_point_estimates_are_the_closed_forms_and_intervals_a_stratified_bootstr
         assert r["ci95_low"] <= r["estimate"] <= r["ci95_high"]
 
 
+def test_the_iqm_is_rliables_bit_for_bit():
+    from rliable import metrics
+    rng = np.random.default_rng(4)
+    for shape in [(1, 1), (3, 1), (7, 4), (30, 4), (90, 4), (50, 3)]:
+        for x in (rng.normal(size=shape), rng.integers(0, 11, shape).astype(float),
+                  (rng.random(shape) < 0.6).astype(float)):
+            assert agg.iqm(x) == metrics.aggregate_iqm(x)
+    # And the middle half by a sort, the definition.
+    x = rng.normal(size=(40, 3))
+    assert agg.iqm(x) == pytest.approx(np.sort(x.ravel())[30:90].mean(), rel=1e-14)
+
+
 def test_profile_counts_successes_within_tau_touches():
     rng = np.random.default_rng(2)
     eps = _episodes(rng, {"x": (0.7, 3.0)}, TASKS, 25)

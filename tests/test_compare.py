@@ -106,15 +106,18 @@ def _files(out):
 def test_compare_over_two_processes_gives_the_in_process_results(tmp_path):
     # The shipped comparators included: every (task, agent) job in a fresh spawned process
     # against all of them in this one. Everything but the wall-clock decision times agrees.
+    # One task, every agent (the other tasks run the same code; tests/test_records.py's
+    # slow test reruns compare --quick on all four over every core).
+    tasks = ["DoorHandle-v0"]
     got = {}
     for workers in (1, 2):
         out = tmp_path / f"w{workers}"
-        cmp.compare(1, 5, out, max_touches=3, log=lambda m: None, workers=workers)
+        cmp.compare(1, 5, out, max_touches=3, log=lambda m: None, workers=workers, tasks=tasks)
         got[workers] = _files(out)
     assert got[1] == got[2]
     shipped = sum(cmp.model_path(a, e).is_file() for e in cmp.task_ids() for a in cmp.LEARNED)
     assert shipped == len(cmp.task_ids()) * len(cmp.LEARNED)
-    assert len(got[1][0]) == len(cmp.task_ids()) * len(cmp.SIMPLE) + shipped
+    assert len(got[1][0]) == len(tasks) * (len(cmp.SIMPLE) + len(cmp.LEARNED))
 
 
 def test_compare_on_a_local_ray_gives_the_in_process_results(tmp_path):
@@ -123,7 +126,8 @@ def test_compare_on_a_local_ray_gives_the_in_process_results(tmp_path):
     pytest.importorskip("ray")
     from baselines.cli import main
 
-    quick = ["compare", "--quick", "--episodes", "1", "--max-touches", "2"]
+    quick = ["compare", "--quick", "--episodes", "1", "--max-touches", "2", "--tasks",
+             "MugCup-v0"]
     assert main([*quick, "--workers", "1", "--out", str(tmp_path / "here")]) == 0
     assert main([*quick, "--workers", "2", "--ray", "--out", str(tmp_path / "ray")]) == 0
     here, there = _files(tmp_path / "here"), _files(tmp_path / "ray")
@@ -172,3 +176,28 @@ def test_a_sweep_trains_and_evaluates_each_run_the_same_here_and_on_ray(tmp_path
     pytest.importorskip("ray")
     sweep.sweep(*args, tmp_path / "ray", workers=2, ray="local", validation_episodes=1)
     assert rows(tmp_path / "ray" / "sweep.csv") == got
+
+
+def test_compare_without_reaiming_runs_the_env_with_reaim_false(tmp_path):
+    import gymnasium as gym
+
+    from baselines.nbt import NBTAgent
+    from nbt_envs.metrics import run_episode
+
+    res = cmp.compare(2, 3, tmp_path / "out", max_touches=3, agents=["nbt"],
+                      tasks=["Screwdriver-v0"], reaim=False, log=lambda m: None)
+    data = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert data["reaim"] is False
+    got = list(csv.DictReader(open(tmp_path / "out" / "episodes.csv")))
+    env = gym.make("nbt_envs/Screwdriver-v0", reaim=False, max_touches=3)
+    assert env.unwrapped.inference.reaims is False
+    agent = NBTAgent(env, seed=3)
+    for row, seed in zip(got, (3, 4), strict=True):
+        ep = run_episode(env, agent, seed)
+        assert int(row["touches"]) == ep.touches
+        assert float(row["error_mm"]) == pytest.approx(ep.error_mm, rel=1e-12)
+    assert res["summary"][0]["agent"] == "nbt"
+    with pytest.raises(ValueError, match="re-aimed candidates"):
+        cmp.compare(1, 0, tmp_path / "x", agents=["ppo"], reaim=False)
+    with pytest.raises(TypeError, match="reaim must be True or False"):
+        cmp.compare(1, 0, tmp_path / "x", agents=["nbt"], reaim="no")

@@ -40,7 +40,9 @@ def _store_forever(key, spec, cands, travel, extent, reading, ready):
         _cache.store(key, spec, cands, travel, extent, reading)
 
 
-def test_killed_cache_writers_never_leave_a_file_that_is_accepted(tmp_path, monkeypatch):
+@pytest.mark.tried("faults", "SIGKILL while writing the precompute cache")
+def test_killed_cache_writers_never_leave_a_file_that_is_accepted(tmp_path, monkeypatch,
+                                                                   tally):
     monkeypatch.setenv("NBT_ENVS_CACHE", "off")
     spec = task.get("door_handle")
     tables.clear_tables()
@@ -51,6 +53,7 @@ def test_killed_cache_writers_never_leave_a_file_that_is_accepted(tmp_path, monk
     rng = np.random.default_rng(0)
     ready = CTX.Event()
     for _ in range(TRIALS):
+        tally()
         _kill_at_random(_store_forever, (key, spec, ref.candidates, ref.travel, ref.extent, ref.reading, ready), rng,
                         ready, 0.05)
         # The next run: whatever the kill left, it reads a whole file or recomputes.
@@ -86,12 +89,14 @@ def _one_whole_run(out):
     return seed
 
 
-def test_killed_commands_leave_their_results_whole_or_absent(tmp_path):
+@pytest.mark.tried("faults", "SIGKILL while `nbt-bench run` writes its results")
+def test_killed_commands_leave_their_results_whole_or_absent(tmp_path, tally):
     # Real processes (a forked child would share tqdm's lock and could die holding it).
     out = tmp_path / "results"
     rng = np.random.default_rng(1)
     from baselines.cli import main
     for _ in range(TRIALS):
+        tally()
         child = subprocess.Popen([sys.executable, "-c", _RUN_FOREVER, str(out)],
                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         assert child.stdout.readline().strip() == "ran"      # warm: it writes in a loop now
@@ -109,12 +114,14 @@ def test_killed_commands_leave_their_results_whole_or_absent(tmp_path):
         assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
 
 
-def test_a_staged_output_that_fails_leaves_the_old_one(tmp_path):
+@pytest.mark.tried("faults", "a command failing inside its output folder")
+def test_a_staged_output_that_fails_leaves_the_old_one(tmp_path, tally):
     from baselines.io import StagedOutput
     out = tmp_path / "r"
     with StagedOutput(out) as d:
         (d / "a.txt").write_text("old")
     for _ in range(3):
+        tally()
         with pytest.raises(RuntimeError), StagedOutput(out) as d:
             (d / "a.txt").write_text("new")
             raise RuntimeError("the command failed")

@@ -174,7 +174,7 @@ def test_touch_update_kernel_equals_its_numpy_form():
 
 
 def test_entropy_and_run_sum_kernels_equal_the_direct_sums():
-    env = gym.make("nbt_envs/MugCup-v0", grid_spacing=0.005).unwrapped
+    env = gym.make("nbt_envs/MugCup-v0").unwrapped
     env.reset(seed=0)
     rng = np.random.default_rng(3)
     p = rng.gamma(0.2, 1.0, env.belief.shape)

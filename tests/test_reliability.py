@@ -63,9 +63,12 @@ def _evil_weights_zip(tmp_path, marker) -> Path:
 
 # --- 1. model files cannot run code ----------------------------------------------------
 
-def test_a_crafted_model_file_runs_no_code(tmp_path):
+@pytest.mark.tried("inputs", "crafted model files: code pickled in the data or the weights "
+                              "(loaded by the API and the command line)")
+def test_a_crafted_model_file_runs_no_code(tmp_path, tally):
     pytest.importorskip("sb3_contrib")
     from baselines.rl import RLAgent
+    tally(3)                    # three loads: the data, the weights, the command line
     marker = tmp_path / "pwned"
     env = gym.make(DOOR)
     agent = RLAgent(env, "ppo", _evil_zip(tmp_path, marker))   # its data is never unpickled
@@ -160,7 +163,9 @@ def _corruptions(good: bytes, z):
         yield name, buf.getvalue()
 
 
-def test_a_broken_cache_file_is_a_miss_that_heals(fresh_cache, monkeypatch):
+@pytest.mark.tried("inputs", "broken cache files: empty, truncated, bit-flipped, and 8 kinds "
+                              "of well-formed files that do not fit")
+def test_a_broken_cache_file_is_a_miss_that_heals(fresh_cache, monkeypatch, tally):
     spec = task.get("door_handle")
     ref = _reference(spec, 0.01, "paper", monkeypatch)
     monkeypatch.setenv("NBT_ENVS_CACHE", str(fresh_cache))
@@ -171,6 +176,7 @@ def test_a_broken_cache_file_is_a_miss_that_heals(fresh_cache, monkeypatch):
         cases = list(_corruptions(good, z))
     assert len(cases) == 11
     for name, data in cases:
+        tally()
         path.write_bytes(data)
         tables.clear_tables()
         with pytest.warns(UserWarning, match=str(path.name)):
@@ -183,6 +189,7 @@ def test_a_broken_cache_file_is_a_miss_that_heals(fresh_cache, monkeypatch):
             _same_tables(tables.tables_for(spec, 0.01, "paper"), ref)
 
 
+@pytest.mark.tried("inputs", "a FIFO at the cache path")
 def test_a_fifo_at_the_cache_path_never_blocks(fresh_cache, monkeypatch):
     # In a subprocess with a timeout: a reader that opened the FIFO would hang forever.
     spec = task.get("door_handle")
@@ -198,6 +205,7 @@ def test_a_fifo_at_the_cache_path_never_blocks(fresh_cache, monkeypatch):
     assert path.is_file()                                 # the FIFO was replaced
 
 
+@pytest.mark.tried("inputs", "4 threads writing the same cache file at once")
 def test_threads_writing_the_cache_at_once_never_collide(fresh_cache, monkeypatch):
     spec = task.get("door_handle")
     ref = _reference(spec, 0.01, "paper", monkeypatch)
@@ -226,6 +234,7 @@ def test_threads_writing_the_cache_at_once_never_collide(fresh_cache, monkeypatc
     np.testing.assert_array_equal(extent, ref.extent)
 
 
+@pytest.mark.tried("inputs", "a cache over its size cap")
 def test_the_cache_is_pruned_to_its_size_cap(fresh_cache, monkeypatch):
     spec = task.get("door_handle")
     ref = _reference(spec, 0.01, "paper", monkeypatch)
@@ -246,6 +255,7 @@ def test_the_cache_is_pruned_to_its_size_cap(fresh_cache, monkeypatch):
 
 # --- 4. the renderer follows the scene ---------------------------------------------------
 
+@pytest.mark.tried("inputs", "a model change under the renderer")
 def test_render_follows_the_model_of_the_episode():
     pytest.importorskip("mujoco")
     env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper", render_mode="rgb_array")
@@ -273,6 +283,7 @@ def test_render_follows_the_model_of_the_episode():
     ({"prior": {"kind": "uniform", "half_width": ["a", "b", "c"]}}, "half_width"),
     ({"true_state": {"position": [True, 0, 0]}}, "position"),
 ])
+@pytest.mark.tried("inputs", "hand-written bad reset options")
 def test_bad_reset_options_name_the_key(options, word):
     env = gym.make(DOOR, action_set="paper").unwrapped
     with pytest.raises(ValueError, match=word):
@@ -285,18 +296,21 @@ def test_bad_reset_options_name_the_key(options, word):
     ({"grid_spacing": "0.0025"}, "grid_spacing"), ({"gamma": True}, "gamma"),
     ({"max_memory_gb": 0}, "max_memory_gb"),
 ])
+@pytest.mark.tried("inputs", "hand-written bad numeric keywords")
 def test_bad_numbers_name_the_argument_and_the_range(kwargs, word):
     with pytest.raises(ValueError, match=word) as err:
         gym.make(DOOR, action_set="paper", **kwargs)
     assert "[" in str(err.value) or "(" in str(err.value) or "number" in str(err.value)
 
 
+@pytest.mark.tried("inputs", "a grid too large for memory")
 def test_a_grid_too_large_is_refused_with_its_estimate():
     with pytest.raises(ValueError, match=r"2,950,753 joint cells .* 11\.68 GB .*max_memory_gb"):
         gym.make("nbt_envs/Screwdriver-v0", grid_spacing=0.001)
 
 
-def test_every_keyword_is_valid_or_a_clear_error():
+@pytest.mark.tried("inputs", "generated constructor keywords (hypothesis examples)")
+def test_every_keyword_is_valid_or_a_clear_error(tally):
     pytest.importorskip("hypothesis")
     from hypothesis import assume, given, settings
     from hypothesis import strategies as st
@@ -322,6 +336,7 @@ def test_every_keyword_is_valid_or_a_clear_error():
         assume(not (isinstance(spacing, (int, float)) and not isinstance(spacing, bool)
                     and 0.001 <= spacing <= 0.02))
         kwargs = {**good, **bad}
+        tally()
         try:
             env = nbt_envs.DoorHandleEnv(**kwargs)        # the constructor itself
         except (ValueError, TypeError) as err:
@@ -332,7 +347,8 @@ def test_every_keyword_is_valid_or_a_clear_error():
     check()
 
 
-def test_every_reset_option_is_valid_or_a_clear_error():
+@pytest.mark.tried("inputs", "generated reset options (hypothesis examples)")
+def test_every_reset_option_is_valid_or_a_clear_error(tally):
     pytest.importorskip("hypothesis")
     from hypothesis import given, settings
     from hypothesis import strategies as st
@@ -355,6 +371,7 @@ def test_every_reset_option_is_valid_or_a_clear_error():
     @settings(max_examples=300, deadline=None, database=None)
     @given(options)
     def check(opts):
+        tally()
         try:
             env.reset(seed=0, options=opts)
         except (ValueError, TypeError) as err:
@@ -382,6 +399,7 @@ def test_every_reset_option_is_valid_or_a_clear_error():
       "--out", "{dir}/r"], "is a dqn model, not ppo"),
     (["run", "--env", "DoorHandle-v0", "--agent", "nbt", "--trust-model"], "--trust-model"),
 ])
+@pytest.mark.tried("inputs", "bad command lines")
 def test_bad_command_lines_fail_fast_with_one_line(argv, needle, tmp_path):
     from baselines.compare import model_path
     afile = tmp_path / "afile"
@@ -398,13 +416,14 @@ def test_bad_command_lines_fail_fast_with_one_line(argv, needle, tmp_path):
 
 # --- 7. results whole or absent -----------------------------------------------------------
 
+@pytest.mark.tried("faults", "KeyboardInterrupt while `compare` writes its files")
 def test_an_interrupted_compare_leaves_the_previous_results_whole(tmp_path, monkeypatch):
     from baselines import compare as cmp
     from baselines import io
     from baselines.cli import main
     out = tmp_path / "results"
-    assert main(["compare", "--quick", "--episodes", "1", "--max-touches", "1", "--out",
-                 str(out)]) == 0
+    assert main(["compare", "--quick", "--episodes", "1", "--max-touches", "1", "--tasks",
+                 "DoorHandle-v0", "--out", str(out)]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     # Learned comparators trained on another env revision are marked, not silently scored.
     from nbt_envs.task import ENV_REVISION
@@ -423,13 +442,15 @@ def test_an_interrupted_compare_leaves_the_previous_results_whole(tmp_path, monk
 
     monkeypatch.setattr(cmp, "write_csv", interrupted)
     assert main(["compare", "--quick", "--episodes", "1", "--max-touches", "1", "--seed", "5",
-                 "--out", str(out)]) == 130
+                 "--tasks", "DoorHandle-v0", "--out", str(out)]) == 130
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
 
 
 # --- 8. no writable numba cache -----------------------------------------------------------
 
+@pytest.mark.tried("inputs", "no writable numba cache (a kernel; the package on a read-only "
+                              "install with no home)")
 def test_kernels_compile_without_a_writable_cache():
     from nbt_envs._jit import njit
     ns = {}
@@ -437,6 +458,8 @@ def test_kernels_compile_without_a_writable_cache():
     assert njit(nogil=True)(ns["f"])(41) == 42
 
 
+@pytest.mark.tried("inputs", "no writable numba cache (a kernel; the package on a read-only "
+                              "install with no home)")
 def test_a_read_only_install_with_an_unwritable_home_imports(tmp_path):
     # numba's cache locators all refused (as on a read-only install): the package imports
     # and steps.
@@ -451,6 +474,7 @@ def test_a_read_only_install_with_an_unwritable_home_imports(tmp_path):
 
 # --- 12. training never writes into the package -------------------------------------------
 
+@pytest.mark.tried("inputs", "`compare --train` aimed at the package's model folder")
 def test_compare_train_writes_models_under_the_output_folder(tmp_path, monkeypatch):
     # --train sweeps the comparators (each run trains into a temporary folder) and ships
     # them into <out>/models: never into the package.
