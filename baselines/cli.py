@@ -317,25 +317,18 @@ def cmd_figures(args) -> int:
 
     from baselines.figures import make_figures
 
+    _check_record(args)
     staged = StagedOutput(args.out)
     with staged as folder, tqdm(total=3, desc="figures", unit="figure", leave=False) as bar:
         res = make_figures(folder, progress=bar.update)
-    mug, sd, door = res["mug_cup"], res["screwdriver"], res["door"]
-    print(f"mug/cup (+/-{mug['prior_half_width_mm']:.0f} mm prior): IG bits "
-          + ", ".join(f"{n} {v:.2f}" for n, v in zip(mug["actions"], mug["localized"]["ig_bits"],
-                                                      strict=True))
-          + "; class IG " + ", ".join(f"{v:.3f}" for v in mug["localized"]["class_ig_bits"]))
-    print("screwdriver: IG bits " + ", ".join(
-        f"{n} {v:.2f}" for n, v in zip(sd["actions"], sd["ig_bits"], strict=True))
-        + f"; radius {sd['radius_mm']:.1f} mm (true {sd['true_radius_mm']:.0f}); "
-        + "trace(cov) mm^2 " + " -> ".join(f"{v:.1f}" for v in sd["trace_cov_mm2"]))
-    for name, row in door["priors"].items():
-        print(f"door, prior {name}: best paper action {row['paper']['best']}, "
-              f"best generated {row['generated']['best']}")
-    ep = door["episode"]
-    print(f"door episode: {ep['touches']} touches, terminated {ep['terminated']}, error "
-          f"{ep['error_mm']:.1f} mm, trace(cov) mm^2 "
-          + " -> ".join(f"{v:.1f}" for v in ep["trace_cov_mm2"]))
+    from baselines.figures import tables
+    tabs = tables(res)
+    for k, (caption, text) in enumerate(tabs):
+        print(("\n" if k else "") + caption + "\n" + text)
+    if args.record:
+        from baselines import record
+        path = record.write(args.record, "nbt-bench " + " ".join(args.argv), tabs)
+        print(f"wrote the record {path}")
     print(f"wrote {', '.join(res['files'])} into {args.out}")
     return 0
 
@@ -584,6 +577,9 @@ def build_parser() -> argparse.ArgumentParser:
     w.set_defaults(func=cmd_sweep)
     f = sub.add_parser("figures", help="reproduce the papers' results (PNGs + figures.json)")
     f.add_argument("--out", default="results/figures", help="output folder")
+    f.add_argument("--record", metavar="PATH.md", default=None,
+                   help="also write the figures' numbers as a Markdown record (command, "
+                        "commit, machine, versions) to PATH.md")
     f.set_defaults(func=cmd_figures)
     return parser
 

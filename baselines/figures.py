@@ -334,6 +334,67 @@ def _plots(results: dict, out: Path) -> list[str]:
     return files
 
 
+def _md(head: list[str], rows: list[list]) -> str:
+    def cell(v):
+        return f"{v:.2f}" if isinstance(v, float) else str(v)
+    return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+                      *("| " + " | ".join(cell(v) for v in r) + " |" for r in rows)])
+
+
+def _arrow(values) -> str:
+    return " -> ".join(f"{v:.1f}" for v in values)
+
+
+def tables(results: dict) -> list[tuple[str, str]]:
+    """The numbers behind the figures as ``(caption, Markdown table)`` pairs: what
+    ``nbt-bench figures`` prints and ``--record`` writes."""
+    mug, sd, door = results["mug_cup"], results["screwdriver"], results["door"]
+    out = []
+    rows = []
+    for label, prior in (("localized", f"uniform +/-{mug['prior_half_width_mm']:g} mm"),
+                         ("default", "the default (uniform +/-30 mm)")):
+        r = mug[label]
+        for i, name in enumerate(mug["actions"]):
+            rows.append([prior, name, r["ig_bits"][i], r["class_ig_bits"][i],
+                         r["whole_ig_bits"][i], r["whole_class_ig_bits"][i],
+                         f"{r['p_cup_null'][i][-1]:.2f}"])
+    out.append(("Mug or cup, the paper's three actions, P(mug) = 0.5 (Figs. 10d, 11; bits):",
+                _md(["position prior", "action", "IG, contact", "of it the class",
+                     "IG, whole reading", "of it the class", "P(cup) at the end, no contact"],
+                    rows)))
+    rows = [[name, sd["ig_bits"][i], sd["radius_ig_bits"][i], sd["whole_ig_bits"][i],
+             sd["whole_radius_ig_bits"][i]] for i, name in enumerate(sd["actions"])]
+    out.append((f"Screwdriver, Gaussian prior of std {sd['prior']['std_mm'][0]:g} mm per axis "
+                "and a uniform radius (Fig. 8c; bits):",
+                _md(["action", "IG, contact", "of it the radius", "IG, whole reading",
+                     "of it the radius"], rows)))
+    var = np.array(sd["variance_mm2"])
+    rows = [[k, "prior" if k == 0 else sd["order"][k - 1], sd["trace_cov_mm2"][k],
+             " / ".join(f"{v:.1f}" for v in var[k]), sd["radius_mm_after"][k]]
+            for k in range(len(sd["trace_cov_mm2"]))]
+    out.append((f"Screwdriver, NBT over the paper's actions (Fig. 8d; seed {sd['seed']}, "
+                f"true radius {sd['true_radius_mm']:g} mm):",
+                _md(["touch", "action", "summed variance (mm^2)", "variance x / y / z (mm^2)",
+                     "radius estimate (mm)"], rows)))
+    rows = []
+    for name, row in door["priors"].items():
+        p, g = row["paper"], row["generated"]
+        rows.append([name, p["best"], f"{max(p['ig_bits']):.2f}", p["whole_best"],
+                     g["best"], _arrow(p["trace_cov_mm2"])])
+    out.append(("Door, priors of std 20 mm along one direction, 3 mm across (Fig. 7; the "
+                "handle at the nominal pose):",
+                _md(["prior", "best paper action", "its IG (bits)", "best by whole reading",
+                     "best generated", "summed variance, one contact (mm^2)"], rows)))
+    rows = [[ep["action_set"], ep["touches"], ", ".join(ep["actions"]),
+             _arrow(ep["trace_cov_mm2"]), f"{ep['threshold_trace_mm2']:g}",
+             f"{ep['error_mm']:.2f}"]
+            for ep in (door["paper_episode"], door["episode"])]
+    out.append((f"Door, NBT from the uniform prior (Fig. 12; seed {door['episode']['seed']}):",
+                _md(["actions", "touches", "chosen", "summed variance (mm^2)",
+                     "threshold (mm^2)", "error (mm)"], rows)))
+    return out
+
+
 def make_figures(out: str | Path, progress=None) -> dict:
     """Compute every figure's numbers, write ``figures.json`` and the PNGs into ``out``."""
     out = Path(out)

@@ -78,11 +78,18 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
     half = np.array(spec.half_width)
     c = [np.linspace(-h, h, COARSE_POINTS) for h in half]
     coarse = np.stack(np.meshgrid(*c, indexing="ij"), -1).reshape(-1, 3)
+    # The first env of a configuration waits for these two steps (seconds to a minute
+    # or more): each shows a bar at a terminal (tqdm stays silent where stderr is not
+    # one), short enough to leave the count visible in 80 columns.
+    def bar(items, what, total=None):
+        return tqdm(items, total=total, desc=f"nbt_envs {spec.env_id} {what} (once)",
+                    unit="template", leave=False, disable=None)
+
     if action_set == "paper":
         cands = list(spec.paper_actions(origin, half))
         if spec.clear_of_all_models:    # the paper's poses, started clear of every model
             every = [p for model in prims for p in model]
-            cands = [backed_off(a, every, hand, coarse) for a in cands]
+            cands = [backed_off(a, every, hand, coarse) for a in bar(cands, "clear starts")]
     else:
         cands = generated(prims[spec.generator_model], origin, half, spec.table,
                           approach=spec.approach, hand=hand)
@@ -90,14 +97,8 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
             cands += list(spec.extra_actions(origin, half))
         clear = ([p for model in prims for p in model] if spec.clear_of_all_models
                  else prims[spec.clearance_model])
-        cands = [backed_off(a, clear, hand, coarse) for a in cands]
+        cands = [backed_off(a, clear, hand, coarse) for a in bar(cands, "clear starts")]
     n = [len(a) for a in axes]
-    cells = int(np.prod(n)) * len(prims)
-    # The first env of a configuration waits for this (seconds to half a minute): show it
-    # at a terminal (tqdm stays silent where stderr is not one).
-    desc = (f"nbt_envs: first contact of {spec.env_id}'s {action_set} candidates "
-            f"({len(prims)} models x {cells // len(prims):,} cells and their re-aimed "
-            "shifts, once)")
 
     def one(a):
         e = reaim_extent(a, n)
@@ -110,12 +111,11 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
     # The templates are independent: a thread each (numpy and the compiled kernels release
     # the GIL); the results keep the templates' order, whatever the number of threads.
     workers = precompute_threads()
-    progress = dict(total=len(cands), desc=desc, unit="candidate", leave=False, disable=None)
     if workers == 1:
-        results = [one(a) for a in tqdm(cands, **progress)]
+        results = [one(a) for a in bar(cands, "first contacts")]
     else:
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            results = list(tqdm(pool.map(one, cands), **progress))
+            results = list(bar(pool.map(one, cands), "first contacts", len(cands)))
     rows = [r[0] for r in results]
     readings = [r[1] for r in results]
     extents = [r[2] for r in results]

@@ -90,3 +90,28 @@ def test_the_wheel_with_the_shipped_models_is_under_15_mb(tmp_path):
     assert sum(n.endswith("/model.zip") for n in names) == 16
     assert any(n.endswith("baselines/zoo/ppo_mask.yml") for n in names)
     assert "nbt_envs/py.typed" in names
+
+
+def test_the_first_precompute_shows_each_of_its_steps(monkeypatch):
+    # issue 15, item 5: the two long steps of a first env (the clear starts, then the
+    # first contacts) each show a bar, with a description short enough to leave the
+    # count visible in an 80-column terminal.
+    from nbt_envs import tables, task
+
+    seen = []
+
+    def recording(items, total=None, desc="", **kw):
+        items = list(items)
+        seen.append((desc, len(items) if total is None else total, kw.get("disable")))
+        return iter(items)
+
+    monkeypatch.setenv("NBT_ENVS_CACHE", "off")
+    monkeypatch.setattr(tables, "tqdm", recording)
+    tables.clear_tables()
+    t = tables.tables_for(task.get("door_handle"), 0.02, "generated")
+    tables.clear_tables()
+    assert [d for d, _, _ in seen] == ["nbt_envs DoorHandle-v0 clear starts (once)",
+                                      "nbt_envs DoorHandle-v0 first contacts (once)"]
+    assert seen[1][1] >= len(t.candidates) > 10      # every template counted
+    assert all(disable is None for _, _, disable in seen)   # shown at a terminal only
+    assert max(len(d) for d, _, _ in seen) <= 45

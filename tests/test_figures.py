@@ -58,3 +58,11 @@ def test_figures_command_writes_pngs_and_json(tmp_path):
     res = figures.make_figures(tmp_path)
     for name in res["files"]:
         assert (tmp_path / name).stat().st_size > 1000
+    # The printed / recorded tables carry the numbers of figures.json.
+    tabs = figures.tables(res)
+    assert len(tabs) == 5
+    mug = res["mug_cup"]["localized"]
+    handle = next(line for line in tabs[0][1].splitlines() if "| handle |" in line)
+    assert f"| {mug['ig_bits'][0]:.2f} | {mug['class_ig_bits'][0]:.2f} |" in handle
+    episode = tabs[4][1].splitlines()[-1]
+    assert f"| {res['door']['episode']['touches']} |" in episode

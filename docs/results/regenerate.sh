@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Every record under docs/results/ (the README holds each verbatim), from the commands
 # that write them. Run from the repository root on a quiet machine (the bench records are
-# timings), then `python -m baselines.record README.md` and commit. About 40 minutes on 2
-# cores, the first precompute included.
+# timings), then commit. About 45 minutes on 2 cores, the first precompute included.
+# The last line copies every record into the README's blocks.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
@@ -15,7 +15,10 @@ nbt-bench compare --quick --record $r/compare-quick.md --out results/quick
 nbt-bench compare --agents nbt planner random scripted --episodes 50 --record $r/agents-50.md --out results/agents-50
 nbt-bench compare --agents nbt --whole-reading --episodes 50 --record $r/whole-reading-50.md --out results/whole-reading-50
 nbt-bench compare --agents nbt --action-set paper --episodes 50 --record $r/paper-set-50.md --out results/paper-set-50
+nbt-bench compare --agents nbt --no-reaim --tasks Screwdriver-v0 --episodes 50 --record $r/no-reaim-50.md --out results/no-reaim-50
+nbt-bench figures --record $r/figures.md
 nbt-bench diagnose tactile --record $r/diagnose-tactile.md
 nbt-bench diagnose truth --record $r/diagnose-truth.md
 nbt-bench diagnose motion --record $r/diagnose-motion.md
+pytest tests/test_reliability.py tests/test_faults.py --reliability-record $r/reliability.md
 python -m baselines.record README.md
