@@ -407,7 +407,7 @@ def cmd_diagnose(args) -> int:
     _check_record(args)
     if args.json:
         check_writable_file(args.json)
-    n = args.n or {"tactile": 400, "truth": 50, "motion": 30}[args.what]
+    n = args.n or {"tactile": 400, "truth": 50, "motion": 30, "bounds": 50}[args.what]
     desc = "touches" if args.what == "tactile" else "episodes"
     per_task = 2 * n if args.what == "motion" else n
     bar, tick = _progress(per_task * len(diagnose.task.benchmark_tasks()), desc)
@@ -423,6 +423,15 @@ def cmd_diagnose(args) -> int:
                 ("median_mm", "median mm", ".3f"), ("p99_mm", "p99 mm", ".2f"),
                 ("max_mm", "max mm", ".2f"), ("rms_xyz_mm", "RMS x / y / z mm", ""),
                 ("over_limit", f"over {diagnose.MOTION_LIMIT_MM:g} mm", "d")]
+    elif args.what == "bounds":
+        cols = [("env", "env", ""), ("prior_bits", "prior entropy (bits)", ".2f"),
+                ("end_bits", "left at success, median (bits)", ".2f"),
+                ("need_bits", "to gather (bits)", ".2f"),
+                ("contact_ig_bits", "best contact IG at the prior", ".2f"),
+                ("whole_ig_bits", "best whole-reading IG at the prior", ".2f"),
+                ("ratio", "bits / best IG", ".2f"), ("bound", "touches at least", "d"),
+                ("nbt_touches", "NBT touches, mean", ".2f"),
+                ("margin", "NBT above the bound", ".0%")]
     else:
         cols = [("env", "env", ""), ("episodes", "NBT episodes", "d"),
                 ("lost", f"true cell below the {diagnose.TAIL:g} quantile", "d"),
@@ -535,14 +544,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="results", help="output folder (default results)")
     c.set_defaults(func=cmd_compare)
     d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")
-    d.add_argument("what", choices=["tactile", "truth", "motion"],
+    d.add_argument("what", choices=["tactile", "truth", "motion", "bounds"],
                    help="tactile: share of simulated real contacts whose true cell's tactile "
                         "factor is at its floor; truth: share of NBT episodes whose true cell "
                         "ends in the posterior's far tail; motion: how far each touch moves "
-                        "the object, NBT and random touches")
+                        "the object, NBT and random touches; bounds: how few touches any "
+                        "agent could need (the bits to gather over the best IG at the "
+                        "prior), beside NBT's")
     d.add_argument("-n", type=_positive_int, default=None,
                    help="touches per task (tactile, default 400) or episodes (truth, 50; "
-                        "motion, 30 per agent)")
+                        "motion, 30 per agent; bounds, 50)")
     d.add_argument("--seed", type=_seed, default=0, help="seed of the touches and episodes")
     d.add_argument("--json", help="also write the table as JSON to this path")
     d.add_argument("--record", metavar="PATH.md", default=None,

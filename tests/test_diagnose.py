@@ -3,6 +3,8 @@ by the true cell (tactile factor above its floor)."""
 
 import json
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
 from baselines import diagnose
@@ -39,3 +41,20 @@ def test_touches_barely_move_the_screwdriver():
     assert rand["over_limit"] <= 3, rand
     assert nbt["over_limit"] <= 1, nbt
     assert rand["median_mm"] < 0.1                   # most touches do not move it at all
+
+
+def test_the_touch_bound_is_the_bits_to_gather_over_the_best_ig():
+    import math
+
+    from baselines import diagnose
+
+    r = diagnose.touch_bound("nbt_envs/DoorHandle-v0", episodes=3, seed=0)
+    env = gym.make("nbt_envs/DoorHandle-v0").unwrapped
+    cells = int(np.prod(env.inference.shape))
+    assert r["prior_bits"] == pytest.approx(math.log2(cells), rel=1e-9)   # uniform prior
+    assert 0 < r["end_bits"] < r["prior_bits"]
+    assert r["need_bits"] == pytest.approx(r["prior_bits"] - r["end_bits"])
+    # The whole reading tells at least what its stop alone tells.
+    assert r["whole_ig_bits"] >= r["contact_ig_bits"] > 0
+    assert r["bound"] == math.ceil(r["need_bits"] / r["whole_ig_bits"]) >= 1
+    assert r["nbt_touches"] >= r["bound"]                                  # NBT obeys it
