@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import nbt_envs
@@ -115,3 +116,19 @@ def test_the_first_precompute_shows_each_of_its_steps(monkeypatch):
     assert seen[1][1] >= len(t.candidates) > 10      # every template counted
     assert all(disable is None for _, _, disable in seen)   # shown at a terminal only
     assert max(len(d) for d, _, _ in seen) <= 45
+
+
+def test_the_readmes_physics_snippet_prints_what_its_comment_says():
+    readme = (ROOT / "README.md").read_text()
+    code = re.findall(r"```python\n(.*?)```", readme, re.S)[1]
+    assert "Toucher" in code
+    said = re.search(r"# (\d+) \[([0-9. ]+)\] \[([-0-9. ]+)\]", code)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    got = re.match(r"(\d+) \[([0-9. ]+)\] \[([-0-9.e ]+)\]", done.stdout.strip())
+    assert got, done.stdout
+    assert int(got[1]) == int(said[1])
+    assert [float(x) for x in got[2].split()] == [float(x) for x in said[2].split()]
+    np.testing.assert_allclose([float(x) for x in got[3].split()],
+                               [float(x) for x in said[3].split()], atol=1e-4)
