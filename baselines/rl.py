@@ -201,10 +201,11 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
 
     Writes into ``out``: ``model.zip`` (the best checkpoint on validation),
     ``evaluations.csv`` (per evaluation: steps, mean and std of the validation return,
-    mean episode length), ``learning_curve.csv`` (per training episode: steps so far,
-    reward, touches), ``learning_curve.png`` (with matplotlib) and ``training.json`` (the
-    arguments, hyperparameters, versions, wall time, the validation record and
-    :func:`plateau`'s verdict on the learning curve). Returns the paths, the curve and
+    mean episode length, success rate by the env's ``info["is_success"]``),
+    ``learning_curve.csv`` (per training episode: steps so far, reward, touches),
+    ``learning_curve.png`` (with matplotlib) and ``training.json`` (the arguments,
+    hyperparameters, versions, wall time, the validation record and :func:`plateau`'s
+    verdict on the learning curve). Returns the paths, the curve and
     the record."""
     cls = _algo_class(algo)
     env_id = task_id(env_id)
@@ -272,10 +273,16 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
               "mean_length": round(float(np.mean(n)), 3)}
              for t, r, n in zip(evaluator.evaluations_timesteps, evaluator.evaluations_results,
                                 evaluator.evaluations_length, strict=True)]
+    # The env's info["is_success"] on each validation episode's last step (SB3 logs it).
+    successes = evaluator.evaluations_successes
+    if len(successes) != len(evals):
+        raise RuntimeError(f"{len(successes)} success records for {len(evals)} evaluations")
+    for e, s in zip(evals, successes, strict=True):
+        e["success_rate"] = round(float(np.mean(s)), 4)
     best = max(evals, key=lambda e: e["mean_return"])       # the first of equals, as SB3
     write_csv(out / "learning_curve.csv", curve, ["timesteps", "reward", "touches"])
     write_csv(out / "evaluations.csv", evals, ["timesteps", "mean_return", "std_return",
-                                               "mean_length"])
+                                               "mean_length", "success_rate"])
     files = [str(model_path), str(out / "learning_curve.csv"), str(out / "evaluations.csv")]
     import sb3_contrib
     import stable_baselines3
@@ -290,6 +297,7 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
               "validation": {"seed": VALIDATION_SEED, "episodes": int(validation_episodes),
                              "every": every, "best_timesteps": best["timesteps"],
                              "best_mean_return": best["mean_return"],
+                             "best_success_rate": best["success_rate"],
                              "final_mean_return": evals[-1]["mean_return"]},
               "versions": {"stable_baselines3": stable_baselines3.__version__,
                            "sb3_contrib": sb3_contrib.__version__,

@@ -14,6 +14,17 @@ RADIUS_TOLERANCE_MM = 1.0
 """... and, on the screwdriver, the posterior mean radius within this of the truth."""
 
 
+def episode_success(info: dict, terminated: bool) -> bool:
+    """The benchmark's success of an episode that ended with ``info``: terminated (the
+    stopping rule met within the budget), the posterior mean within
+    :data:`SUCCESS_ERROR_MM` of where the object is, and the model identified (the class
+    by the task's rule; the radius within :data:`RADIUS_TOLERANCE_MM`)."""
+    radius_err = info.get("radius_error_mm")
+    identified = info["model_correct"] if radius_err is None else \
+        radius_err <= RADIUS_TOLERANCE_MM
+    return bool(terminated and info["error_mm"] <= SUCCESS_ERROR_MM and identified)
+
+
 @dataclass
 class EpisodeMetrics:
     """What one episode measured."""
@@ -62,9 +73,7 @@ def run_episode(env, agent, seed: int, env_name: str = "", agent_name: str = "",
         path += info["cost"]
     model_ok = info["model_correct"]     # the task's rule (the mug's yaw: within a bin)
     radius_err = info.get("radius_error_mm")
-    # Class tasks need the class; the radius task needs the radius within 1 mm.
-    identified = model_ok if radius_err is None else radius_err <= RADIUS_TOLERANCE_MM
-    success = bool(terminated and info["error_mm"] <= SUCCESS_ERROR_MM and identified)
+    success = episode_success(info, terminated)
     return EpisodeMetrics(
         env=env_name, agent=agent_name, seed=int(seed), touches=int(info["touches"]),
         steps=len(gains), terminated=bool(terminated), success=success,

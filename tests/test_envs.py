@@ -445,3 +445,31 @@ def test_reading_history_is_gymnasiums_frame_stack_of_readings_and_actions():
         assert obs[len(obs) - n:][-inner._n_actions:].argmax() == a
     with pytest.raises(ValueError, match="k must be"):
         reading_history(raw, k=0)
+
+
+def test_is_success_comes_on_the_last_step_by_the_benchmarks_rule():
+    # Gymnasium's / SB3's key, on an episode's last step only, equal to what
+    # nbt_envs.metrics.run_episode scores (terminated, truncated, and a masked no-op end).
+    from baselines.nbt import NBTAgent
+    from nbt_envs.metrics import run_episode
+
+    for env_id, seeds, kwargs in (("nbt_envs/DoorHandle-v0", (0, 1, 2), {}),
+                                  ("nbt_envs/MugCup-v0", (0, 1), {"max_touches": 2})):
+        env = gym.make(env_id, **kwargs)
+        agent = NBTAgent(env)
+        for seed in seeds:
+            obs, info = env.reset(seed=seed)
+            assert "is_success" not in info
+            done = False
+            while not done:
+                obs, _, term, trunc, info = env.step(agent.act(obs, info))
+                done = term or trunc
+                assert ("is_success" in info) == done
+            assert info["is_success"] == run_episode(env, agent, seed).success
+    env = gym.make("nbt_envs/DoorHandle-v0", max_touches=1)
+    _, info = env.reset(seed=0)
+    masked = np.flatnonzero(~info["action_mask"])
+    assert len(masked) > 0                   # a masked no-op that spends the budget
+    _, _, term, trunc, info = env.step(int(masked[0]))
+    assert trunc and not term and info["action_valid"] is False
+    assert info["is_success"] is False

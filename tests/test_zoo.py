@@ -63,9 +63,18 @@ def test_the_kept_checkpoint_is_the_best_on_the_validation_episodes(tmp_path):
     venv = make_vec_env(lambda: rl.make_env("ppo", "DoorHandle-v0"), n_envs=1)
     venv.seed(rl.VALIDATION_SEED)
     venv.action_space.seed(rl.VALIDATION_SEED)
+    successes = []
+
+    def on_step(loc, _glob):
+        if loc["done"]:                 # the env's is_success on each episode's last step
+            successes.append(loc["info"]["is_success"])
+
     returns, _ = evaluate_policy(model, venv, n_eval_episodes=4, deterministic=True,
-                                 return_episode_rewards=True, warn=False)
+                                 return_episode_rewards=True, warn=False, callback=on_step)
     assert round(float(np.mean(returns)), 4) == rec["best_mean_return"]
+    assert len(successes) == 4
+    assert round(float(np.mean(successes)), 4) == rec["best_success_rate"]
+    assert all(0 <= float(e["success_rate"]) <= 1 for e in evals)
     assert json.loads((tmp_path / "training.json").read_text())["config"] == \
         "baselines/zoo/ppo.yml"
     with pytest.raises(ValueError, match="evaluations must be"):

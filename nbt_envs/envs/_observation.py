@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from nbt_envs.hand import SURFACES, TAXEL_PADS, TAXEL_SHAPE
+from nbt_envs.metrics import episode_success
 
 _N = len(SURFACES)
 _TAXELS = (len(TAXEL_PADS), TAXEL_SHAPE[0] * TAXEL_SHAPE[1])
@@ -51,9 +52,13 @@ def of_reading(r) -> dict:
 
 
 def info(belief, spec, true_model: int, true_position: np.ndarray, touches: int,
-         action_mask: np.ndarray, ig: float, valid: bool, cost: float) -> dict:
+         action_mask: np.ndarray, ig: float, valid: bool, cost: float, ended: bool = False,
+         terminated: bool = False) -> dict:
     """A step's ``info``: the true state, the belief's estimate, its error and spread,
-    entropy, the touch's information gain, the mask, whether the action ran, its cost."""
+    entropy, the touch's information gain, the mask, whether the action ran, its cost;
+    on an episode's last step (``ended``) also ``is_success``, Gymnasium's and SB3's key
+    (``EvalCallback`` and ``Monitor`` read it), by the benchmark's rule
+    (:func:`nbt_envs.metrics.episode_success`)."""
     mean = belief.mean()
     _, x_map = belief.map()
     pm = belief.model_probabilities()
@@ -82,4 +87,6 @@ def info(belief, spec, true_model: int, true_position: np.ndarray, touches: int,
         estimate[name] = value
         true_state[name] = values[true_model]
         out[f"{name}_error_mm"] = float(1000 * abs(value - values[true_model]))
+    if ended:
+        out["is_success"] = episode_success(out, terminated)
     return out

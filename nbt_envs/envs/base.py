@@ -180,7 +180,7 @@ class TouchEnv(gym.Env):
             self._done = truncated
             self._frames.add()
             return (self._observation(self._last_reading), 0.0, False, truncated,
-                    self._info(ig=0.0, valid=False, cost=0.0))
+                    self._info(ig=0.0, valid=False, cost=0.0, ended=truncated))
         cand = self.candidates[a]
         if self.touches > 0:
             self.belief.diffuse(self._shares)   # Eq. 1: the last touch may have moved it
@@ -210,7 +210,8 @@ class TouchEnv(gym.Env):
         self._done = terminated or truncated
         self._frames.add()
         return (self._observation(reading), float(reward), bool(terminated), bool(truncated),
-                self._info(ig=ig, valid=True, cost=cand.path_length))
+                self._info(ig=ig, valid=True, cost=cand.path_length,
+                           ended=terminated or truncated, terminated=terminated))
 
     def action_masks(self) -> np.ndarray:
         """Bool (K,): candidates whose start pose is in contact for at most 1% of the belief."""
@@ -242,10 +243,9 @@ class TouchEnv(gym.Env):
         hand = self._touchers[self.true_model].hand
         return _observation.before_touching(*hand.palm_pose(self._scene(self.true_model).data))
 
-    def _info(self, ig: float, valid: bool, cost: float) -> dict:
+    def _info(self, **step) -> dict:        # ig, valid, cost; ended, terminated
         return _observation.info(self.belief, self.spec_task, self.true_model,
-                                 self.true_position, self.touches, self.action_masks(),
-                                 ig=ig, valid=valid, cost=cost)
+                                 self.true_position, self.touches, self.action_masks(), **step)
 
     # --- rendering ------------------------------------------------------------------
     def render(self):
