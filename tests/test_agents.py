@@ -117,9 +117,11 @@ def test_training_record_and_plateau_verdicts(tmp_path):
         plateau([])
 
 
+@pytest.mark.slow
 def test_training_as_a_ray_task_trains_the_same_policy(tmp_path):
     # issue 14: `train --ray` runs the training as a Ray task; seeded, on one torch thread,
-    # it learns exactly the in-process policy.
+    # it learns exactly the in-process policy (slow: a local Ray; compare's Ray test runs
+    # by default).
     pytest.importorskip("ray")
     pytest.importorskip("sb3_contrib")
     import io

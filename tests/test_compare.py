@@ -146,17 +146,20 @@ def test_a_bad_ray_address_is_a_clear_error(tmp_path):
             pass
 
 
-def test_a_sweep_trains_and_evaluates_each_run_the_same_here_and_on_ray(tmp_path):
-    # issue 14: seeds x algorithms x tasks as Ray tasks; the rows equal the in-process
-    # ones but for the wall-clock columns.
+def _sweep_rows(path):
+    return [{k: v for k, v in r.items() if k not in ("steps_per_s", "wall_s")}
+            for r in csv.DictReader(open(path))]
+
+
+SWEEP_ARGS = (["ppo"], ["DoorHandle-v0"], [0, 1], 64, 2)
+
+
+def test_a_sweep_trains_and_evaluates_each_run(tmp_path):
+    # issue 14: seeds x algorithms x tasks, each run trained then evaluated.
     pytest.importorskip("sb3_contrib")
     from baselines import sweep
 
-    def rows(path):
-        return [{k: v for k, v in r.items() if k not in ("steps_per_s", "wall_s")}
-                for r in csv.DictReader(open(path))]
-
-    args = (["ppo"], ["DoorHandle-v0"], [0, 1], 64, 2)
+    rows, args = _sweep_rows, SWEEP_ARGS
     sweep.sweep(*args, tmp_path / "here", workers=1, validation_episodes=1)
     got = rows(tmp_path / "here" / "sweep.csv")
     assert [(r["algo"], r["task"], r["seed"]) for r in got] == \
@@ -173,9 +176,20 @@ def test_a_sweep_trains_and_evaluates_each_run_the_same_here_and_on_ray(tmp_path
                        ((["ppo"], ["DoorHandle-v0"], [-1]), "seeds must be integers")):
         with pytest.raises(ValueError, match=match):
             sweep.sweep(*bad, 64, 1, tmp_path / "bad", validation_episodes=1)
+
+
+@pytest.mark.slow
+def test_a_sweep_on_ray_gives_the_in_process_rows(tmp_path):
+    # The same runs as Ray tasks: the rows equal the in-process ones but for the
+    # wall-clock columns (slow: a local Ray; compare's Ray test runs by default).
+    pytest.importorskip("sb3_contrib")
     pytest.importorskip("ray")
-    sweep.sweep(*args, tmp_path / "ray", workers=2, ray="local", validation_episodes=1)
-    assert rows(tmp_path / "ray" / "sweep.csv") == got
+    from baselines import sweep
+
+    sweep.sweep(*SWEEP_ARGS, tmp_path / "here", workers=1, validation_episodes=1)
+    sweep.sweep(*SWEEP_ARGS, tmp_path / "ray", workers=2, ray="local", validation_episodes=1)
+    assert _sweep_rows(tmp_path / "ray" / "sweep.csv") == \
+        _sweep_rows(tmp_path / "here" / "sweep.csv")
 
 
 def test_compare_without_reaiming_runs_the_env_with_reaim_false(tmp_path):
