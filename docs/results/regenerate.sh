@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every record under docs/results/ (the README holds each verbatim), from the commands
 # that write them. Run from the repository root on a quiet machine (the bench records are
-# timings), then commit. About 45 minutes on 2 cores, the first precompute included.
+# timings), then commit. About 25 minutes on 2 cores, the first precompute included.
 # The last line copies every record into the README's blocks.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
