@@ -175,3 +175,24 @@ def test_near_surface_distance_equals_the_full_evaluation_within_the_cutoff(name
         assert np.all(np.abs(fast.ravel()[~near]) > cutoff)
         hits += near.sum()
     assert hits > 20
+
+
+@pytest.mark.xfail(strict=True, reason="known defect, next stop: the ray lattice of "
+                   "_leading_displacement starts at the batch's own minimum, so rays lying "
+                   "exactly on a face hit or miss by ulps that depend on the other offsets "
+                   "in the call (fix: lattice points as integer multiples of the resolution, "
+                   "then regenerate the tables and the records)")
+def test_a_hypothesis_first_contact_does_not_depend_on_the_other_hypotheses():
+    from nbt_envs import task
+    from nbt_envs.geometry import first_contact_travel
+    from nbt_envs.tables import tables_for
+
+    spec = task.get("door_handle")
+    t = tables_for(spec, 0.0025, "generated")
+    hand = HandModel.from_model(Scene.build(*spec.scenes[0]).model)
+    a = next(c for c in t.candidates if c.name == "poke_handle_rose_side3_tips_r0")
+    x = np.array([[-0.02, 0.03, -0.04]])
+    alone = first_contact_travel(t.prims[0], hand, a, x)[0]
+    for other in ([0.05, 0, 0], [-0.05, 0, 0], [0, 0, 0.05], [0, 0, -0.05]):
+        pair = first_contact_travel(t.prims[0], hand, a, np.vstack([x, x + other]))[0]
+        assert pair == alone, (other, pair, alone)
