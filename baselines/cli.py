@@ -315,13 +315,12 @@ def cmd_figures(args) -> int:
         raise ValueError("figures need matplotlib: pip install \".[plots]\"") from None
     from tqdm import tqdm
 
-    from baselines.figures import make_figures
+    from baselines.figures import make_figures, tables
 
     _check_record(args)
     staged = StagedOutput(args.out)
     with staged as folder, tqdm(total=3, desc="figures", unit="figure", leave=False) as bar:
         res = make_figures(folder, progress=bar.update)
-    from baselines.figures import tables
     tabs = tables(res)
     for k, (caption, text) in enumerate(tabs):
         print(("\n" if k else "") + caption + "\n" + text)

@@ -170,10 +170,11 @@ def touch_bound(env_id: str, episodes: int = 50, seed: int = 0, progress=None) -
     env.close()
     end_bits = float(np.median(ends)) if ends else float("nan")
     need = prior_bits - end_bits
-    bound = int(np.ceil(need / whole)) if ends and whole > 0 else -1
+    ratio = need / whole if whole > 0 else float("inf")
+    bound = int(np.ceil(ratio)) if ends and whole > 0 else -1
     mean = float(np.mean(touches))
     return {"env": env_id, "prior_bits": prior_bits, "end_bits": end_bits, "need_bits": need,
-            "contact_ig_bits": contact, "whole_ig_bits": whole, "ratio": need / whole,
+            "contact_ig_bits": contact, "whole_ig_bits": whole, "ratio": ratio,
             "bound": bound, "nbt_touches": mean, "margin": (mean - bound) / mean}
 
 

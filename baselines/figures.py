@@ -335,10 +335,10 @@ def _plots(results: dict, out: Path) -> list[str]:
 
 
 def _md(head: list[str], rows: list[list]) -> str:
-    def cell(v):
-        return f"{v:.2f}" if isinstance(v, float) else str(v)
-    return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
-                      *("| " + " | ".join(cell(v) for v in r) + " |" for r in rows)])
+    """:func:`baselines.record.markdown` with floats to 2 decimals."""
+    from baselines.record import markdown
+    return markdown(head, [[f"{v:.2f}" if isinstance(v, float) else v for v in r]
+                           for r in rows])
 
 
 def _arrow(values) -> str:

@@ -68,6 +68,13 @@ def machine() -> str:
             f"{platform.python_version()}, {platform.system()}")
 
 
+def markdown(head: list[str], rows: list[list]) -> str:
+    """A compact Markdown table: the header, ``|---|`` rules, one line per row (each cell
+    as ``str``)."""
+    return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+                      *("| " + " | ".join(str(c) for c in r) + " |" for r in rows)])
+
+
 def render(command: str, tables: list[tuple[str, str]]) -> str:
     """A record: ``command`` (as a user types it), provenance, versions, then each
     ``(caption, markdown table)``."""

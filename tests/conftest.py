@@ -135,10 +135,9 @@ def pytest_sessionfinish(session, exitstatus):
     rows = session.config.stash[_ROWS]
     tables = []
     for table, head in TABLES.items():
-        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        lines += [f"| {what} | {tried} | {failed} |"
-                  for (t, what), (tried, failed) in rows.items() if t == table]
-        if len(lines) > 2:
-            tables.append(("", "\n".join(lines)))
+        body = [[what, tried, failed] for (t, what), (tried, failed) in rows.items()
+                if t == table]
+        if body:
+            tables.append(("", record.markdown(list(head), body)))
     args = " ".join(str(a) for a in session.config.invocation_params.args)
     record.write(path, f"pytest {args}", tables)
