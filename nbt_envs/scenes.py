@@ -64,18 +64,96 @@ def _package_includes() -> dict[str, bytes]:
 def load_spec(path: str | Path) -> mujoco.MjSpec:
     """Parse an MJCF file into an ``MjSpec``; errors name the file.
 
-    Raises ``ValueError`` for a missing file, and re-raises MuJoCo's parse error
-    as ``ValueError`` with the file name in front.
+    The hand's contacts are made explicit (:func:`explicit_hand_contacts`). Raises
+    ``ValueError`` for a missing file, and re-raises MuJoCo's parse error as
+    ``ValueError`` with the file name in front.
     """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"MJCF file {str(path)!r} does not exist")
     try:
         if path.resolve().parent == xml_dir().resolve():
-            return mujoco.MjSpec.from_file(str(path))
-        return mujoco.MjSpec.from_file(str(path), include=_package_includes())
+            spec = mujoco.MjSpec.from_file(str(path))
+        else:
+            spec = mujoco.MjSpec.from_file(str(path), include=_package_includes())
     except ValueError as err:  # MuJoCo reports XML errors as ValueError
         raise ValueError(f"{path}: {err}") from err
+    explicit_hand_contacts(spec)
+    return spec
+
+
+HAND_BODY = "hand"
+"""The root body of the hand (``xml/hand.xml``): its subtree is the hand."""
+
+HAND_SOLREF_WEIGHT = 100.0
+"""Weight of the hand's ``solref`` / ``solimp`` against the touched geom's (1) in a hand
+contact: the hand's stiff contact (solref 4 ms) dominates, keeping penetration well below
+a millimetre. (MuJoCo 4.0's geom ``solmix="100"`` on the hand, which 4.1 removed.)"""
+
+
+def _hand_subtree(spec: mujoco.MjSpec) -> set[str]:
+    # The names of the hand's bodies (those of xml/hand.xml are all named).
+    root = spec.body(HAND_BODY)
+    if root is None:
+        return set()
+    names, stack = set(), [root]
+    while stack:
+        b = stack.pop()
+        if not b.name:
+            raise ValueError(f"every body of the hand (body {HAND_BODY!r}) must be named")
+        names.add(b.name)
+        stack.extend(b.bodies)
+    return names
+
+
+def explicit_hand_contacts(spec: mujoco.MjSpec) -> int:
+    """Make every contact of the hand an explicit ``<pair>`` with its parameters spelled
+    out, so that the contact is the same on every MuJoCo 4.x (no mixing rule decides it).
+
+    For each collision geom of the hand (the subtree of body ``hand``) and each geom
+    elsewhere that the contype/conaffinity filter lets it touch, a pair is added with:
+    ``condim`` the larger of the two (the higher ``priority``'s where they differ);
+    ``friction`` elementwise the larger (sliding, torsional, rolling; the higher
+    priority's where they differ); ``solref`` and ``solimp`` the hand's and the geom's
+    averaged with weights :data:`HAND_SOLREF_WEIGHT` : 1; ``margin`` and ``gap`` the
+    larger. These are the values MuJoCo 4.0 gave these contacts by its mixing rule
+    (tested against contacts it simulated). The hand's geoms then collide through
+    the pairs only (contype = conaffinity = 0). Unnamed geoms the pairs need are named
+    ``nbt_geom_<n>``. Returns the number of pairs added; a spec without a hand, or whose
+    hand already collides through pairs, is left as it is (0).
+    """
+    hand = _hand_subtree(spec)
+    if not hand:
+        return 0
+    geoms = list(spec.geoms)
+    mine = [g for g in geoms if g.parent.name in hand and (g.contype or g.conaffinity)]
+    others = [g for g in geoms if g.parent.name not in hand]
+    pairs = 0
+    for n, g in enumerate(geoms):
+        if not g.name:
+            g.name = f"nbt_geom_{n}"
+    w = HAND_SOLREF_WEIGHT
+    for h in mine:
+        for o in others:
+            if not ((h.contype & o.conaffinity) or (o.contype & h.conaffinity)):
+                continue
+            if h.priority != o.priority:
+                top = h if h.priority > o.priority else o
+                condim, fr = top.condim, np.array(top.friction)
+            else:
+                condim = max(h.condim, o.condim)
+                fr = np.maximum(h.friction, o.friction)
+            spec.add_pair(
+                geomname1=h.name, geomname2=o.name, condim=int(condim),
+                friction=[fr[0], fr[0], fr[1], fr[2], fr[2]],
+                solref=(w * np.array(h.solref) + np.array(o.solref)) / (w + 1),
+                solimp=(w * np.array(h.solimp) + np.array(o.solimp)) / (w + 1),
+                margin=max(h.margin, o.margin), gap=max(h.gap, o.gap))
+            pairs += 1
+    for h in mine:
+        h.contype = 0
+        h.conaffinity = 0
+    return pairs
 
 
 def compile_spec(spec: mujoco.MjSpec, path: str | Path) -> mujoco.MjModel:

@@ -172,3 +172,54 @@ def test_bad_scene_inputs_raise_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="invalid.xml"):
         load_model(invalid)
     assert os.path.exists(invalid)
+
+
+CONTACTS_4_0 = Path(__file__).resolve().parent / "fixtures" / "contacts_4_0.json"
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_hand_contacts_are_the_ones_mujoco_4_0_mixed(name):
+    # The oracle: every hand contact MuJoCo 4.0 simulated when the hand collided
+    # dynamically (solmix 100, tests/fixtures/make_contacts_4_0.py). The explicit pairs
+    # must carry exactly those parameters on whichever 4.x runs the tests.
+    import json
+
+    recorded = json.loads(CONTACTS_4_0.read_text())["scenes"][name]
+    m = build_model(name)
+    gname = lambda g: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g))
+    pairs = {"|".join(sorted((gname(a), gname(b)))): p
+             for p, (a, b) in enumerate(zip(m.pair_geom1, m.pair_geom2, strict=True))}
+    hand = {"palm", "finger_left", "finger_right"}
+    checked = 0
+    for key, want in recorded.items():
+        if not hand & set(key.split("|")):
+            continue                     # the object on the table: not the hand's
+        p = pairs[key]
+        assert m.pair_dim[p] == want["condim"], key
+        np.testing.assert_allclose(m.pair_friction[p], want["friction"], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(m.pair_solref[p], want["solref"], rtol=1e-12, atol=0)
+        np.testing.assert_allclose(m.pair_solimp[p], want["solimp"], rtol=1e-12, atol=0)
+        checked += 1
+    assert checked >= 5
+    # Nothing of the hand collides outside its pairs.
+    h = Hand(m)
+    assert np.all(m.geom_contype[h.geoms] == 0) and np.all(m.geom_conaffinity[h.geoms] == 0)
+
+
+def test_every_hand_geom_pairs_with_every_geom_it_can_touch():
+    # Brute force over the compiled geoms: a pair exists exactly for each (hand collision
+    # geom, other geom) that the 4.0 hand's contype 2 / conaffinity 1 admitted.
+    m = build_model("mug")
+    h = Hand(m)
+    hand_col = [g for g in h.geoms if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g))
+                in ("palm", "finger_left", "finger_right")]
+    want = {frozenset((int(a), b)) for a in hand_col for b in range(m.ngeom) if not h.is_hand_geom[b]
+            and ((2 & m.geom_conaffinity[b]) or (m.geom_contype[b] & 1))}
+    got = {frozenset(p) for p in zip(m.pair_geom1.tolist(), m.pair_geom2.tolist(), strict=True)}
+    assert got == want and m.npair == len(want)
+    # Idempotent: a spec made explicit twice has the same pairs.
+    from nbt_envs.scenes import build_spec, explicit_hand_contacts
+
+    spec = build_spec("mug")
+    assert explicit_hand_contacts(spec) == 0
+    assert spec.compile().npair == m.npair

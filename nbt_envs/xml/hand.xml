@@ -34,10 +34,13 @@
 
   <default>
     <default class="hand">
-      <!-- Stiff contacts on the hand (solref 4 ms, dominating the mix through
-           solmix) keep penetration well below a millimetre. -->
+      <!-- Stiff contacts on the hand (solref 4 ms) keep penetration well below a
+           millimetre. The hand touches through explicit contact pairs whose
+           parameters nbt_envs.scenes.explicit_hand_contacts spells out from these
+           and the touched geom's (the hand's solref/solimp weighted 100 : 1), so
+           no version's mixing rule decides them. -->
       <geom type="box" contype="2" conaffinity="1" condim="3" friction="0.8 0.02 0.0001"
-            solref="0.004 1" solmix="100" material="hand"/>
+            solref="0.004 1" material="hand"/>
       <site type="box" group="4" rgba="0.2 0.8 0.2 0.3"/>
       <default class="hand_visual">
         <geom contype="0" conaffinity="0" group="1" mass="0"/>
