@@ -64,46 +64,53 @@ def _median_time(fn, repeats: int) -> float:
 
 
 def bench_touch(touches: int = 300, seed: int = 0, progress=None) -> list[dict]:
-    """Touches per second of a typical poke per scene, and its time over raw mj_step.
+    """Touches per second of a typical poke per scene: the fast touch (the default,
+    conservative advancement through free space) and the fully stepped one
+    (``physics="dynamic"``) on the same touches in the same process, with their ratio;
+    and the dynamic touch's time over raw ``mj_step``.
 
-    Each touch hits the object at a random offset inside the prior box (noise as
-    in the envs' defaults). The raw baseline replays, in the same process, the
-    same number of MuJoCo steps from the same start states with ``mj_step``.
+    Each touch hits the object at a random offset inside the prior box (noise as in the
+    envs' defaults; both touches of an offset get the same noise draws). The raw
+    baseline replays, in the same process, the dynamic touch's MuJoCo steps from the
+    same start states with ``mj_step`` alone.
     """
+    from nbt_envs.touch import TouchConfig
+
     rows = []
     state_kind = mujoco.mjtState.mjSTATE_INTEGRATION
     for name, spec in bench_scenes_of_tasks():
         scene = Scene.build(name)
-        toucher = Toucher(scene)
+        fast = Toucher(scene)
+        dynamic = Toucher(scene, TouchConfig(physics="dynamic"))
         action = typical_poke(scene, spec)
         rng = np.random.default_rng(seed)
         noise = SensorNoise(alpha=0.01, beta=0.05, sigma_p=0.001, sigma_n=0.05)
         half = np.array(spec.half_width)
         offsets = rng.uniform(-half, half, (touches, 3))
+        seeds = rng.integers(1 << 32, size=touches)
         m, d = scene.model, scene.data
-        starts, nsteps = [], []
-        toucher.execute(action, noise, rng)  # warm-up (plan cache, allocations)
-        t_touch = 0.0
-        for off in offsets:
-            scene.set_object_offset(off)
-            # Record the start state exactly as the touch will see it.
-            toucher.hand.place(d, action.positions[0], action.quat, action.openings[0])
-            mujoco.mj_forward(m, d)
-            t = time.perf_counter()
-            r = toucher.execute(action, noise, rng)
-            t_touch += time.perf_counter() - t
-            nsteps.append(r.physics_steps)
-            starts.append(off)
+        fast.execute(action, noise, rng)       # warm-up (plan cache, allocations)
+        dynamic.execute(action, noise, rng)
+        t_touch = {"fast": 0.0, "dynamic": 0.0}
+        nsteps = {"fast": [], "dynamic": []}
+        for off, s in zip(offsets, seeds, strict=True):
+            for key, toucher in (("fast", fast), ("dynamic", dynamic)):
+                scene.set_object_offset(off)
+                r_rng = np.random.default_rng(int(s))
+                t = time.perf_counter()
+                r = toucher.execute(action, noise, r_rng)
+                t_touch[key] += time.perf_counter() - t
+                nsteps[key].append(r.physics_steps)
             if progress:
                 progress()
-        # Raw physics: the same step counts from the same start states.
-        nsub = toucher.steps_per_segment(action)
+        # Raw physics: the dynamic touches' step counts from the same start states.
+        nsub = dynamic.steps_per_segment(action)
         v = (action.positions[1] - action.positions[0]) / (nsub[0] * m.opt.timestep)
         state = np.empty(mujoco.mj_stateSize(m, state_kind))
         t_raw = 0.0
-        for off, n in zip(starts, nsteps, strict=True):
+        for off, n in zip(offsets, nsteps["dynamic"], strict=True):
             scene.set_object_offset(off)
-            toucher.hand.place(d, action.positions[0], action.quat, action.openings[0], v)
+            dynamic.hand.place(d, action.positions[0], action.quat, action.openings[0], v)
             mujoco.mj_forward(m, d)
             mujoco.mj_getState(m, d, state, state_kind)
             t = time.perf_counter()
@@ -112,11 +119,14 @@ def bench_touch(touches: int = 300, seed: int = 0, progress=None) -> list[dict]:
             t_raw += time.perf_counter() - t
         rows.append({
             "scene": scene.name,
-            "touches_per_s": touches / t_touch,
-            "ms_per_touch": 1e3 * t_touch / touches,
-            "steps_per_touch": float(np.mean(nsteps)),
-            "us_per_mj_step": 1e6 * t_raw / max(1, sum(nsteps)),
-            "ratio_to_mj_step": t_touch / t_raw,
+            "touches_per_s": touches / t_touch["fast"],
+            "ms_per_touch": 1e3 * t_touch["fast"] / touches,
+            "steps_per_touch": float(np.mean(nsteps["fast"])),
+            "dynamic_touches_per_s": touches / t_touch["dynamic"],
+            "speedup": t_touch["dynamic"] / t_touch["fast"],
+            "dynamic_steps_per_touch": float(np.mean(nsteps["dynamic"])),
+            "us_per_mj_step": 1e6 * t_raw / max(1, sum(nsteps["dynamic"])),
+            "ratio_to_mj_step": t_touch["dynamic"] / t_raw,
             "warnings": int(d.warning.number.sum()),
         })
     return rows

@@ -136,8 +136,12 @@ def cmd_bench(args) -> int:
         bar.close()
         cols = [("scene", "scene", ""), ("touches_per_s", "touches/s", ".0f"),
                 ("ms_per_touch", "ms/touch", ".2f"), ("steps_per_touch", "mj_steps/touch", ".0f"),
+                ("dynamic_touches_per_s", "dynamic touches/s", ".0f"),
+                ("speedup", "fast / dynamic", ".1f"),
+                ("dynamic_steps_per_touch", "dynamic mj_steps/touch", ".0f"),
                 ("us_per_mj_step", "us/mj_step", ".1f"),
-                ("ratio_to_mj_step", "touch/raw mj_step", ".2f"), ("warnings", "warnings", "d")]
+                ("ratio_to_mj_step", "dynamic / raw mj_step", ".2f"),
+                ("warnings", "warnings", "d")]
     elif args.what == "envs":
         bar, tick = _progress(args.touches * len(task.benchmark_tasks()), "steps")
         rows = bench.bench_envs(args.touches, args.seed, progress=tick)
@@ -406,8 +410,9 @@ def cmd_diagnose(args) -> int:
     _check_record(args)
     if args.json:
         check_writable_file(args.json)
-    n = args.n or {"tactile": 400, "truth": 50, "motion": 30, "bounds": 50}[args.what]
-    desc = "touches" if args.what == "tactile" else "episodes"
+    n = args.n or {"tactile": 400, "truth": 50, "motion": 30, "bounds": 50,
+                   "physics": 1000}[args.what]
+    desc = "touches" if args.what in ("tactile", "physics") else "episodes"
     per_task = 2 * n if args.what == "motion" else n
     bar, tick = _progress(per_task * len(diagnose.task.benchmark_tasks()), desc)
     rows = diagnose.diagnose(args.what, n, args.seed, progress=tick)
@@ -422,6 +427,17 @@ def cmd_diagnose(args) -> int:
                 ("median_mm", "median mm", ".3f"), ("p99_mm", "p99 mm", ".2f"),
                 ("max_mm", "max mm", ".2f"), ("rms_xyz_mm", "RMS x / y / z mm", ""),
                 ("over_limit", f"over {diagnose.MOTION_LIMIT_MM:g} mm", "d")]
+    elif args.what == "physics":
+        cols = [("env", "env", ""), ("touches", "touches", "d")]
+        for key, label in (("fast", "fast"), ("perturbed", "dynamic, 1 nm away")):
+            cols += [(f"same_stop_{key}", f"same stop, {label}", ".1%"),
+                     (f"agree_{key}", "contacts within noise", ".1%"),
+                     (f"max_point_mm_{key}", "max point diff mm", ".2g"),
+                     (f"moved_diff_mm_{key}", "max motion diff mm", ".1g"),
+                     (f"moved_ks_p_{key}", "motion KS p", ".2f"),
+                     (f"steps_{key}", "steps/touch", ".0f")]
+        cols += [("steps_dynamic", "steps/touch, dynamic", ".0f"),
+                 ("moved_mm", "object moved, median mm", ".4f"), ("warnings", "warnings", "d")]
     elif args.what == "bounds":
         cols = [("env", "env", ""), ("prior_bits", "prior entropy (bits)", ".2f"),
                 ("end_bits", "left at success, median (bits)", ".2f"),
@@ -543,16 +559,17 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="results", help="output folder (default results)")
     c.set_defaults(func=cmd_compare)
     d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")
-    d.add_argument("what", choices=["tactile", "truth", "motion", "bounds"],
+    d.add_argument("what", choices=["tactile", "truth", "motion", "bounds", "physics"],
                    help="tactile: share of simulated real contacts whose true cell's tactile "
                         "factor is at its floor; truth: share of NBT episodes whose true cell "
                         "ends in the posterior's far tail; motion: how far each touch moves "
                         "the object, NBT and random touches; bounds: how few touches any "
                         "agent could need (the bits to gather over the best IG at the "
-                        "prior), beside NBT's")
+                        "prior), beside NBT's; physics: the fast touch against the fully "
+                        "stepped one (stop step, contact, object motion)")
     d.add_argument("-n", type=_positive_int, default=None,
-                   help="touches per task (tactile, default 400) or episodes (truth, 50; "
-                        "motion, 30 per agent; bounds, 50)")
+                   help="touches per task (tactile, default 400; physics, 1000) or "
+                        "episodes (truth, 50; motion, 30 per agent; bounds, 50)")
     d.add_argument("--seed", type=_seed, default=0, help="seed of the touches and episodes")
     d.add_argument("--json", help="also write the table as JSON to this path")
     d.add_argument("--record", metavar="PATH.md", default=None,

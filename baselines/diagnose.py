@@ -10,6 +10,8 @@
   under NBT and under random touches: DESIGN.md's limit is 1 mm.
 * ``bounds``: how few touches any agent could need, by the information to gather over
   the most one touch expects (:func:`touch_bound`), beside NBT's touches.
+* ``physics``: the fast touch (conservative advancement through free space) against
+  the fully stepped one, MuJoCo itself the reference (:func:`physics_agreement`).
 """
 
 from __future__ import annotations
@@ -178,10 +180,98 @@ def touch_bound(env_id: str, episodes: int = 50, seed: int = 0, progress=None) -
             "bound": bound, "nbt_touches": mean, "margin": (mean - bound) / mean}
 
 
+PERTURBATION = 1e-9
+"""Offset (m) of the reference's twin: how far MuJoCo's own outcome moves for a
+nanometre, the floor any comparison of two simulations sits on."""
+
+
+def physics_agreement(env_id: str, touches: int = 1000, seed: int = 0, progress=None,
+                      run: int = 5) -> dict:
+    """The fast touch (``physics="fast"``) against the dynamic one (every MuJoCo step), on
+    twin scenes from the same states with the same noise draws: the env's candidates at
+    their prior aim, in runs of ``run`` touches from a random offset in the prior box (the
+    object left where the touches put it, so later touches of a run start with it
+    moving, as in an episode), the task's model drawn by its prior. Beside it, the same
+    comparison between the dynamic touch and a twin whose object starts
+    :data:`PERTURBATION` away: MuJoCo's own sensitivity (a contact point at a tie between
+    two geoms, say, flips either way).
+
+    Returns, for fast and for the perturbed twin against the dynamic touch: the share of
+    touches with the same stop step; over the contacts both read (same stop), the share
+    whose reported points agree within the sensor's ``sigma_p`` and normals within
+    ``sigma_n`` (rad), and the largest point difference (mm); the object's displacement
+    per touch (median, mm), the largest paired difference (mm) and the two-sample
+    Kolmogorov-Smirnov p-value of the displacements on a 1 um lattice (finer is the
+    solver's rounding); MuJoCo steps per touch; and the MuJoCo warnings raised."""
+    from scipy.stats import ks_2samp
+
+    from nbt_envs.scenes import Scene
+    from nbt_envs.touch import TouchConfig, Toucher
+
+    env = gym.make(env_id).unwrapped
+    spec = env.spec_task
+    sigma_p, sigma_n = env.noise.sigma_p, env.noise.sigma_n
+    physics = ("dynamic", "fast", "dynamic")        # the reference, fast, perturbed
+    worlds = [[Scene.build(name, value) for _ in physics] for name, value in spec.scenes]
+    touchers = [[Toucher(sc, TouchConfig(physics=p)) for sc, p in zip(w, physics, strict=True)]
+                for w in worlds]
+    cands = env.candidates
+    rng = np.random.default_rng(seed)
+    half = np.asarray(spec.half_width)
+    prior = None if spec.model_prior is None else np.asarray(spec.model_prior, float)
+    same, agree, compared, worst = [0, 0], [0, 0], [0, 0], [0.0, 0.0]
+    moved, steps = ([], [], []), ([], [], [])
+    for i in range(touches):
+        if i % run == 0:
+            m = int(rng.choice(len(worlds), p=None if prior is None else prior / prior.sum()))
+            offset = rng.uniform(-half, half)
+            for j, scene in enumerate(worlds[m]):
+                scene.set_object_offset(offset + [PERTURBATION if j == 2 else 0.0, 0.0, 0.0])
+        action = cands[int(rng.integers(len(cands)))]
+        noise_seed = int(rng.integers(1 << 32))
+        out = []
+        for j, (scene, toucher) in enumerate(zip(worlds[m], touchers[m], strict=True)):
+            before = scene.object_position()
+            r = toucher.execute(action, env.noise, np.random.default_rng(noise_seed))
+            moved[j].append(1e3 * float(np.linalg.norm(scene.object_position() - before)))
+            steps[j].append(r.physics_steps)
+            out.append(r)
+        ref = out[0]
+        for j, r in enumerate(out[1:]):
+            if r.stop_index != ref.stop_index:
+                continue
+            same[j] += 1
+            for s in np.flatnonzero(r.contact * ref.contact):
+                compared[j] += 1
+                dp = float(np.linalg.norm(r.position[s] - ref.position[s]))
+                c = float(np.clip(r.normal[s] @ ref.normal[s], -1.0, 1.0))
+                agree[j] += dp <= sigma_p and np.arccos(c) <= sigma_n
+                worst[j] = max(worst[j], 1e3 * dp)
+        if progress is not None:
+            progress(1)
+    warnings = sum(int(s.data.warning.number.sum()) for w in worlds for s in w)
+    env.close()
+    lattice = [np.round(np.asarray(v) * 1e3) for v in moved]      # 1 um
+    row = {"env": env_id, "touches": touches,
+           "moved_mm": float(np.median(moved[0])), "warnings": warnings,
+           "steps_dynamic": float(np.mean(steps[0]))}
+    for j, key in enumerate(("fast", "perturbed")):
+        row.update({
+            f"same_stop_{key}": same[j] / touches,
+            f"contacts_{key}": compared[j],
+            f"agree_{key}": agree[j] / max(compared[j], 1),
+            f"max_point_mm_{key}": worst[j],
+            f"moved_diff_mm_{key}": float(np.max(np.abs(np.subtract(moved[j + 1], moved[0])))),
+            f"moved_ks_p_{key}": float(ks_2samp(lattice[j + 1], lattice[0]).pvalue)
+            if np.any(lattice[j + 1] != lattice[0]) else 1.0,
+            f"steps_{key}": float(np.mean(steps[j + 1]))})
+    return row
+
+
 def diagnose(what: str, n: int, seed: int = 0, progress=None) -> list[dict]:
     """One row per benchmark task (two for ``motion``: NBT and random)."""
     if what == "motion":
         return [r for t in task.benchmark_tasks() for r in touch_motion(t.id, n, seed, progress)]
     fn = {"tactile": tactile_floor_share, "truth": truth_in_tail_share,
-          "bounds": touch_bound}[what]
+          "bounds": touch_bound, "physics": physics_agreement}[what]
     return [fn(t.id, n, seed, progress) for t in task.benchmark_tasks()]

@@ -14,11 +14,13 @@ def test_bench_touch_prints_a_table_and_writes_json(tmp_path, capsys):
     out = tmp_path / "touch.json"
     assert main(["bench", "touch", "--touches", "3", "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "touch/raw mj_step" in text and "door_handle" in text and "machine:" in text
+    assert "dynamic / raw mj_step" in text and "fast / dynamic" in text
+    assert "door_handle" in text and "machine:" in text
     rows = json.loads(out.read_text())["rows"]
     assert [r["scene"] for r in rows] == ["door_handle", "screwdriver", "mug", "cup"]
     for r in rows:
         assert r["touches_per_s"] > 0 and r["ratio_to_mj_step"] > 0 and r["warnings"] == 0
+        assert r["steps_per_touch"] < r["dynamic_steps_per_touch"]
 
 
 @pytest.mark.parametrize("argv, needle", [

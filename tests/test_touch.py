@@ -355,3 +355,104 @@ def test_bad_execution_arguments_raise():
         for bad in (0.0, -1.0, float("nan"), float("inf")):
             with pytest.raises(ValueError, match=f"{field} must be a finite number > 0"):
                 TouchConfig(**{field: bad})
+
+
+# --- the fast touch (conservative advancement) against the dynamic one -------------------
+
+@pytest.mark.parametrize("env_id", ["nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
+                                    "nbt_envs/MugCup-v0", "nbt_envs/MugCupYaw-v0"])
+def test_fast_touch_agrees_with_the_fully_stepped_one(env_id, tally):
+    # MuJoCo stepping every step is the oracle: the env's candidates at random offsets,
+    # in runs of 5 (the object left moving, as in an episode), same noise draws.
+    from baselines.diagnose import physics_agreement
+
+    n = 120
+    row = physics_agreement(env_id, touches=n, seed=11)
+    tally(n)
+    assert row["same_stop_fast"] >= 0.99, row
+    # Contact points and normals within the sensor noise, but for ties MuJoCo breaks
+    # either way (the 1 nm twin shows the same): at most 2% of the contacts.
+    assert row["agree_fast"] >= 0.98, row
+    assert row["moved_diff_mm_fast"] < 0.01, row     # the object's motion: the same
+    assert row["warnings"] == 0
+    assert row["steps_fast"] < 0.25 * row["steps_dynamic"], row
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ["nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
+                                    "nbt_envs/MugCup-v0", "nbt_envs/MugCupYaw-v0"])
+def test_fast_touch_agrees_over_a_thousand_touches(env_id):
+    from baselines.diagnose import physics_agreement
+
+    row = physics_agreement(env_id, touches=1000, seed=0)
+    assert row["same_stop_fast"] >= 0.99, row
+    assert row["agree_fast"] >= 0.98, row
+    assert row["moved_ks_p_fast"] > 0.01, row
+    assert row["warnings"] == 0
+
+
+def test_fast_touch_is_the_dynamic_one_through_free_space():
+    # A move that meets nothing: the same end state, sample by sample, with a fraction
+    # of the MuJoCo steps; with an observer every sample is seen as in the dynamic touch.
+    scene = Scene.build("door_handle")
+    action = poke("free", "tip_left", [-0.4, -0.3, 1.3], [0, 0, -1])
+    ends, seen = [], []
+    for physics in ("fast", "dynamic"):
+        toucher = Toucher(scene, TouchConfig(physics=physics))
+        frames = []
+        r = toucher.execute(action, observer=lambda k: frames.append(
+            (k, scene.data.qpos[toucher.hand.qpos_adr].copy())))
+        assert not r.stopped and r.stop_index == action.T - 1
+        ends.append((r.palm_pos, r.physics_steps, r.glided_steps))
+        seen.append(frames)
+        plain = toucher.execute(action)
+        assert plain.stop_index == r.stop_index
+        if physics == "fast":
+            assert plain.physics_steps <= 2 and plain.glided_steps > 500
+    np.testing.assert_allclose(ends[0][0], ends[1][0], atol=1e-12)
+    assert ends[1][2] == 0 and ends[0][1] < ends[1][1]
+    assert [k for k, _ in seen[0]] == [k for k, _ in seen[1]]
+    for (_, a), (_, b) in zip(*seen, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_fast_touch_draws_phantom_contacts_for_the_samples_it_glides_over():
+    # alpha per sample in free space, fast as in dynamic: the same first phantom.
+    scene = Scene.build("door_handle")
+    action = poke("free", "tip_left", [-0.4, -0.3, 1.3], [0, 0, -1])
+    noise = SensorNoise(alpha=0.05, beta=0.0, sigma_p=0.0, sigma_n=0.0)
+    fast, dyn = Toucher(scene), Toucher(scene, TouchConfig(physics="dynamic"))
+    stops = []
+    for seed in range(60):
+        a = fast.execute(action, noise, np.random.default_rng(seed))
+        b = dyn.execute(action, noise, np.random.default_rng(seed))
+        assert a.stop_index == b.stop_index and a.stopped == b.stopped
+        np.testing.assert_allclose(a.palm_pos, b.palm_pos, atol=1e-12)
+        stops.append(a.stop_index)
+    assert len(set(stops)) > 10
+
+
+def test_clearance_is_mujocos_distance():
+    # Toucher.clearance against mj_geomDistance over every pair, brute force.
+    import mujoco
+
+    scene = Scene.build("mug")
+    toucher = Toucher(scene)
+    m, d = scene.model, scene.data
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        toucher.hand.place(d, scene.nominal_position + rng.uniform([-0.15, -0.15, 0.02],
+                                                                  [0.15, 0.15, 0.25]),
+                           [1, 0, 0, 0], rng.uniform(0, 0.12))
+        mujoco.mj_forward(m, d)
+        brute = min(mujoco.mj_geomDistance(m, d, a, b, 1.0, None)
+                    for a, b in zip(m.pair_geom1, m.pair_geom2, strict=True))
+        assert toucher.clearance(1.0) == pytest.approx(brute, abs=1e-12)
+
+
+def test_bad_physics_raise():
+    with pytest.raises(ValueError, match="physics must be one of 'fast', 'dynamic', got 'euler'"):
+        TouchConfig(physics="euler")
+    for name in ("clearance", "rest_speed"):
+        with pytest.raises(ValueError, match=f"{name} must be a finite number > 0"):
+            TouchConfig(**{name: 0.0})

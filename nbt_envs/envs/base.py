@@ -35,7 +35,7 @@ from nbt_envs.scenes import Scene
 from nbt_envs.sensing import MeasurementModel, SensorNoise
 from nbt_envs.tables import check_memory, tables_for
 from nbt_envs.task import TaskSpec, get
-from nbt_envs.touch import Toucher, TouchReading
+from nbt_envs.touch import PHYSICS, TouchConfig, Toucher, TouchReading
 
 ACTION_SETS = ("generated", "paper")
 REWARDS = ("entropy", "kl")
@@ -64,7 +64,8 @@ class TouchEnv(gym.Env):
                  threshold: float = 0.003, model_threshold: float = 0.95,
                  max_memory_gb: float = 1.0, diffusion=None, reward: str = "entropy",
                  reaim: bool = True, task: str | None = None, width: int = 480,
-                 height: int = 360, camera_name: str = "viewer", touch_frames: int = 12):
+                 height: int = 360, camera_name: str = "viewer", touch_frames: int = 12,
+                 physics: str = "fast"):
         # Every keyword but task (added below when given): the pickle rebuilds from them.
         self._kwargs = {k: v for k, v in locals().items() if k not in ("self", "task", "__class__")}
         if task is not None:
@@ -78,6 +79,7 @@ class TouchEnv(gym.Env):
         self.gamma = check_number("gamma", gamma, 0.0, 1e6)
         self.action_set = check_choice("action_set", action_set, ACTION_SETS)
         self.reward = check_choice("reward", reward, REWARDS)
+        self._touch_config = TouchConfig(physics=check_choice("physics", physics, PHYSICS))
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'rgb_array_list', "
                              f"got {render_mode!r}")
@@ -111,7 +113,7 @@ class TouchEnv(gym.Env):
         if m not in self._scenes:
             name, value = self.spec_task.scenes[m]
             self._scenes[m] = Scene.build(name, value)
-            self._touchers[m] = Toucher(self._scenes[m])
+            self._touchers[m] = Toucher(self._scenes[m], self._touch_config)
         return self._scenes[m]
 
     candidates = property(lambda self: self.inference.candidates,

@@ -97,6 +97,11 @@ class DoorHandleEnv(TouchEnv):
     * ``diffusion`` (None: the task's default, 0 here: the door does not move): Eq. 1's
       per-touch displacement (m, one number or one per axis, at most half a cell), a small
       diffusion of the belief before each touch after the first; 0 disables it.
+    * ``physics`` ("fast" or "dynamic"): how a touch is simulated. "fast" advances the
+      hand kinematically while it is provably clear of everything (conservative
+      advancement with ``mj_geomDistance``) and simulates the last millimetre and the
+      contact; "dynamic" steps MuJoCo all the way, the reference the fast touch is
+      tested against (same stop step, contact and object motion).
 
     ``info["true_state"]`` is the object's actual pose at that moment (a touch may nudge a
     free object); ``error_mm`` and success use it.
