@@ -15,6 +15,8 @@ step weights the information gain (:mod:`nbt_envs.information`) needs.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import math
 from dataclasses import dataclass, field
 
@@ -143,6 +145,39 @@ def blocked_mass_reference(travel: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.array([flat[row].sum() for row in blocked])
 
 
+class AimedCandidates(Sequence):
+    """The candidates at their current aim: item ``k`` is template ``k`` translated by
+    its shift (grid cells x spacing), made when it is read (the last one kept), so that
+    re-aiming every template at every step makes no Python object per template."""
+
+    def __init__(self, templates, spacing: float):
+        self._templates = list(templates)
+        self._spacing = float(spacing)
+        self._shifts = np.zeros((len(self._templates), 3), dtype=np.int64)
+        self._made: dict[int, tuple[tuple, TouchAction]] = {}
+
+    def aim(self, shifts: np.ndarray) -> None:
+        """Aim template k by ``shifts[k]`` grid cells (K x 3 int)."""
+        self._shifts = np.array(shifts, dtype=np.int64)
+
+    def __len__(self) -> int:
+        return len(self._templates)
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        k = range(len(self))[k]          # IndexError past the end; negative from the end
+        shift = tuple(self._shifts[k].tolist())
+        made = self._made.get(k)
+        if made is None or made[0] != shift:
+            action = self._templates[k].translated(np.array(shift, float) * self._spacing)
+            made = self._made[k] = (shift, action)
+        return made[1]
+
+    def __repr__(self) -> str:
+        return f"AimedCandidates({len(self)} templates)"
+
+
 class InferenceModel:
     """The belief's model of one configuration with one measurement model (see the module
     docstring). ``tables`` from :func:`nbt_envs.tables.tables_for`; ``measurement`` the belief's
@@ -162,7 +197,7 @@ class InferenceModel:
         K = len(tables.candidates)
         self._proj = np.stack([reaim_projection(c) for c in tables.candidates])
         self._lifted = np.array([c.kind == "pinch" for c in tables.candidates])
-        self._cands = list(tables.candidates)
+        self._cands = AimedCandidates(tables.candidates, tables.spacing)
         self._travel = None                # the re-aimed tables, materialized on demand
         self._readings = None
         self.shifts = np.zeros((K, 3), dtype=np.int64)
@@ -184,9 +219,9 @@ class InferenceModel:
         return self.tables.origin
 
     @property
-    def candidates(self) -> list[TouchAction]:
+    def candidates(self) -> AimedCandidates:
         """The candidates at their current aim (the templates translated by :attr:`shifts`
-        grid cells)."""
+        grid cells): a sequence whose items are made when read."""
         return self._cands
 
     @property
@@ -238,11 +273,9 @@ class InferenceModel:
             return np.zeros(0, dtype=np.int64)
         shifts = self.aim(belief.probs, belief.mean())
         moved = np.flatnonzero(np.any(shifts != self.shifts, axis=1))
-        t = self.tables
-        for a in moved:
-            self._cands[a] = t.candidates[a].translated(shifts[a] * t.spacing)
         if len(moved):
             self.shifts = shifts
+            self._cands.aim(shifts)
             self._travel = None
             self._readings = None
         return moved

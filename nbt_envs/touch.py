@@ -65,7 +65,7 @@ class TouchConfig:
     speed: float = 0.05
     finger_speed: float = 0.1
     physics: str = "fast"
-    clearance: float = 0.001
+    clearance: float = 0.0002
     rest_speed: float = 1e-6
 
     def __post_init__(self):
@@ -233,19 +233,26 @@ class Toucher:
         bound as a step index from an earlier call along the same motion (``now`` is the
         current step); it is tightened in place (a tangent stays a bound further on).
         """
-        m, d = self.scene.model, self.scene.data
         if not self._gap_list:
             return horizon
         clr = self.config.clearance
         if known is None:
             known = self.sphere_bounds(moves, now)
-        speed = np.sqrt((moves ** 2).sum(axis=1))
-        measured = np.zeros(len(known), dtype=bool)
+        speed = np.sqrt((moves ** 2).sum(axis=1)).tolist()
+        bounds = known.tolist()
+        try:
+            return self._free_steps(moves.tolist(), horizon, bounds, speed, now, clr)
+        finally:
+            known[:] = bounds
+
+    def _free_steps(self, moves, horizon, known, speed, now, clr) -> int:
+        m, d = self.scene.model, self.scene.data
         fromto = self._fromto
-        speed = speed.tolist()
+        measured = [False] * len(known)
         while True:
-            i = int(np.argmin(known))
-            best = float(known[i]) - now
+            best = min(known)
+            i = known.index(best)
+            best -= now
             if best >= horizon:
                 return horizon
             if measured[i]:
@@ -258,15 +265,18 @@ class Toucher:
                 known[i] = now
                 return 0
             if dist >= clr + horizon * w:
-                known[i] = np.inf
+                known[i] = math.inf
                 continue
             if self._gap_convex[i]:
-                n = fromto[:3] - fromto[3:]
-                slope = float(n @ moves[i]) / max(float(np.linalg.norm(n)), 1e-300)
+                f = fromto.tolist()
+                n = (f[0] - f[3], f[1] - f[4], f[2] - f[5])
+                mv = moves[i]
+                slope = (n[0] * mv[0] + n[1] * mv[1] + n[2] * mv[2]) / max(
+                    math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]), 1e-300)
                 closing = -slope + 1e-3 * w
             else:
                 closing = w
-            known[i] = now + (dist - clr) / closing if closing > 0 else np.inf
+            known[i] = now + (dist - clr) / closing if closing > 0 else math.inf
 
     def clearance(self, distmax: float = 1.0) -> float:
         """The smallest signed distance (m) between the hand's geoms and the geoms they can
@@ -595,12 +605,12 @@ class _Glide:
         # The hand on its command exactly, nothing else moving.
         d, hand, cfg = self.t.scene.data, self.t.hand, self.t.config
         q = self.q0 + ((self.g - self.g0) * self.dt) * self.v
-        err = max(np.abs(d.qpos[hand.qpos_adr] - q).max(), np.abs(d.act[hand.act_adr] - q).max(),
-                  np.abs(d.qvel[hand.dof_adr] - self.v).max())
-        if err > 1e-9:
+        err = np.concatenate([d.qpos[hand.qpos_adr] - q, d.act[hand.act_adr] - q,
+                              d.qvel[hand.dof_adr] - self.v])
+        if max(map(abs, err.tolist())) > 1e-9:
             return False
         other = self.t._other_dofs
-        return other.size == 0 or float(np.abs(d.qvel[other]).max()) < cfg.rest_speed
+        return other.size == 0 or max(map(abs, d.qvel[other].tolist())) < cfg.rest_speed
 
     def _room(self, need: int) -> int:
         """Steps the hand can move from here keeping ``clearance`` from anything; measured
