@@ -616,8 +616,12 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")       # headless rendering (before mujoco loads)
     args = build_parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
+    previous = _on_sigterm()
     try:
         return args.func(args)
+    except _Terminated:
+        print("nbt-bench: terminated (no results written)", file=sys.stderr)
+        return 143
     except ValueError as err:
         print(f"nbt-bench: error: {err}", file=sys.stderr)
         return 2
@@ -627,6 +631,30 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("nbt-bench: interrupted (no results written)", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            import signal
+            signal.signal(signal.SIGTERM, previous)
+
+
+class _Terminated(BaseException):
+    """SIGTERM (what ``timeout``, ``kill`` and schedulers send), raised where the command
+    is, so it unwinds as Ctrl-C does: staged outputs removed, pool workers stopped."""
+
+
+def _on_sigterm():
+    # In the main thread only (signal handlers can be set nowhere else); returns the
+    # handler it replaced, or None.
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def raise_terminated(signum, frame):
+        raise _Terminated()
+
+    return signal.signal(signal.SIGTERM, raise_terminated)
 
 
 if __name__ == "__main__":

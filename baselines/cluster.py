@@ -75,8 +75,20 @@ def map_jobs(fn, jobs, workers: int = 1, ray: str | None = None, progress=None,
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx)
+    try:
         futures = {pool.submit(fn, *job): k for k, job in enumerate(jobs)}
         for f in as_completed(futures):
             done(futures[f], f.result())
+    except BaseException:
+        # Interrupted (Ctrl-C, SIGTERM) or failed: the workers go too, not only the
+        # queue (a pool's shutdown waits for the jobs they are running).
+        workers_now = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in workers_now:
+            p.terminate()
+        for p in workers_now:
+            p.join(5)
+        raise
+    pool.shutdown()
     return out

@@ -79,6 +79,8 @@ class StagedOutput:
             parent.mkdir(parents=True, exist_ok=True)
             self._clean(parent)
             self.path = Path(tempfile.mkdtemp(dir=parent, prefix=f"{self._prefix}{os.getpid()}-"))
+            # mkdtemp makes it private (0700): the folder a user gets follows the umask.
+            os.chmod(self.path, 0o777 & ~_umask())
         except OSError as err:
             raise ValueError(f"{what} {str(self.target)!r} cannot be written: "
                              f"{err.strerror or err}") from None
@@ -117,6 +119,12 @@ class StagedOutput:
             self.abort()
 
 
+def _umask() -> int:
+    mask = os.umask(0o22)
+    os.umask(mask)
+    return mask
+
+
 def write_file_atomically(path: str | Path, text: str, what: str = "--json") -> None:
     """Write ``text`` to ``path`` through a temporary file renamed into place."""
     path = Path(path)
@@ -127,6 +135,7 @@ def write_file_atomically(path: str | Path, text: str, what: str = "--json") -> 
         fd, tmp = tempfile.mkstemp(dir=path.absolute().parent, prefix=f".{path.name}.")
         with os.fdopen(fd, "w") as f:
             f.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())          # mkstemp's 0600, as a plain file gets
         os.replace(tmp, path)
     except OSError as err:
         with contextlib.suppress(NameError, OSError):

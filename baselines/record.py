@@ -93,8 +93,9 @@ def write(path: str | Path, command: str, tables: list[tuple[str, str]]) -> Path
     path = Path(path)
     if path.suffix != ".md":
         raise ValueError(f"a record is a Markdown file (.md), got {str(path)!r}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(render(command, tables))
+    from baselines.io import write_file_atomically
+
+    write_file_atomically(path, render(command, tables), "--record")   # whole or not at all
     return path
 
 

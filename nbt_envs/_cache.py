@@ -18,8 +18,10 @@ import contextlib
 import functools
 import hashlib
 import inspect
+import math
 import os
 import stat
+import sys
 import tempfile
 import time
 import warnings
@@ -34,12 +36,13 @@ _PACKAGE = Path(__file__).resolve().parent
 
 
 def cache_dir() -> Path | None:
-    """Where the precompute is kept between processes: ``$NBT_ENVS_CACHE`` (``off`` to
-    disable), else ``~/.cache/nbt_envs``."""
+    """Where the precompute is kept between processes: ``$NBT_ENVS_CACHE`` (``off``, in
+    any case, to disable; a leading ``~`` is the home folder), else
+    ``~/.cache/nbt_envs``."""
     env = os.environ.get("NBT_ENVS_CACHE")
-    if env == "off":
+    if env is not None and env.strip().lower() == "off":
         return None
-    return Path(env) if env else Path.home() / ".cache" / "nbt_envs"
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "nbt_envs"
 
 
 def _module_file(name: str) -> Path | None:
@@ -206,12 +209,14 @@ def store(key, spec, cands, travel, extent, reading) -> None:
 
 def max_bytes() -> int:
     """The size cap of the cache directory: ``$NBT_ENVS_CACHE_MAX_MB`` (default
-    :data:`MAX_MB_DEFAULT`) megabytes."""
+    :data:`MAX_MB_DEFAULT`) megabytes; ``inf`` for no cap."""
     text = os.environ.get("NBT_ENVS_CACHE_MAX_MB", str(MAX_MB_DEFAULT))
     try:
         mb = float(text)
     except ValueError:
         mb = float("nan")
+    if mb == math.inf:
+        return sys.maxsize
     if not mb > 0:
         warnings.warn(f"nbt_envs: NBT_ENVS_CACHE_MAX_MB must be a positive number, got "
                       f"{text!r}; using {MAX_MB_DEFAULT}", stacklevel=3)

@@ -15,9 +15,8 @@ step weights the information gain (:mod:`nbt_envs.information`) needs.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np

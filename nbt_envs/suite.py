@@ -18,6 +18,7 @@ from dm_env import specs
 from gymnasium import spaces
 
 from nbt_envs import task
+from nbt_envs._checks import check_action
 from nbt_envs.envs.base import as_touch_env
 
 
@@ -84,7 +85,10 @@ class TouchEnvironment(dm_env.Environment):
     def step(self, action) -> dm_env.TimeStep:
         if self._last is None or self._last == dm_env.StepType.LAST:
             return self.reset()
-        obs, reward, terminated, truncated, _ = self._env.step(int(np.asarray(action)))
+        # The Gym env's own rule: an integer index (a 0-d integer array too), never a
+        # float, bool, string or a 1-element array; the message names the action.
+        a = check_action(action, int(self._env.action_space.n))
+        obs, reward, terminated, truncated, _ = self._env.step(a)
         if terminated:
             self._last = dm_env.StepType.LAST
             return dm_env.termination(float(reward), obs)

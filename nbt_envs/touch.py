@@ -164,7 +164,8 @@ class Toucher:
         m, hand = self.scene.model, self.hand
         mine = hand.is_hand_geom
         pairs: dict[tuple[int, int], float] = {}
-        for p, (a, b) in enumerate(zip(m.pair_geom1.tolist(), m.pair_geom2.tolist())):
+        for p, (a, b) in enumerate(zip(m.pair_geom1.tolist(), m.pair_geom2.tolist(),
+                                             strict=True)):
             if mine[a] != mine[b]:
                 pairs[(a, b) if mine[a] else (b, a)] = float(m.pair_margin[p])
         for h in hand.geoms.tolist():

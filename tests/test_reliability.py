@@ -511,3 +511,142 @@ def test_the_precompute_is_the_same_on_one_thread_or_several(monkeypatch):
     with pytest.raises(ValueError, match="NBT_ENVS_THREADS must be an integer >= 1, got '0'"):
         tables.tables_for(spec, 0.01, "generated")
     tables.clear_tables()
+
+
+@pytest.mark.tried("inputs", "actions the dm_env face must refuse: floats, bools, strings, "
+                             "None, arrays, out of range (hand-written and hypothesis examples)")
+def test_dm_env_step_refuses_what_the_gym_env_refuses_and_keeps_its_state(tally):
+    pytest.importorskip("dm_control")
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from nbt_envs import suite
+
+    env = suite.load("door_handle", seed=0)
+    env.reset()
+    base = env.gym_env.unwrapped
+    bad = [1.7, np.float64(1.2), np.array(1.9), True, np.bool_(False), "5", None,
+           np.array([3]), [0], -1, 10 ** 9, np.int64(-2), complex(1, 0)]
+    for action in bad:
+        before = (base.steps, base.belief.log.copy())
+        with pytest.raises(ValueError, match="action must be"):
+            env.step(action)
+        assert base.steps == before[0] and np.array_equal(base.belief.log, before[1])
+    tally(len(bad))
+
+    n = int(env.action_spec().num_values)
+
+    @settings(max_examples=60, deadline=None)
+    @given(st.one_of(st.floats(allow_nan=True), st.text(max_size=3), st.booleans(),
+                     st.lists(st.integers(0, n - 1), min_size=1, max_size=2),
+                     st.integers().filter(lambda i: not 0 <= i < n)))
+    def refused(action):
+        tally()
+        steps = base.steps
+        with pytest.raises(ValueError, match="action must be"):
+            env.step(action)
+        assert base.steps == steps
+
+    refused()
+    # A good index still steps, as an int or a 0-d integer array.
+    ts = env.step(np.array(0))
+    assert ts.mid() or ts.last()
+    assert base.steps == 1
+
+
+@pytest.mark.tried("inputs", "a refused reset: the random stream as if it was never called")
+def test_a_refused_reset_does_not_reseed():
+    import gymnasium as gym
+
+    a = gym.make("nbt_envs/DoorHandle-v0", action_set="paper").unwrapped
+    b = gym.make("nbt_envs/DoorHandle-v0", action_set="paper").unwrapped
+    a.reset(seed=3)
+    b.reset(seed=3)
+    with pytest.raises(ValueError):
+        a.reset(seed=99, options={"true_state": {"position": [np.nan, 0.0, 0.0]}})
+    with pytest.raises(ValueError):
+        a.reset(seed=98, options={"prior": {"kind": "uniform", "half_width": [-1, 0, 0]}})
+    _, ia = a.reset()
+    _, ib = b.reset()
+    np.testing.assert_array_equal(ia["true_state"]["position"], ib["true_state"]["position"])
+    # The episode refused mid-way goes on: a refused reset changed nothing.
+    a.step(0)
+
+
+@pytest.mark.tried("inputs", "cache settings: ~ paths, OFF in any case, an infinite cap")
+def test_cache_settings_mean_what_they_say(monkeypatch, tmp_path):
+    import sys
+    from pathlib import Path
+
+    from nbt_envs import _cache
+
+    for off in ("off", "OFF", " Off "):
+        monkeypatch.setenv("NBT_ENVS_CACHE", off)
+        assert _cache.cache_dir() is None
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.setenv("NBT_ENVS_CACHE", "~/x")
+    assert _cache.cache_dir() == Path(tmp_path) / "x"
+    monkeypatch.setenv("NBT_ENVS_CACHE_MAX_MB", "inf")
+    assert _cache.max_bytes() == sys.maxsize
+    _cache.prune(tmp_path)        # an infinite cap prunes nothing and does not overflow
+    monkeypatch.setenv("NBT_ENVS_CACHE_MAX_MB", "-inf")
+    with pytest.warns(UserWarning, match="NBT_ENVS_CACHE_MAX_MB must be a positive number"):
+        assert _cache.max_bytes() == _cache.MAX_MB_DEFAULT * 10 ** 6
+
+
+@pytest.mark.tried("inputs", "outputs under umask 0022: folders 0755, files 0644, records whole")
+def test_outputs_follow_the_umask(tmp_path):
+    import stat as st
+
+    from baselines import record
+    from baselines.io import StagedOutput, write_file_atomically
+
+    old = os.umask(0o022)
+    try:
+        with StagedOutput(tmp_path / "out") as folder:
+            (folder / "x.csv").write_text("a\n")
+        assert st.S_IMODE((tmp_path / "out").stat().st_mode) == 0o755
+        write_file_atomically(tmp_path / "r.json", "{}")
+        assert st.S_IMODE((tmp_path / "r.json").stat().st_mode) == 0o644
+        path = record.write(tmp_path / "r.md", "nbt-bench x", [("t", "| a |\n|---|\n| 1 |\n")])
+        assert st.S_IMODE(path.stat().st_mode) == 0o644
+        assert not list(tmp_path.glob(".r.md.*"))          # no temporary left behind
+    finally:
+        os.umask(old)
+
+
+@pytest.mark.tried("faults", "SIGTERM while `compare` runs on two worker processes")
+def test_sigterm_stops_compare_and_its_workers_and_leaves_nothing(tmp_path):
+    import signal
+    import time
+
+    def children(pid):
+        try:
+            return [int(c) for c in open(f"/proc/{pid}/task/{pid}/children").read().split()]
+        except OSError:
+            return []
+
+    out = tmp_path / "results"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "baselines.cli", "compare", "--quick", "--episodes", "4",
+         "--tasks", "DoorHandle-v0", "Screwdriver-v0", "--workers", "2", "--out", str(out)],
+        cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    workers = []
+    while time.time() < deadline and len(workers) < 2 and proc.poll() is None:
+        # The pool's workers (spawned: a resource tracker is a child too).
+        workers = [c for c in children(proc.pid)
+                   if "spawn_main" in open(f"/proc/{c}/cmdline").read()]
+        time.sleep(0.2)
+    assert proc.poll() is None and len(workers) == 2, "the workers never started"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "terminated" in err
+    time.sleep(0.5)
+    for w in workers:
+        assert not os.path.exists(f"/proc/{w}") or \
+            open(f"/proc/{w}/stat").read().split()[2] == "Z", f"worker {w} still runs"
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == []

@@ -70,3 +70,4 @@ def test_load_is_deterministic_and_checks_its_arguments():
         suite.load("door_handle", seed=-1)
     with pytest.raises(ValueError, match="grid_spacing"):
         suite.load("door_handle", grid_spacing=1.0)
+

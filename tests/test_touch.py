@@ -400,8 +400,11 @@ def test_fast_touch_is_the_dynamic_one_through_free_space():
     for physics in ("fast", "dynamic"):
         toucher = Toucher(scene, TouchConfig(physics=physics))
         frames = []
-        r = toucher.execute(action, observer=lambda k: frames.append(
-            (k, scene.data.qpos[toucher.hand.qpos_adr].copy())))
+
+        def look(k, frames=frames, adr=toucher.hand.qpos_adr):
+            frames.append((k, scene.data.qpos[adr].copy()))
+
+        r = toucher.execute(action, observer=look)
         assert not r.stopped and r.stop_index == action.T - 1
         ends.append((r.palm_pos, r.physics_steps, r.glided_steps))
         seen.append(frames)

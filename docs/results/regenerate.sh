@@ -22,5 +22,6 @@ nbt-bench diagnose tactile --record $r/diagnose-tactile.md
 nbt-bench diagnose truth --record $r/diagnose-truth.md
 nbt-bench diagnose motion --record $r/diagnose-motion.md
 nbt-bench diagnose bounds --record $r/diagnose-bounds.md
+nbt-bench diagnose physics --record $r/diagnose-physics.md
 pytest tests/test_reliability.py tests/test_faults.py --reliability-record $r/reliability.md
 python -m baselines.record README.md

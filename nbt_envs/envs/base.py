@@ -135,7 +135,6 @@ class TouchEnv(gym.Env):
 
     # --- Gymnasium API --------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
         options = options or {}
@@ -143,12 +142,19 @@ class TouchEnv(gym.Env):
         if unknown:
             raise ValueError(f"unknown options {sorted(unknown)}: allowed are 'prior', "
                              "'true_state'")
-        inf = self.inference
-        log_prior = priors.log_prior(options.get("prior"), inf.shape, inf.points,
-                                     self.spec_task.half_width, self.spec_task.model_prior)
-        self.true_model, self.true_position = priors.true_state(
-            options.get("true_state"), log_prior, inf.axes, inf.points, self.grid_spacing,
-            self.spec_task.labels, self.np_random)
+        # A reset refused for its options leaves the env as it was, its random stream too.
+        saved = (self._np_random, self._np_random_seed)
+        try:
+            super().reset(seed=seed)
+            inf = self.inference
+            log_prior = priors.log_prior(options.get("prior"), inf.shape, inf.points,
+                                         self.spec_task.half_width, self.spec_task.model_prior)
+            self.true_model, self.true_position = priors.true_state(
+                options.get("true_state"), log_prior, inf.axes, inf.points, self.grid_spacing,
+                self.spec_task.labels, self.np_random)
+        except BaseException:
+            self._np_random, self._np_random_seed = saved
+            raise
         self.belief = inf.new_belief(log_prior)
         inf.reaim(self.belief)
         self._mask = inf.masks(self.belief)
