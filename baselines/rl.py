@@ -396,6 +396,73 @@ _POLICY_KWARGS = ("lstm_hidden_size", "n_lstm_layers", "net_arch", "shared_lstm"
 """The policy keywords a model file may set (plain JSON values only)."""
 
 
+MODEL_LIMITS = {"data": 1 << 20, "policy.pth": 256 << 20, "width": 4096, "layers": 8,
+                "parameters": 20_000_000}
+"""What a model file may ask for before anything is read or built: the zip's ``data`` entry
+and ``policy.pth`` (bytes, from the zip's directory, before decompressing), a layer's
+width and the number of layers (``net_arch``, ``lstm_hidden_size``, ``n_lstm_layers``),
+and the policy's parameters estimated from them (the shipped ones have under 100,000)."""
+
+
+def _check_member_sizes(path: Path, z) -> None:
+    for name in ("data", "policy.pth"):
+        try:
+            info = z.getinfo(name)
+        except KeyError:
+            continue
+        if info.file_size > MODEL_LIMITS[name]:
+            raise ValueError(f"model {str(path)!r}: its {name} entry is {info.file_size:,} "
+                             f"bytes unpacked, more than the {MODEL_LIMITS[name]:,} a model "
+                             "of this benchmark may have")
+
+
+def _check_policy_kwargs(path: Path, kwargs: dict, n_in: int, n_out: int) -> None:
+    """Each keyword of ``kwargs`` (already limited to :data:`_POLICY_KWARGS`) a plain value
+    in range, and the network they describe within :data:`MODEL_LIMITS`."""
+    width, layers = MODEL_LIMITS["width"], MODEL_LIMITS["layers"]
+
+    def sizes(key, value) -> list[int]:
+        if not isinstance(value, list) or len(value) > layers or not all(
+                isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= width
+                for v in value):
+            raise ValueError(f"model {str(path)!r}: policy keyword {key} must be a list of "
+                             f"at most {layers} layer widths in [1, {width}], got {value!r}")
+        return value
+
+    branches: list[list[int]] = []
+    arch = kwargs.get("net_arch")
+    if isinstance(arch, dict):
+        if not arch or set(arch) - {"pi", "vf", "qf"}:
+            raise ValueError(f"model {str(path)!r}: policy keyword net_arch must be a list or "
+                             f"a dict of 'pi', 'vf' (or 'qf') lists, got {arch!r}")
+        branches = [sizes(f"net_arch[{k!r}]", v) for k, v in arch.items()]
+    elif arch is not None:
+        branches = [sizes("net_arch", arch)]
+    lstm = kwargs.get("lstm_hidden_size", 0)
+    nl = kwargs.get("n_lstm_layers", 1)
+    for key, v, lo, hi in (("lstm_hidden_size", lstm, 0, width), ("n_lstm_layers", nl, 1, layers)):
+        if key in kwargs and (not isinstance(v, int) or isinstance(v, bool)
+                              or not lo + (key == "lstm_hidden_size") <= v <= hi):
+            raise ValueError(f"model {str(path)!r}: policy keyword {key} must be an integer "
+                             f"in [{lo + (key == 'lstm_hidden_size')}, {hi}], got {v!r}")
+    for key in ("shared_lstm", "enable_critic_lstm"):
+        if key in kwargs and not isinstance(kwargs[key], bool):
+            raise ValueError(f"model {str(path)!r}: policy keyword {key} must be true or "
+                             f"false, got {kwargs[key]!r}")
+    # Parameters: each branch's dense layers from the input (or the LSTM's output), the
+    # LSTM's four gates per layer (actor and critic), the heads.
+    first = lstm or n_in
+    total = 2 * 4 * lstm * (n_in + lstm + 2) * nl if lstm else 0
+    for widths in branches or [[64, 64]]:
+        dims = [first, *widths]
+        total += sum((a + 1) * b for a, b in zip(dims, dims[1:], strict=False))
+        total += (dims[-1] + 1) * (n_out + 1)
+    if total > MODEL_LIMITS["parameters"]:
+        raise ValueError(f"model {str(path)!r}: its policy keywords describe about {total:,} "
+                         f"parameters, more than the {MODEL_LIMITS['parameters']:,} a model of "
+                         "this benchmark may have")
+
+
 def _policy_class(algo: str):
     _require()
     import sb3_contrib.common.maskable.policies as maskable
@@ -427,11 +494,24 @@ def load_policy(algo: str, path: str | Path, observation_space, action_space):
             if "policy.pth" not in names:
                 raise ValueError(f"model {str(path)!r} is not a Stable-Baselines3 model zip "
                                  "(no policy.pth)")
+            _check_member_sizes(path, z)
             data = json.loads(z.read("data")) if "data" in names else {}
+            if not isinstance(data, dict):
+                raise ValueError(f"model {str(path)!r} is not a Stable-Baselines3 model zip")
+            kwargs = data.get("policy_kwargs") or {}
+            if not isinstance(kwargs, dict) or ":serialized:" in kwargs \
+                    or set(kwargs) - set(_POLICY_KWARGS):
+                raise ValueError(f"model {str(path)!r} has policy keywords this loader does not "
+                                 f"take ({sorted(kwargs) if isinstance(kwargs, dict) else kwargs!r}"
+                                 "); load it with --trust-model only if you trust the file")
+            n_in = int(np.prod(observation_space.shape))
+            _check_policy_kwargs(path, kwargs, n_in, int(action_space.n))
             weights = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu",
                                  weights_only=True)
     except (zipfile.BadZipFile, OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"model {str(path)!r} cannot be read: {err}") from None
+    except ValueError:
+        raise
     except Exception as err:     # torch's refusal of anything but plain tensors, and more
         raise ValueError(f"model {str(path)!r}: its weights are not plain tensors "
                          f"({type(err).__name__}); load it with --trust-model only if you "
@@ -444,12 +524,6 @@ def load_policy(algo: str, path: str | Path, observation_space, action_space):
         other = [a for a, m in _POLICY_MODULES.items() if m == module]
         raise ValueError(f"model {str(path)!r} is a {other[0] if other else module} model, "
                          f"not {algo}")
-    kwargs = data.get("policy_kwargs") or {}
-    if not isinstance(kwargs, dict) or ":serialized:" in kwargs \
-            or set(kwargs) - set(_POLICY_KWARGS):
-        raise ValueError(f"model {str(path)!r} has policy keywords this loader does not take "
-                         f"({sorted(kwargs) if isinstance(kwargs, dict) else kwargs!r}); load "
-                         "it with --trust-model only if you trust the file")
     policy = cls(observation_space, action_space, lambda _: 0.0, **kwargs)
     want = policy.state_dict()
     if set(weights) != set(want):
@@ -478,6 +552,8 @@ class RLAgent:
         base = as_touch_env(env)
         cls = _algo_class(algo)
         path = Path(model)
+        if path.is_dir():
+            raise ValueError(f"model file {str(path)!r} is a folder, not a model zip")
         if not path.is_file():
             raise ValueError(f"model file {str(path)!r} does not exist")
         self.algo = algo

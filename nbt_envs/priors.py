@@ -80,6 +80,9 @@ def log_prior(prior, shape: tuple, points: np.ndarray, half_width,
             or not models.sum() > 0:
         raise ValueError(f"options['prior']['model_probabilities'] must be {n_models} "
                          f"finite non-negative numbers, not all zero, got {models!r}")
+    # Relative weights: scaled by the largest first, so that a sum past the float range
+    # ([1e308] * 13) normalizes as well as a small one.
+    models = models / models.max()
     with np.errstate(divide="ignore"):
         lm = np.log(models / models.sum())
     if kind == "uniform":

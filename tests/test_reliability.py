@@ -650,3 +650,125 @@ def test_sigterm_stops_compare_and_its_workers_and_leaves_nothing(tmp_path):
             open(f"/proc/{w}/stat").read().split()[2] == "Z", f"worker {w} still runs"
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir()] == []
+
+
+def _model_zip(tmp_path, name, data_edit=None, member=None, member_bytes=0) -> Path:
+    """The shipped door PPO zip with its data's JSON edited, or one entry replaced by
+    ``member_bytes`` zero bytes (deflated: a few MB on disk for hundreds unpacked)."""
+    from baselines.compare import model_path
+    src = zipfile.ZipFile(model_path("ppo", DOOR))
+    out = tmp_path / f"{name}.zip"
+    with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for entry in src.namelist():
+            if entry == member:
+                with z.open(entry, "w", force_zip64=True) as f:
+                    chunk = bytes(1 << 24)
+                    for _ in range(member_bytes // len(chunk)):
+                        f.write(chunk)
+                continue
+            data = src.read(entry)
+            if entry == "data" and data_edit is not None:
+                d = json.loads(data)
+                data_edit(d)
+                data = json.dumps(d).encode()
+            z.writestr(entry, data)
+    return out
+
+
+@pytest.mark.tried("inputs", "model files that ask for too much: huge or malformed net_arch, "
+                             "LSTM sizes, oversized zip entries (hand-written and hypothesis "
+                             "examples)")
+def test_a_model_file_cannot_exhaust_the_machine(tmp_path, tally):
+    pytest.importorskip("sb3_contrib")
+
+    def arch(value):
+        return lambda d: d.__setitem__("policy_kwargs", {"net_arch": value})
+
+    cases = {
+        "huge": (arch([60000, 60000]), "layer widths in \\[1, 4096\\]"),
+        "wide": (arch([8000, 8000]), "layer widths"),
+        "negative": (arch([-5]), "layer widths"),
+        "text": (arch("abc"), "layer widths"),
+        "deep": (arch([4096] * 8 + [4096]), "at most 8"),
+        "many": (arch({"pi": [4096] * 8, "vf": [4096] * 8}), "parameters"),
+        "lstm": (lambda d: d.__setitem__("policy_kwargs", {"lstm_hidden_size": 10 ** 9}),
+                 "lstm_hidden_size must be an integer"),
+        "flag": (lambda d: d.__setitem__("policy_kwargs", {"shared_lstm": "yes"}),
+                 "shared_lstm must be true or false"),
+    }
+    files = {k: str(_model_zip(tmp_path, k, edit)) for k, (edit, _) in cases.items()}
+    files["data_1g"] = str(_model_zip(tmp_path, "data_1g", member="data",
+                                      member_bytes=1 << 30))
+    files["policy_300m"] = str(_model_zip(tmp_path, "policy_300m", member="policy.pth",
+                                          member_bytes=288 << 20))
+    want = {k: w for k, (_, w) in cases.items()}
+    want["data_1g"] = "data entry is 1,073,741,824 bytes"
+    want["policy_300m"] = "policy.pth entry is 301,989,888 bytes"
+    # One process loads them all: its peak memory is what a user's would be.
+    script = f"""
+import json, resource, gymnasium as gym
+import nbt_envs
+from baselines.rl import RLAgent
+env = gym.make({DOOR!r})
+out = {{}}
+for key, path in {files!r}.items():
+    try:
+        RLAgent(env, "ppo", path)
+        out[key] = None
+    except ValueError as err:
+        out[key] = str(err)
+out["peak_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps(out))
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    import re
+    for key, needle in want.items():
+        assert got[key] is not None and re.search(needle, got[key]), (key, got[key])
+        assert "\n" not in got[key] and files[key] in got[key]
+    assert got["peak_kb"] < 1 << 20, got["peak_kb"]          # under 1 GB
+    tally(len(want))
+
+    # Generated keywords: every one is taken or refused with a message, never a crash.
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from baselines.rl import _check_policy_kwargs
+
+    widths = st.one_of(st.integers(-10, 10_000), st.text(max_size=2), st.none(), st.booleans())
+    value = st.one_of(st.lists(widths, max_size=10), widths,
+                      st.dictionaries(st.sampled_from(["pi", "vf", "qf", "x"]),
+                                      st.lists(widths, max_size=4), max_size=3))
+
+    @settings(max_examples=150, deadline=None)
+    @given(st.dictionaries(st.sampled_from(["net_arch", "lstm_hidden_size", "n_lstm_layers",
+                                            "shared_lstm", "enable_critic_lstm"]), value,
+                           max_size=3))
+    def taken_or_refused(kwargs):
+        tally()
+        try:
+            _check_policy_kwargs(Path("m.zip"), kwargs, 40, 68)
+        except ValueError as err:
+            assert "m.zip" in str(err)
+
+    taken_or_refused()
+
+
+@pytest.mark.tried("inputs", "model probabilities whose sum overflows, a folder as --model")
+def test_overflowing_weights_normalize_and_a_folder_is_named(tmp_path):
+    env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper").unwrapped
+    n = env.n_models
+    _, big = env.reset(seed=0, options={"prior": {"kind": "uniform",
+                                                   "model_probabilities": [1e308] * n}})
+    _, one = env.reset(seed=0, options={"prior": {"kind": "uniform",
+                                                   "model_probabilities": [1.0] * n}})
+    np.testing.assert_allclose(big["entropy_bits"], one["entropy_bits"], rtol=1e-12)
+    _, info = env.reset(seed=0, options={
+        "prior": {"kind": "uniform", "model_probabilities": [1e308] * n},
+        "true_state": {"position": [0.0, 0.0, 0.0], "model": 3}})
+    from baselines.rl import RLAgent
+    pytest.importorskip("sb3_contrib")
+    with pytest.raises(ValueError, match="is a folder, not a model zip"):
+        RLAgent(gym.make(DOOR), "ppo", tmp_path)
