@@ -18,6 +18,7 @@ loader only when asked (``trusted=True``, ``nbt-bench run --trust-model``).
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from pathlib import Path
@@ -455,7 +456,7 @@ def _check_policy_kwargs(path: Path, kwargs: dict, n_in: int, n_out: int) -> Non
     total = 2 * 4 * lstm * (n_in + lstm + 2) * nl if lstm else 0
     for widths in branches or [[64, 64]]:
         dims = [first, *widths]
-        total += sum((a + 1) * b for a, b in zip(dims, dims[1:], strict=False))
+        total += sum((a + 1) * b for a, b in itertools.pairwise(dims))
         total += (dims[-1] + 1) * (n_out + 1)
     if total > MODEL_LIMITS["parameters"]:
         raise ValueError(f"model {str(path)!r}: its policy keywords describe about {total:,} "

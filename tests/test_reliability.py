@@ -765,7 +765,7 @@ def test_overflowing_weights_normalize_and_a_folder_is_named(tmp_path):
     _, one = env.reset(seed=0, options={"prior": {"kind": "uniform",
                                                    "model_probabilities": [1.0] * n}})
     np.testing.assert_allclose(big["entropy_bits"], one["entropy_bits"], rtol=1e-12)
-    _, info = env.reset(seed=0, options={
+    env.reset(seed=0, options={
         "prior": {"kind": "uniform", "model_probabilities": [1e308] * n},
         "true_state": {"position": [0.0, 0.0, 0.0], "model": 3}})
     from baselines.rl import RLAgent
