@@ -127,3 +127,37 @@ def test_a_staged_output_that_fails_leaves_the_old_one(tmp_path, tally):
             raise RuntimeError("the command failed")
     assert (out / "a.txt").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+@pytest.mark.tried("faults", "SIGTERM while `nbt-bench run` writes its results")
+def test_terminated_commands_leave_their_results_whole_or_absent_and_nothing_else(tmp_path,
+                                                                                   tally):
+    # SIGTERM (timeout, kill, schedulers) unwinds like Ctrl-C: the command returns 143 and
+    # its staged folder is gone at once (a SIGKILLed one is cleaned by the next run).
+    import threading
+
+    from baselines.cli import main
+    out = tmp_path / "results"
+    rng = np.random.default_rng(2)
+    between, hit = [], []
+    previous = signal.signal(signal.SIGTERM, lambda *_: between.append(1))
+    argv = ["run", "--env", "DoorHandle-v0", "--agent", "random", "--episodes", "2",
+            "--action-set", "paper", "--max-touches", "2", "--out", str(out)]
+    try:
+        assert main([*argv, "--seed", "7"]) == 0        # warm, and a previous run to keep
+        for _ in range(TRIALS):
+            tally()
+            timer = threading.Timer(float(rng.uniform(0.0, 0.4)), os.kill,
+                                    (os.getpid(), signal.SIGTERM))
+            timer.start()
+            codes = []
+            while not codes or (codes[-1] == 0 and timer.is_alive()):
+                codes.append(main([*argv, "--seed", str(100 + len(codes))]))
+            timer.join()
+            assert set(codes) <= {0, 143}
+            hit.append(codes[-1] == 143)
+            _one_whole_run(out)                            # the last whole run's files
+            assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
+        assert sum(hit) >= TRIALS // 2, hit         # most signals landed inside a run
+    finally:
+        signal.signal(signal.SIGTERM, previous)
