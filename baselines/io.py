@@ -86,20 +86,29 @@ class StagedOutput:
                              f"{err.strerror or err}") from None
 
     def _clean(self, parent: Path) -> None:
-        for p in parent.glob(f"{self._prefix}*"):
+        for p in sorted(parent.glob(f"{self._prefix}*")):
             pid = p.name[len(self._prefix):].split("-", 1)[0]
             if pid.isdigit() and not _alive(int(pid)):
+                if p.name.endswith("-old") and not self.target.exists():
+                    # Killed between moving the previous results aside and the new ones
+                    # in: the previous ones go back.
+                    with contextlib.suppress(OSError):
+                        os.rename(p, self.target)
+                        continue
                 shutil.rmtree(p, ignore_errors=True)
 
     def commit(self) -> Path:
-        """Move the finished output into place; returns the target."""
+        """Move the finished output into place; returns the target. Ctrl-C and SIGTERM
+        wait until the moves and the removal of the previous results are done (a SIGKILL
+        between the moves is undone by the next run: the previous results go back)."""
         old = None
-        if self.target.exists():
-            old = self.path.with_name(self.path.name + "-old")
-            os.rename(self.target, old)
-        os.rename(self.path, self.target)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        with _signals_held():
+            if self.target.exists():
+                old = self.path.with_name(self.path.name + "-old")
+                os.rename(self.target, old)
+            os.rename(self.path, self.target)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
         return self.target
 
     def abort(self) -> None:
@@ -117,6 +126,23 @@ class StagedOutput:
             self.commit()
         else:
             self.abort()
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM are held (delivered on leaving) in the main thread."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _umask() -> int:

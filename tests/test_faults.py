@@ -161,3 +161,17 @@ def test_terminated_commands_leave_their_results_whole_or_absent_and_nothing_els
         assert sum(hit) >= TRIALS // 2, hit         # most signals landed inside a run
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+@pytest.mark.tried("faults", "SIGKILL between moving the previous results aside and the new in")
+def test_results_moved_aside_by_a_killed_run_come_back(tmp_path):
+    from baselines.io import StagedOutput
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    aside = tmp_path / f".results.nbt-{dead}-abcd1234-old"
+    aside.mkdir()
+    (aside / "summary.json").write_text("{}")
+    staged = StagedOutput(tmp_path / "results")     # the next run finds them
+    assert (tmp_path / "results" / "summary.json").read_text() == "{}"
+    staged.abort()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
