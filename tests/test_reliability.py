@@ -772,3 +772,28 @@ def test_overflowing_weights_normalize_and_a_folder_is_named(tmp_path):
     pytest.importorskip("sb3_contrib")
     with pytest.raises(ValueError, match="is a folder, not a model zip"):
         RLAgent(gym.make(DOOR), "ppo", tmp_path)
+
+
+@pytest.mark.tried("inputs", "rendering from a second thread, then the first again")
+def test_a_second_thread_can_render_and_the_first_still_can():
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    env = gym.make("nbt_envs/DoorHandle-v0", render_mode="rgb_array", action_set="paper")
+    env.reset(seed=0)
+    first = env.render()
+    out = {}
+
+    def other():
+        try:
+            out["frame"] = env.render()
+        except Exception as err:
+            out["error"] = repr(err)
+
+    t = threading.Thread(target=other)
+    t.start()
+    t.join()
+    assert "error" not in out, out.get("error")
+    np.testing.assert_array_equal(out["frame"], first)     # the same picture
+    np.testing.assert_array_equal(env.render(), first)
+    env.step(0)
+    assert env.render().shape == first.shape
+    env.close()

@@ -15,6 +15,10 @@ edge shows the map: bottom the least, top the most likely.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import threading
+
 import mujoco
 import numpy as np
 
@@ -94,6 +98,21 @@ def density_boxes(p: np.ndarray, axes, mass: float = MASS, max_blocks: int = MAX
     return centres, halves, density / density.max(), f
 
 
+def _release_context() -> None:
+    # EGL: a context current in one thread cannot be made current in another; released
+    # after every frame, it can be made current by whichever thread draws the next one.
+    if os.environ.get("MUJOCO_GL", "").lower() != "egl":
+        return
+    try:
+        import mujoco.egl as mj_egl
+    except ImportError:
+        return
+    if mj_egl.EGL_DISPLAY is not None:
+        egl = mj_egl.EGL
+        egl.eglMakeCurrent(mj_egl.EGL_DISPLAY, egl.EGL_NO_SURFACE, egl.EGL_NO_SURFACE,
+                           egl.EGL_NO_CONTEXT)
+
+
 class SceneRenderer:
     """A ``mujoco.Renderer`` for whichever scene the episode uses: rebuilt whenever the
     scene's model or the frame size changes (another radius, the cup after the mug),
@@ -105,11 +124,21 @@ class SceneRenderer:
         self._renderer = None
         self._model = None
         self._empty = None
+        self._lock = threading.Lock()
 
     def frame(self, scene, belief, origin: np.ndarray, axes=None) -> np.ndarray:
         """An RGB frame (height, width, 3) of ``scene`` with ``belief`` drawn as a density
         (:func:`density_boxes` over ``axes``, offsets from ``origin``) and its colour
-        strip; ``belief`` None draws the scene alone."""
+        strip; ``belief`` None draws the scene alone. Any thread may ask, one at a time
+        (the GL context is released after each frame)."""
+        with self._lock:
+            try:
+                return self._frame(scene, belief, origin, axes)
+            finally:
+                with contextlib.suppress(Exception):
+                    _release_context()
+
+    def _frame(self, scene, belief, origin, axes) -> np.ndarray:
         if self._model is not scene.model:
             self.close()
             self._renderer = mujoco.Renderer(scene.model, self.height, self.width,
