@@ -123,6 +123,34 @@ def _check_record(args) -> None:
         check_writable_file(args.record, "--record")
 
 
+def cmd_cache(args) -> int:
+    """List the precompute's disk cache (where, what, how much of the cap), or clear it."""
+    import datetime
+
+    from nbt_envs import _cache
+
+    where = _cache.cache_dir()
+    if where is None:
+        print("the disk cache is off (NBT_ENVS_CACHE=off)")
+        return 0
+    rows = _cache.contents(where)
+    if args.clear:
+        for r in rows:
+            (where / r["file"]).unlink(missing_ok=True)
+        print(f"removed {len(rows)} files ({sum(r['mb'] for r in rows):.0f} MB) from {where}")
+        return 0
+    cap = _cache.max_bytes()
+    cap_text = "no cap" if cap == sys.maxsize else f"cap {cap / 1e6:,.0f} MB"
+    for r in rows:
+        r["modified"] = datetime.datetime.fromtimestamp(r["modified"]).strftime("%Y-%m-%d %H:%M")
+    if rows:
+        print(_table(rows, [("file", "file", ""), ("mb", "MB", ".1f"),
+                            ("modified", "last used", "")]))
+    print(f"{where}: {len(rows)} files, {sum(r['mb'] for r in rows):.0f} MB ({cap_text}; "
+          "NBT_ENVS_CACHE_MAX_MB sets it, the least recently used go first)")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from baselines import bench
     from nbt_envs import task
@@ -576,6 +604,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the table as a Markdown record (command, commit, machine, "
                         "versions) to PATH.md")
     d.set_defaults(func=cmd_diagnose)
+    k = sub.add_parser("cache", help="list the precompute's disk cache, or clear it")
+    k.add_argument("--clear", action="store_true", help="remove every cached precompute")
+    k.set_defaults(func=cmd_cache)
     w = sub.add_parser("sweep", help="learned comparators over seeds x algorithms x tasks: "
                                      "each trained, then evaluated on held-out seeds")
     w.add_argument("--algos", nargs="+", choices=LEARNED, default=list(LEARNED),

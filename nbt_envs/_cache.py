@@ -198,6 +198,7 @@ def store(key, spec, cands, travel, extent, reading) -> None:
         os.replace(tmp, path)
         tmp = None
         prune(path.parent)
+        _say_stored(spec, path)
     except OSError as err:
         warnings.warn(f"nbt_envs: could not cache the precompute in {path.parent}: {err}",
                       stacklevel=3)
@@ -205,6 +206,33 @@ def store(key, spec, cands, travel, extent, reading) -> None:
         if tmp is not None:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+
+
+def contents(directory: Path | None = None) -> list[dict]:
+    """The cache's files, newest first: ``{"file", "mb", "modified"}`` each (``[]`` for
+    no directory or none there)."""
+    directory = cache_dir() if directory is None else directory
+    if directory is None or not directory.is_dir():
+        return []
+    rows = []
+    for f in directory.glob("*.npz"):
+        with contextlib.suppress(OSError):
+            st = f.stat()
+            rows.append({"file": f.name, "mb": st.st_size / 1e6, "modified": st.st_mtime})
+    return sorted(rows, key=lambda r: -r["modified"])
+
+
+def _say_stored(spec, path: Path) -> None:
+    # One line where someone watches (a terminal): what was kept, where, and how full
+    # the cache is against its cap. Silent in pipes, logs and tests.
+    if not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty()):
+        return
+    total = sum(r["mb"] for r in contents(path.parent))
+    cap = max_bytes()
+    cap_text = "no cap" if cap == sys.maxsize else f"cap {cap / 1e6:,.0f} MB"
+    print(f"nbt_envs: kept {spec.env_id}'s precompute ({path.stat().st_size / 1e6:.1f} MB) in "
+          f"{path.parent}: {total:.0f} MB there ({cap_text}; NBT_ENVS_CACHE=off disables, "
+          "nbt-bench cache lists)", file=sys.stderr)
 
 
 def max_bytes() -> int:

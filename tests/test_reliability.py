@@ -797,3 +797,22 @@ def test_a_second_thread_can_render_and_the_first_still_can():
     env.step(0)
     assert env.render().shape == first.shape
     env.close()
+
+
+@pytest.mark.tried("inputs", "the disk cache listed, announced at a terminal, cleared")
+def test_the_cache_says_what_it_holds(fresh_cache, monkeypatch, capsys):
+    from baselines.cli import main
+    spec = nbt_envs.DoorHandleEnv.spec_task
+    monkeypatch.setattr(tables, "_TABLES", {})
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    tables.tables_for(spec, 0.01, "paper")
+    err = capsys.readouterr().err
+    assert "nbt_envs: kept DoorHandle-v0's precompute" in err and str(fresh_cache) in err
+    assert main(["cache"]) == 0
+    out = capsys.readouterr().out
+    assert "door_handle-" in out and "1 files" in out and "cap 1,024 MB" in out
+    assert main(["cache", "--clear"]) == 0
+    assert "removed 1 files" in capsys.readouterr().out
+    assert not list(fresh_cache.glob("*.npz"))
+    monkeypatch.setenv("NBT_ENVS_CACHE", "off")
+    assert main(["cache"]) == 0 and "off" in capsys.readouterr().out
