@@ -189,6 +189,7 @@ class Toucher:
                                      [mujoco.mjtGeom.mjGEOM_HFIELD, mujoco.mjtGeom.mjGEOM_SDF])
                             .any(axis=1)).tolist()
         self._fromto = np.zeros(6)
+        self._jacobians: dict[bytes, np.ndarray] = {}
         others = np.ones(m.nv, dtype=bool)
         others[hand.dof_adr] = False
         self._other_dofs = np.flatnonzero(others)
@@ -196,14 +197,22 @@ class Toucher:
     def _geom_moves(self, dq: np.ndarray) -> np.ndarray:
         """Per clearance pair, the hand geom's world displacement for the hand joints'
         displacement ``dq`` (5: carriage x, y, z, fingers), from the geoms' Jacobians
-        (slide joints: constant along the move)."""
+        (slide joints: constant along the move, a function of the palm's orientation
+        alone, so kept per orientation)."""
         m, d, hand = self.scene.model, self.scene.data, self.hand
-        jac = np.zeros((3, m.nv))
-        out = {}
-        for h in set(self._gap_geoms[:, 0].tolist()):
-            mujoco.mj_jacGeom(m, d, jac, None, h)
-            out[h] = jac[:, hand.dof_adr] @ dq
-        return np.array([out[h] for h in self._gap_geoms[:, 0].tolist()]).reshape(-1, 3)
+        key = m.body_quat[hand.palm].tobytes()
+        J = self._jacobians.get(key)
+        if J is None:
+            jac = np.zeros((3, m.nv))
+            rows = {}
+            for h in set(self._gap_geoms[:, 0].tolist()):
+                mujoco.mj_jacGeom(m, d, jac, None, h)
+                rows[h] = jac[:, hand.dof_adr].copy()
+            J = np.stack([rows[h] for h in self._gap_geoms[:, 0].tolist()]).reshape(-1, 3, 5)
+            if len(self._jacobians) >= 4096:
+                self._jacobians.clear()
+            self._jacobians[key] = J
+        return J @ dq
 
     def sphere_bounds(self, moves: np.ndarray, now: int = 0) -> np.ndarray:
         """Per clearance pair, the step (from step ``now``) before which the bounding spheres
