@@ -651,6 +651,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except _Terminated:
+        _abort_unfinished()
         print("nbt-bench: terminated (no results written)", file=sys.stderr)
         return 143
     except ValueError as err:
@@ -660,12 +661,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"nbt-bench: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
+        _abort_unfinished()
         print("nbt-bench: interrupted (no results written)", file=sys.stderr)
         return 130
     finally:
         if previous is not None:
             import signal
             signal.signal(signal.SIGTERM, previous)
+
+
+def _abort_unfinished() -> None:
+    from baselines.io import abort_unfinished
+    abort_unfinished()
 
 
 class _Terminated(BaseException):

@@ -56,6 +56,17 @@ def _alive(pid: int) -> bool:
     return True
 
 
+_UNFINISHED: set = set()
+"""The staged outputs of this process neither committed nor aborted yet."""
+
+
+def abort_unfinished() -> None:
+    """Abort every staged output of this process still unfinished (an interrupted command:
+    whatever point the signal reached, nothing it staged stays behind)."""
+    for staged in list(_UNFINISHED):
+        staged.abort()
+
+
 class StagedOutput:
     """A command's output folder, written whole or not at all.
 
@@ -78,7 +89,10 @@ class StagedOutput:
         try:
             parent.mkdir(parents=True, exist_ok=True)
             self._clean(parent)
-            self.path = Path(tempfile.mkdtemp(dir=parent, prefix=f"{self._prefix}{os.getpid()}-"))
+            with _signals_held():       # made and known together, or not at all
+                self.path = Path(tempfile.mkdtemp(dir=parent,
+                                                  prefix=f"{self._prefix}{os.getpid()}-"))
+                _UNFINISHED.add(self)
             # mkdtemp makes it private (0700): the folder a user gets follows the umask.
             os.chmod(self.path, 0o777 & ~_umask())
         except OSError as err:
@@ -107,12 +121,14 @@ class StagedOutput:
                 old = self.path.with_name(self.path.name + "-old")
                 os.rename(self.target, old)
             os.rename(self.path, self.target)
+            _UNFINISHED.discard(self)
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
         return self.target
 
     def abort(self) -> None:
         """Remove the unfinished output, and the folders made for it if they stay empty."""
+        _UNFINISHED.discard(self)
         shutil.rmtree(self.path, ignore_errors=True)
         for p in self._made:
             with contextlib.suppress(OSError):
@@ -130,19 +146,29 @@ class StagedOutput:
 
 @contextlib.contextmanager
 def _signals_held():
-    """SIGINT and SIGTERM are held (delivered on leaving) in the main thread."""
+    """SIGINT and SIGTERM wait (their handlers run on leaving) in the main thread: Python
+    runs signal handlers there whichever thread the signal reached, so they are deferred
+    at Python's level, not masked."""
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = {signal.SIGINT, signal.SIGTERM}
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    pending: list[int] = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    before = {s: signal.signal(s, lambda signum, _frame: pending.append(signum)) for s in sigs}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        for s, handler in before.items():
+            signal.signal(s, handler)
+        for signum in dict.fromkeys(pending):
+            handler = before[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), signum)
 
 
 def _umask() -> int:

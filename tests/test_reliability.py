@@ -704,20 +704,37 @@ def test_a_model_file_cannot_exhaust_the_machine(tmp_path, tally):
     want = {k: w for k, (_, w) in cases.items()}
     want["data_1g"] = "data entry is 1,073,741,824 bytes"
     want["policy_300m"] = "policy.pth entry is 301,989,888 bytes"
-    # One process loads them all: its peak memory is what a user's would be.
+    # One process loads them all, with the door's spaces and no env (its tables are not
+    # the model files' memory): its peak is what loading these files costs.
+    from baselines.rl import features
+    base = gym.make(DOOR).unwrapped
+    n_in = int(np.prod(features("ppo", base).observation_space.shape))
+    k = int(base.action_space.n)
     script = f"""
-import json, resource, gymnasium as gym
-import nbt_envs
-from baselines.rl import RLAgent
-env = gym.make({DOOR!r})
+import json
+import numpy as np
+from gymnasium import spaces
+import torch, stable_baselines3, sb3_contrib.common.maskable.policies  # noqa: F401
+from baselines.rl import load_policy
+
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1])
+
+obs = spaces.Box(-np.inf, np.inf, ({n_in},), np.float32)
+# The peak from here on: Linux resets the high-water mark to the current use.
+with open("/proc/self/clear_refs", "w") as f:
+    f.write("5")
+base = status("VmRSS")
 out = {{}}
 for key, path in {files!r}.items():
     try:
-        RLAgent(env, "ppo", path)
+        load_policy("ppo", path, obs, spaces.Discrete({k}))
         out[key] = None
     except ValueError as err:
         out[key] = str(err)
-out["peak_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+out["growth_kb"] = status("VmHWM") - base
 print(json.dumps(out))
 """
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
@@ -728,7 +745,7 @@ print(json.dumps(out))
     for key, needle in want.items():
         assert got[key] is not None and re.search(needle, got[key]), (key, got[key])
         assert "\n" not in got[key] and files[key] in got[key]
-    assert got["peak_kb"] < 1 << 20, got["peak_kb"]          # under 1 GB
+    assert got["growth_kb"] < 1 << 20, got["growth_kb"]      # under 1 GB for all of them
     tally(len(want))
 
     # Generated keywords: every one is taken or refused with a message, never a crash.
