@@ -411,6 +411,12 @@ def cmd_sweep(args) -> int:
     from nbt_envs import task
 
     envs = args.envs or [t.id for t in task.benchmark_tasks()]
+    if args.reevaluate:
+        bar, tick = _progress(len(args.algos) * len(envs), "reevaluate", unit="model")
+        rows = sweep.reevaluate_shipped(args.reevaluate, envs, args.algos, progress=tick)
+        bar.close()
+        print(f"re-recorded the evaluation of {len(rows)} shipped models in {args.reevaluate}")
+        return 0
     n = len(args.algos) * len(envs) * len(args.seeds)
     bar, tick = _progress(n, "sweep", unit="run")
     staged = StagedOutput(args.out)
@@ -622,6 +628,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="evaluation episodes per run (default 30)")
     w.add_argument("--eval-seed", type=_seed, default=0,
                    help="first evaluation seed (default 0: compare's episodes)")
+    w.add_argument("--reevaluate", metavar="MODELS", default=None,
+                   help="instead of training: run the shipped comparators in MODELS again on "
+                        "their seed's recorded evaluation episodes with the env as it is now, "
+                        "and write that record and its seeds.csv row anew")
     w.add_argument("--ship", metavar="MODELS", default=None,
                    help="then write the shipped comparators into MODELS: the median seed "
                         "by validation return, every seed's records beside it")

@@ -14,7 +14,10 @@ belief's model of a task: grid, tables, masks, update), :mod:`~nbt_envs.informat
 
 import importlib
 
+from nbt_envs import _gym_fixes
 from nbt_envs.envs import SHIPPED
+
+_gym_fixes.apply()                      # Gymnasium's checker after a refused first reset
 
 for _name in SHIPPED:                   # registers them, in the benchmark's order
     importlib.import_module(f"nbt_envs.envs.{_name}")

@@ -833,3 +833,45 @@ def test_the_cache_says_what_it_holds(fresh_cache, monkeypatch, capsys):
     assert not list(fresh_cache.glob("*.npz"))
     monkeypatch.setenv("NBT_ENVS_CACHE", "off")
     assert main(["cache"]) == 0 and "off" in capsys.readouterr().out
+
+
+@pytest.mark.tried("inputs", "a refused first reset under gym.make's checker, then an "
+                             "episode (single env, sync and async vector envs)")
+def test_a_refused_first_reset_leaves_the_checked_env_usable(tally):
+    bad = {"true_state": {"position": [float("nan"), 0.0, 0.0]}}
+    env = gym.make(DOOR, action_set="paper")
+    with pytest.raises(ValueError, match="true_state"):
+        env.reset(seed=0, options=bad)
+    env.reset(seed=0)
+    result = env.step(0)
+    assert len(result) == 5 and env.unwrapped.steps == 1
+    # The same as a run that never saw the refused reset.
+    fresh = gym.make(DOOR, action_set="paper")
+    fresh.reset(seed=0)
+    np.testing.assert_array_equal(fresh.step(0)[0]["tactile"], result[0]["tactile"])
+    tally(2)
+    vec = gym.make_vec(DOOR, num_envs=2, vectorization_mode="sync", action_set="paper")
+    try:
+        with pytest.raises(ValueError, match="true_state"):
+            vec.reset(seed=0, options=bad)
+        vec.reset(seed=0)
+        _, reward, *_ = vec.step(np.array([0, 1]))
+        assert reward.shape == (2,)
+    finally:
+        vec.close()
+    # Gymnasium's async vector env closes itself on any worker's error (its rule): the
+    # error reaches the caller with its message, and a new one works.
+    vec = gym.make_vec(DOOR, num_envs=2, vectorization_mode="async", action_set="paper")
+    try:
+        with pytest.raises(ValueError, match="true_state"):
+            vec.reset(seed=0, options=bad)
+    finally:
+        vec.close()
+    vec = gym.make_vec(DOOR, num_envs=2, vectorization_mode="async", action_set="paper")
+    try:
+        vec.reset(seed=0)
+        _, reward, *_ = vec.step(np.array([0, 1]))
+        assert reward.shape == (2,)
+    finally:
+        vec.close()
+    tally(2)
