@@ -167,7 +167,8 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
     (grid, candidates, first contact of every candidate for every cell) cold and read
     back from the disk cache (both in a temporary cache directory), and the medians of
     ``env.step`` and of the belief update alone (likelihood + Bayes update), over
-    ``steps`` random touches."""
+    ``steps`` random touches; and Gymnasium's ``benchmark_step`` (3 s of uniformly
+    sampled actions, masked ones included)."""
     import os
     import tempfile
 
@@ -211,11 +212,18 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
                 progress(1)
             if term or trunc:
                 _obs, info = env.reset(seed=int(rng.integers(1 << 30)))
+        # Gymnasium's own benchmark: uniformly sampled actions (masked ones included: a
+        # masked action is a documented no-op), resets when an episode ends.
+        from gymnasium.utils.performance import benchmark_step
+
+        env.action_space.seed(seed)
+        gym_rate = benchmark_step(env, target_duration=3, seed=seed)
         rows.append({
             "env": env_id, "cells": int(env.belief.n_cells), "candidates": len(env.candidates),
             "precompute_s": t_pre, "from_disk_s": t_disk,
             "step_ms": 1e3 * statistics.median(step_t),
             "update_ms": 1e3 * statistics.median(update_t),
+            "gym_steps_per_s": gym_rate,
         })
     return rows
 

@@ -178,7 +178,8 @@ def cmd_bench(args) -> int:
                 ("precompute_s", "precompute cold (s)", ".2f"),
                 ("from_disk_s", "from disk cache (s)", ".2f"),
                 ("step_ms", "step median (ms)", ".1f"),
-                ("update_ms", "belief update median (ms)", ".1f")]
+                ("update_ms", "belief update median (ms)", ".1f"),
+                ("gym_steps_per_s", "gymnasium benchmark_step (steps/s)", ".0f")]
     elif args.what == "decide":
         bar, tick = _progress(len(task.benchmark_tasks()), "decide", unit="task")
         rows = bench.bench_decide(seed=args.seed, progress=tick)
@@ -413,7 +414,8 @@ def cmd_sweep(args) -> int:
     envs = args.envs or [t.id for t in task.benchmark_tasks()]
     if args.reevaluate:
         bar, tick = _progress(len(args.algos) * len(envs), "reevaluate", unit="model")
-        rows = sweep.reevaluate_shipped(args.reevaluate, envs, args.algos, progress=tick)
+        from baselines.compare import reevaluate_shipped
+        rows = reevaluate_shipped(args.reevaluate, envs, args.algos, progress=tick)
         bar.close()
         print(f"re-recorded the evaluation of {len(rows)} shipped models in {args.reevaluate}")
         return 0

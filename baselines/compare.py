@@ -477,3 +477,39 @@ def _plots(episodes, summary, out: Path) -> list[str]:
     save_figure(fig, out / "success.png", pdf=True)
     files.append("success.png")
     return files
+
+
+def reevaluate_shipped(models: str | Path, env_ids=None, algos=None, progress=None) -> list[dict]:
+    """Run every shipped comparator in ``models`` again on the episodes its seed's
+    evaluation recorded (the same seeds and count), with the env as it is now, and write
+    them over that record (``seeds/seed<k>/episodes.csv``) and the shipped seed's row of
+    ``seeds.csv`` (success, touches, error, model correct). For when the env's dynamics
+    moved (a MuJoCo release, the fast touch) but not what the policies depend on: the
+    other seeds' rows stay those of their training runs (their models are not shipped).
+    Returns the updated rows."""
+    models = Path(models)
+    out = []
+    for env_id in env_ids or task_ids():
+        for algo in algos or LEARNED:
+            zip_path = model_path(algo, env_id, models)
+            folder = zip_path.parent
+            rec = json.loads((folder / "training.json").read_text())
+            record = folder / "seeds" / f"seed{rec['seed']}" / "episodes.csv"
+            with open(record, newline="") as f:
+                old = list(csv.DictReader(f))
+            first = min(int(e["seed"]) for e in old)
+            eps = run_job(env_id, algo, str(zip_path), len(old), first, None)
+            write_csv(record, [e.row() for e in eps], list(old[0]))
+            with open(folder / "seeds.csv", newline="") as f:
+                rows = list(csv.DictReader(f))
+            for r in rows:
+                if int(r["seed"]) == int(rec["seed"]):
+                    r.update(success=float(np.mean([e.success for e in eps])),
+                             touches=float(np.mean([e.touches for e in eps])),
+                             error_mm=float(np.mean([e.error_mm for e in eps])),
+                             model_correct=float(np.mean([e.model_correct for e in eps])))
+                    out.append(r)
+            write_csv(folder / "seeds.csv", rows, list(rows[0]))
+            if progress is not None:
+                progress(1)
+    return out

@@ -19,6 +19,19 @@ PRIOR_KEYS = {"uniform": ("kind", "half_width", "centre", "model_probabilities")
 TRUE_STATE_KEYS = ("position", "model")
 
 
+def check_options(options) -> dict:
+    """``reset``'s ``options``: None or a dict of ``prior`` and ``true_state`` (a
+    ``ValueError`` naming what is wrong); the dict (empty for None)."""
+    if options is not None and not isinstance(options, dict):
+        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    options = options or {}
+    unknown = set(options) - {"prior", "true_state"}
+    if unknown:
+        raise ValueError(f"unknown options {sorted(unknown)}: allowed are 'prior', "
+                         "'true_state'")
+    return options
+
+
 def check_keys(where: str, given: dict, allowed) -> None:
     """A ``ValueError`` naming the keys of ``given`` that are not ``allowed``."""
     unknown = sorted(str(k) for k in given if k not in allowed)

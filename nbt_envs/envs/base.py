@@ -135,23 +135,15 @@ class TouchEnv(gym.Env):
 
     # --- Gymnasium API --------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
-        options = options or {}
-        unknown = set(options) - {"prior", "true_state"}
-        if unknown:
-            raise ValueError(f"unknown options {sorted(unknown)}: allowed are 'prior', "
-                             "'true_state'")
-        # A reset refused for its options leaves the env as it was, its random stream too.
-        saved = (self._np_random, self._np_random_seed)
-        try:
+        options, saved = priors.check_options(options), (self._np_random, self._np_random_seed)
+        try:                        # a refused reset changes nothing, its random stream too
             super().reset(seed=seed)
-            inf = self.inference
+            inf, spec = self.inference, self.spec_task
             log_prior = priors.log_prior(options.get("prior"), inf.shape, inf.points,
-                                         self.spec_task.half_width, self.spec_task.model_prior)
+                                         spec.half_width, spec.model_prior)
             self.true_model, self.true_position = priors.true_state(
                 options.get("true_state"), log_prior, inf.axes, inf.points, self.grid_spacing,
-                self.spec_task.labels, self.np_random)
+                spec.labels, self.np_random)
         except BaseException:
             self._np_random, self._np_random_seed = saved
             raise
