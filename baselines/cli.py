@@ -139,8 +139,7 @@ def cmd_cache(args) -> int:
             (where / r["file"]).unlink(missing_ok=True)
         print(f"removed {len(rows)} files ({sum(r['mb'] for r in rows):.0f} MB) from {where}")
         return 0
-    cap = _cache.max_bytes()
-    cap_text = "no cap" if cap == sys.maxsize else f"cap {cap / 1e6:,.0f} MB"
+    cap_text = _cache.describe_cap()
     for r in rows:
         r["modified"] = datetime.datetime.fromtimestamp(r["modified"]).strftime("%Y-%m-%d %H:%M")
     if rows:

@@ -222,14 +222,19 @@ def contents(directory: Path | None = None) -> list[dict]:
     return sorted(rows, key=lambda r: -r["modified"])
 
 
+def describe_cap() -> str:
+    """The size cap in words: ``cap 1,024 MB``, or ``no cap``."""
+    cap = max_bytes()
+    return "no cap" if cap == sys.maxsize else f"cap {cap / 1e6:,.0f} MB"
+
+
 def _say_stored(spec, path: Path) -> None:
     # One line where someone watches (a terminal): what was kept, where, and how full
     # the cache is against its cap. Silent in pipes, logs and tests.
     if not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty()):
         return
     total = sum(r["mb"] for r in contents(path.parent))
-    cap = max_bytes()
-    cap_text = "no cap" if cap == sys.maxsize else f"cap {cap / 1e6:,.0f} MB"
+    cap_text = describe_cap()
     print(f"nbt_envs: kept {spec.env_id}'s precompute ({path.stat().st_size / 1e6:.1f} MB) in "
           f"{path.parent}: {total:.0f} MB there ({cap_text}; NBT_ENVS_CACHE=off disables, "
           "nbt-bench cache lists)", file=sys.stderr)

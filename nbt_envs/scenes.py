@@ -128,28 +128,28 @@ def explicit_hand_contacts(spec: mujoco.MjSpec) -> int:
     geoms = list(spec.geoms)
     mine = [g for g in geoms if g.parent.name in hand and (g.contype or g.conaffinity)]
     others = [g for g in geoms if g.parent.name not in hand]
-    pairs = 0
+    touching = [(h, o) for h in mine for o in others
+                if (h.contype & o.conaffinity) or (o.contype & h.conaffinity)]
+    needed = {id(g) for pair in touching for g in pair}
     for n, g in enumerate(geoms):
-        if not g.name:
+        if not g.name and id(g) in needed:
             g.name = f"nbt_geom_{n}"
+    pairs = 0
     w = HAND_SOLREF_WEIGHT
-    for h in mine:
-        for o in others:
-            if not ((h.contype & o.conaffinity) or (o.contype & h.conaffinity)):
-                continue
-            if h.priority != o.priority:
-                top = h if h.priority > o.priority else o
-                condim, fr = top.condim, np.array(top.friction)
-            else:
-                condim = max(h.condim, o.condim)
-                fr = np.maximum(h.friction, o.friction)
-            spec.add_pair(
-                geomname1=h.name, geomname2=o.name, condim=int(condim),
-                friction=[fr[0], fr[0], fr[1], fr[2], fr[2]],
-                solref=(w * np.array(h.solref) + np.array(o.solref)) / (w + 1),
-                solimp=(w * np.array(h.solimp) + np.array(o.solimp)) / (w + 1),
-                margin=max(h.margin, o.margin), gap=max(h.gap, o.gap))
-            pairs += 1
+    for h, o in touching:
+        if h.priority != o.priority:
+            top = h if h.priority > o.priority else o
+            condim, fr = top.condim, np.array(top.friction)
+        else:
+            condim = max(h.condim, o.condim)
+            fr = np.maximum(h.friction, o.friction)
+        spec.add_pair(
+            geomname1=h.name, geomname2=o.name, condim=int(condim),
+            friction=[fr[0], fr[0], fr[1], fr[2], fr[2]],
+            solref=(w * np.array(h.solref) + np.array(o.solref)) / (w + 1),
+            solimp=(w * np.array(h.solimp) + np.array(o.solimp)) / (w + 1),
+            margin=max(h.margin, o.margin), gap=max(h.gap, o.gap))
+        pairs += 1
     for h in mine:
         h.contype = 0
         h.conaffinity = 0

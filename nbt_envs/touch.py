@@ -214,13 +214,18 @@ class Toucher:
             self._jacobians[key] = J
         return J @ dq
 
+    def _sphere_gaps(self) -> np.ndarray:
+        # Per clearance pair, a lower bound on its distance: the bounding spheres' gap
+        # (-inf for a plane or height field), at the current geom poses.
+        g = self._gap_geoms
+        xpos = self.scene.data.geom_xpos
+        return np.sqrt(((xpos[g[:, 0]] - xpos[g[:, 1]]) ** 2).sum(axis=1)) - self._gap_radius
+
     def sphere_bounds(self, moves: np.ndarray, now: int = 0) -> np.ndarray:
         """Per clearance pair, the step (from step ``now``) before which the bounding spheres
         of its geoms stay ``config.clearance`` apart, each hand geom moving by ``moves``
         (pairs x 3, m per step); ``-inf`` for a plane or height field (no sphere)."""
-        g = self._gap_geoms
-        xpos = self.scene.data.geom_xpos
-        lower = np.sqrt(((xpos[g[:, 0]] - xpos[g[:, 1]]) ** 2).sum(axis=1)) - self._gap_radius
+        lower = self._sphere_gaps()
         speed = np.sqrt((moves ** 2).sum(axis=1))
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.where(speed > 0, (lower - self.config.clearance) / speed, np.inf)
@@ -295,9 +300,7 @@ class Toucher:
         m, d = self.scene.model, self.scene.data
         if not self._gap_list:
             return float(distmax)
-        g = self._gap_geoms
-        xpos = d.geom_xpos
-        lower = np.sqrt(((xpos[g[:, 0]] - xpos[g[:, 1]]) ** 2).sum(axis=1)) - self._gap_radius
+        lower = self._sphere_gaps()
         best = float(distmax)
         order = np.argsort(lower).tolist()
         low = lower.tolist()
@@ -599,6 +602,7 @@ class _Glide:
         self.g0 = 0
         self.v = np.zeros(5)
         self.moves = np.zeros((0, 3))
+        self.known: np.ndarray | None = None      # per pair, the step its bound allows
 
     def anchor(self, k: int) -> None:
         """The command changed at sample ``k`` (the servo targets re-anchored there)."""
