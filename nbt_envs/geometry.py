@@ -39,9 +39,8 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from scipy import ndimage
 
-from nbt_envs._kernels import window_argmin
+from nbt_envs._kernels import distinct_points, entry_lattice, entry_reading, window_argmin
 from nbt_envs.actions import TouchAction
 from nbt_envs.hand import PARTS, HandModel
 from nbt_envs.sensing import step_index
@@ -518,8 +517,7 @@ class PartMotion:
 
 
 def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchAction,
-                         offsets: np.ndarray, resolution: float = 5e-4,
-                         memo: dict | None = None) -> np.ndarray:
+                         offsets: np.ndarray, resolution: float = 5e-4) -> np.ndarray:
     """Where along ``action`` (in steps, continuous: step k is reached at k) the hand
     first touches the object displaced by each offset: <= 0 if it starts in contact,
     ``inf`` if it never does. float64 (N,).
@@ -528,16 +526,13 @@ def first_contact_travel(prims: list[Primitive], hand: HandModel, action: TouchA
     contact at the start counts). The action must keep the hand's orientation
     (one quat) and change the opening only where the palm stands still.
 
-    ``memo``: a dict shared by calls for the same action and offsets over several models
-    (the mug and the cup, the radii of the screwdriver): a primitive they share has its
-    ray lattice computed once.
     """
-    return _first_contact(prims, hand, action, offsets, resolution, memo, False)[0]
+    return _first_contact(prims, hand, action, offsets, resolution, False)[0]
 
 
 def first_contact_reading(prims: list[Primitive], hand: HandModel, action: TouchAction,
-                          offsets: np.ndarray, resolution: float = 5e-4,
-                          memo: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+                          offsets: np.ndarray, resolution: float = 5e-4
+                          ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`first_contact_travel` and what the tactile reading of that first contact
     tells, per offset: ``(travel, code)``, ``code`` an int64 :func:`reading_code` of the
     touching part, the direction bin of the object's normal at the contact
@@ -545,11 +540,16 @@ def first_contact_reading(prims: list[Primitive], hand: HandModel, action: Touch
     object's surface there is curved, the contact's offset from the face's centre in
     :data:`READING_BIN` bins (-1 where the hand never touches). On a flat patch the whole
     overlap touches at once, so the reading does not tell where on it: no position bin."""
-    u, code = _first_contact(prims, hand, action, offsets, resolution, memo, True)
+    u, code = _first_contact(prims, hand, action, offsets, resolution, True)
     return u, code
 
 
-def _first_contact(prims, hand, action, offsets, resolution, memo, readings):
+PART_TIE = 1e-9
+"""Steps within which two hand parts count as touching together (the reading is the first
+part's)."""
+
+
+def _first_contact(prims, hand, action, offsets, resolution, readings):
     x = np.asarray(offsets, dtype=float).reshape(-1, 3)
     if not (isinstance(resolution, (int, float)) and 0 < resolution <= 0.005):
         raise ValueError(f"resolution must be in (0, 0.005] m, got {resolution!r}")
@@ -563,22 +563,25 @@ def _first_contact(prims, hand, action, offsets, resolution, memo, readings):
                          "at constant speed (positions and openings linear in tau)")
     mo = PartMotion.of(hand, action)
     lengths = mo.lengths
+    rays = _ray_primitives(prims)
     u = np.full(len(x), np.inf)
     code = np.full(len(x), -1, dtype=np.int64) if readings else None
     for (i, sign), parts in mo.sweeps.items():
-        s, c = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x,
-                                     resolution, memo, readings)
+        s, c = _leading_displacement(prims, rays, hand, mo.R, i, sign, parts, mo.start, x,
+                                     resolution, readings)
         for p, j in enumerate(parts):
             uj = s[p] / float(lengths[j]) * (T - 1)
             if readings:
-                better = uj < u
+                # Parts that touch together (both fingertips on a flat face) read as the
+                # first of them, however the rounding of their travel falls.
+                better = uj < u - PART_TIE
                 code = np.where(better, c[p] + j * _PART_CODES, code)
             u = np.minimum(u, uj)
     for j in mo.static:
         # A part at rest (the palm during a pinch) touches only if it starts in contact:
         # probe along the palm normal whether the object enters the box's depth.
-        s, c = _leading_displacement(prims, hand, mo.R, 2, -1.0, [j], mo.start, x,
-                                     resolution, memo, readings)
+        s, c = _leading_displacement(prims, rays, hand, mo.R, 2, -1.0, [j], mo.start, x,
+                                     resolution, readings)
         depth = 2.0 * hand.half[j, 2]
         hit = (s[0] <= 0) & (s[0] >= -depth)
         if readings:
@@ -595,85 +598,82 @@ def leading_clearance(prims: list[Primitive], hand: HandModel, action: TouchActi
     object over ``offsets``: negative if the start pose already overlaps it for some."""
     x = np.asarray(offsets, dtype=float).reshape(-1, 3)
     mo = PartMotion.of(hand, action)
+    rays = _ray_primitives(prims)
     best = np.inf
     for (i, sign), parts in mo.sweeps.items():
-        s = _leading_displacement(prims, hand, mo.R, i, sign, parts, mo.start, x, resolution)[0]
+        s = _leading_displacement(prims, rays, hand, mo.R, i, sign, parts, mo.start, x,
+                                  resolution)[0]
         best = min(best, float(s.min()))
     return best
 
 
-def _leading_displacement(prims, hand, R, i, sign, parts, start, x, resolution, memo=None,
+def _ray_primitives(prims):
+    """(kinds, pos, rot, size) of ``prims`` as the compiled kernels take them."""
+    return (np.array([_KERNEL_KIND[p.kind] for p in prims], dtype=np.int64),
+            np.array([p.pos for p in prims], dtype=float).reshape(-1, 3),
+            np.array([p.rot for p in prims], dtype=float).reshape(-1, 3, 3),
+            np.array([p.size for p in prims], dtype=float).reshape(-1, 3))
+
+
+def _leading_displacement(prims, rays, hand, R, i, sign, parts, start, x, resolution,
                           readings=False):
     """Per part in ``parts``: displacement along hand axis ``sign * e_i`` at which its
     leading face first meets the object displaced by each of ``x``, (len(parts), N), and
     (``readings``) the :func:`reading_code` of that contact without its part (else None).
-    ``memo`` (see :func:`first_contact_travel`) keeps each primitive's lattice block."""
+    ``rays``: ``prims`` packed (:func:`_ray_primitives`)."""
     a = sign * R[:, i]
     others = [ax for ax in range(3) if ax != i]
     e = R[:, others].T                                  # (2, 3)
-    xp = x @ e.T                                        # (N, 2) offsets in the plane
+    xp = e @ x.T                                        # (2, N) offsets in the plane
     xa = x @ a
     half_plane = hand.half[parts][:, others]           # (p, 2)
     centre = start[parts] @ e.T                          # (p, 2) footprint centres, x = 0
     front = start[parts] @ a + hand.half[parts, i]       # (p,)
     back = start[parts] @ a - hand.half[parts, i]
-    # Lattice of the plane covering every footprint of every hypothesis.
-    lo = (centre[:, None, :] - xp[None]).min(axis=(0, 1)) - half_plane.max(axis=0) - 2 * resolution
-    hi = (centre[:, None, :] - xp[None]).max(axis=(0, 1)) + half_plane.max(axis=0) + 2 * resolution
-    # On the global lattice of the plane (multiples of the resolution), so calls over
-    # different hypotheses (a re-aimed template's table) sample the same points.
-    lo = np.floor(lo / resolution) * resolution
-    n = np.ceil((hi - lo) / resolution).astype(int) + 1
-    u = lo[0] + resolution * np.arange(n[0])
-    v = lo[1] + resolution * np.arange(n[1])
-    entry = np.full((n[0], n[1]), np.inf)
-    if readings:
-        owner = np.full((n[0], n[1]), -1, dtype=np.int64)    # the primitive entered first
+    # The plane's lattice is the global one, point k at k * resolution (integers, so that
+    # a hypothesis reads the same lattice point, and the lattice the same rays, whatever
+    # the other hypotheses of the call: a re-aimed template's table is its translation).
+    # Each part's footprint centre, per hypothesis, as a lattice point.
+    radius = np.rint(half_plane / resolution).astype(np.int64)          # (p, 2)
+    lo_x, hi_x = xp.min(axis=1), xp.max(axis=1)
+    k_lo = np.floor((centre.min(axis=0) - hi_x) / resolution).astype(np.int64) \
+        - radius.max(axis=0) - 2
+    k_hi = np.ceil((centre.max(axis=0) - lo_x) / resolution).astype(np.int64) \
+        + radius.max(axis=0) + 2
+    n = k_hi - k_lo + 1
+    u = (k_lo[0] + np.arange(n[0])) * resolution
+    v = (k_lo[1] + np.arange(n[1])) * resolution
     # An interval wholly behind every part's back face for every hypothesis cannot be
     # reached by the forward motion: drop it.
-    behind = back.min() - xa.max()
-    for g, prim in enumerate(prims):
-        key = (i, sign, tuple(parts), prim.kind, prim.pos.tobytes(), prim.rot.tobytes(),
-               prim.size.tobytes())
-        hit = None if memo is None else memo.get(key)
-        if hit is None:
-            hit = _entry_block(prim, e, a, u, v, n, behind, resolution)
-            if memo is not None:
-                memo[key] = hit
-        if hit[0] is None:
-            continue
-        (i0, i1, j0, j1), t_in = hit
-        block = entry[i0:i1, j0:j1]
-        if readings:
-            owner[i0:i1, j0:j1][t_in < block] = g
-        np.minimum(block, t_in, out=block)
+    behind = float(back.min() - xa.max())
+    entry = np.empty((n[0], n[1]))
+    owner = np.empty((n[0], n[1]), dtype=np.int64)      # the primitive entered first
+    entry_lattice(*rays, np.ascontiguousarray(e),
+                  np.ascontiguousarray(a), int(k_lo[0]), int(k_lo[1]), float(resolution),
+                  behind, entry, owner)
     out = np.empty((len(parts), len(x)))
     codes = np.empty((len(parts), len(x)), dtype=np.int64) if readings else None
+    mark = np.full(int(n[0]) * int(n[1]), -1, dtype=np.int64)
+    at = np.empty(len(x), dtype=np.int64)
+    first = np.empty(len(x), dtype=np.int64)
     for p in range(len(parts)):
-        r = np.rint(half_plane[p] / resolution).astype(int)
-        q = centre[p][None, :] - xp
-        iu = np.rint((q[:, 0] - lo[0]) / resolution).astype(int)
-        iv = np.rint((q[:, 1] - lo[1]) / resolution).astype(int)
+        r = radius[p]
+        iu = np.rint((centre[p, 0] - xp[0]) / resolution).astype(np.int64) - k_lo[0]
+        iv = np.rint((centre[p, 1] - xp[1]) / resolution).astype(np.int64) - k_lo[1]
+        # The hypotheses' footprints often share a lattice point (every cell along the
+        # motion, for a grid-aligned one): the footprint's minimum once per point.
+        d = distinct_points(iu, iv, int(n[1]), mark, at, first)
+        qi, qj = iu[first[:d]], iv[first[:d]]
+        # Where the contact is (the first point of the footprint's minimum), its normal
+        # bin and curvature, once per lattice point.
+        ia, ja, reach = window_argmin(entry, int(r[0]), int(r[1]), qi, qj)
+        out[p] = reach[at] + xa - front[p]
         if not readings:
-            reach = ndimage.minimum_filter(entry, size=tuple(2 * r + 1), mode="constant",
-                                           cval=np.inf)
-            out[p] = reach[iu, iv] + xa - front[p]
             continue
-        # Where the contact is (the first point of the footprint's minimum: the same
-        # minimum), its normal bin and curvature, once per lattice point touched.
-        ia, ja, first = window_argmin(entry, int(r[0]), int(r[1]), iu, iv)
-        out[p] = first + xa - front[p]
-        touched = np.zeros(entry.shape, dtype=bool)
-        touched[ia, ja] = True
-        pi, pj = np.nonzero(touched)
-        index = np.zeros(entry.shape, dtype=np.int64)
-        index[pi, pj] = np.arange(len(pi))
-        nbin, curved = _entry_reading(prims, owner[pi, pj], u[pi], v[pj], entry[pi, pj], e, a)
-        at = index[ia, ja]
-        nbin, curved = nbin[at], curved[at]
-        du = np.rint((ia - iu) * resolution / READING_BIN).astype(np.int64)
-        dv = np.rint((ja - iv) * resolution / READING_BIN).astype(np.int64)
-        codes[p] = reading_code(nbin, du, dv, (curved & 1) > 0, (curved & 2) > 0)
+        nbin, curved = _entry_reading(rays, owner[ia, ja], u[ia], v[ja], entry[ia, ja], e, a)
+        du = np.rint((ia - qi) * resolution / READING_BIN).astype(np.int64)
+        dv = np.rint((ja - qj) * resolution / READING_BIN).astype(np.int64)
+        codes[p] = reading_code(nbin, du, dv, (curved & 1) > 0, (curved & 2) > 0)[at]
     return out, codes
 
 
@@ -681,10 +681,24 @@ CURVED_COS = 0.7
 """A surface counts as curved along a face axis at this |cos| to its generator or less."""
 
 
-def _entry_reading(prims, owner, pu, pv, t, e, a):
+def _entry_reading(rays, owner, pu, pv, t, e, a):
+    """:func:`_entry_reading_reference` compiled (:func:`nbt_envs._kernels.entry_reading`),
+    the primitives packed (:func:`_ray_primitives`)."""
+    n = len(owner)
+    nbin = np.empty(n, dtype=np.int64)
+    curved = np.empty(n, dtype=np.int64)
+    entry_reading(*rays, np.ascontiguousarray(owner, dtype=np.int64), np.ascontiguousarray(pu),
+                  np.ascontiguousarray(pv), np.ascontiguousarray(t, dtype=float),
+                  np.ascontiguousarray(e), np.ascontiguousarray(a), NORMAL_DIRECTIONS,
+                  CURVED_COS, nbin, curved)
+    return nbin, curved
+
+
+def _entry_reading_reference(prims, owner, pu, pv, t, e, a):
     """At lattice points (pu, pv) whose line enters primitive ``owner`` at ``t``: the
     :func:`normal_bin` of the outward normal there and whether the surface is curved
-    along ``e[0]`` (bit 1) and ``e[1]`` (bit 2) (-1 and 0 where no line enters)."""
+    along ``e[0]`` (bit 1) and ``e[1]`` (bit 2) (-1 and 0 where no line enters). The
+    numpy reference of :func:`nbt_envs._kernels.entry_reading`."""
     nbin = np.full(len(owner), -1, dtype=np.int64)
     curved = np.zeros(len(owner), dtype=np.int64)
     for g in np.unique(owner[(owner >= 0) & np.isfinite(t)]):
@@ -781,3 +795,23 @@ def _entry_block(prim, e, a, u, v, n, behind, resolution):
     t_in, t_out = ray_interval(prim, origins, a)
     t_in = np.where((t_in <= t_out) & (t_out >= behind), t_in, np.inf)
     return (i0, i1, j0, j1), t_in.reshape(i1 - i0, j1 - j0)
+
+
+def _entry_lattice_reference(prims, e, a, k_lo, n, behind, resolution):
+    """Where the lines of the lattice (point (i, j) at (k_lo + (i, j)) x resolution in the
+    plane spanned by ``e``) first enter the union of ``prims`` along ``a``, and which
+    primitive that is (the first of equals; inf and -1 where none): the numpy reference of
+    :func:`nbt_envs._kernels.entry_lattice`."""
+    u = (k_lo[0] + np.arange(n[0])) * resolution
+    v = (k_lo[1] + np.arange(n[1])) * resolution
+    entry = np.full((n[0], n[1]), np.inf)
+    owner = np.full((n[0], n[1]), -1, dtype=np.int64)
+    for g, prim in enumerate(prims):
+        hit = _entry_block(prim, e, a, u, v, n, behind, resolution)
+        if hit[0] is None:
+            continue
+        (i0, i1, j0, j1), t_in = hit
+        block = entry[i0:i1, j0:j1]
+        owner[i0:i1, j0:j1][t_in < block] = g
+        np.minimum(block, t_in, out=block)
+    return entry, owner

@@ -103,8 +103,7 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
     def one(a):
         e = reaim_extent(a, n)
         pts = _points(extended_axes(axes, e))
-        memo: dict = {}             # the models share most primitives (and the table)
-        got = [first_contact_reading(p, hand, a, pts, memo=memo) for p in prims]
+        got = [first_contact_reading(p, hand, a, pts) for p in prims]
         return (np.concatenate([quantize_travel(u, a.T) for u, _ in got]),
                 reading_classes(np.concatenate([c for _, c in got])), e)
 

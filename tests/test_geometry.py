@@ -177,22 +177,30 @@ def test_near_surface_distance_equals_the_full_evaluation_within_the_cutoff(name
     assert hits > 20
 
 
-@pytest.mark.xfail(strict=True, reason="known defect, next stop: the ray lattice of "
-                   "_leading_displacement starts at the batch's own minimum, so rays lying "
-                   "exactly on a face hit or miss by ulps that depend on the other offsets "
-                   "in the call (fix: lattice points as integer multiples of the resolution, "
-                   "then regenerate the tables and the records)")
 def test_a_hypothesis_first_contact_does_not_depend_on_the_other_hypotheses():
+    """The plane's lattice is global (point k at k x resolution): a hypothesis reads the
+    same rays alone, in a pair, or in the default grid's extended table, so a re-aimed
+    table is exactly the translated template's geometry at the default 2.5 mm too. The
+    door's faces sit at round millimetres on the lattice, where a lattice anchored at a
+    batch's own minimum hit or missed a face by ulps (175 cells of this template)."""
     from nbt_envs import task
-    from nbt_envs.geometry import first_contact_travel
+    from nbt_envs.geometry import first_contact_reading, first_contact_travel
+    from nbt_envs.sensing import quantize_travel
     from nbt_envs.tables import tables_for
 
     spec = task.get("door_handle")
     t = tables_for(spec, 0.0025, "generated")
     hand = HandModel.from_model(Scene.build(*spec.scenes[0]).model)
-    a = next(c for c in t.candidates if c.name == "poke_handle_rose_side3_tips_r0")
+    k = next(i for i, c in enumerate(t.candidates) if c.name == "poke_handle_rose_side3_tips_r0")
+    a = t.candidates[k]
     x = np.array([[-0.02, 0.03, -0.04]])
-    alone = first_contact_travel(t.prims[0], hand, a, x)[0]
-    for other in ([0.05, 0, 0], [-0.05, 0, 0], [0, 0, 0.05], [0, 0, -0.05]):
-        pair = first_contact_travel(t.prims[0], hand, a, np.vstack([x, x + other]))[0]
-        assert pair == alone, (other, pair, alone)
+    alone = first_contact_reading(t.prims[0], hand, a, x)
+    rng = np.random.default_rng(5)
+    for other in ([0.05, 0, 0], [-0.05, 0, 0], [0, 0, 0.05], [0, 0, -0.05],
+                  *rng.uniform(-0.06, 0.06, (4, 3))):
+        pair = first_contact_reading(t.prims[0], hand, a, np.vstack([x, x + other]))
+        assert pair[0][0] == alone[0][0] and pair[1][0] == alone[1][0], (other, pair, alone)
+    for g in ([0, 0, 0], [3, 0, -2], [-4, 0, 5]):
+        moved = a.translated(np.array(g) * t.spacing)
+        want = quantize_travel(first_contact_travel(t.prims[0], hand, moved, t.points), a.T)
+        np.testing.assert_array_equal(t.table(k, g)[0].ravel(), want)

@@ -13,9 +13,15 @@ from nbt_envs.belief import Belief, bayes_reference, entropy_reference
 from nbt_envs.geometry import (
     _KERNEL_KIND,
     PackedPrimitives,
+    Primitive,
+    _entry_lattice_reference,
+    _entry_reading,
+    _entry_reading_reference,
+    _ray_primitives,
     _sdf_local,
     near_blocks,
     object_primitives,
+    ray_interval,
     surface_alignment,
     surface_terms,
 )
@@ -39,6 +45,100 @@ def test_sdf_kernel_equals_the_closed_forms(kind, size):
         d, gx, gy, gz = K._sdf(_KERNEL_KIND[kind], *p[i], *s)
         assert d == pytest.approx(want_d[i], abs=1e-15)
         np.testing.assert_allclose([gx, gy, gz], want_g[i], atol=1e-12)
+
+
+def _random_primitive(kind, size, rng):
+    q = rng.normal(size=4)
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, q / np.linalg.norm(q))
+    return Primitive("p", kind, rng.normal(0.0, 0.01, 3), rot.reshape(3, 3), np.array(size, float))
+
+
+def test_entry_lattice_kernel_equals_the_ray_intervals():
+    """Lattice lines through unions of randomly posed primitives of every kind: the
+    compiled first entry and its owner against the numpy path over :func:`ray_interval`
+    (hits, misses, lines behind the cut-off), including lines along a primitive's axis
+    (some graze its faces)."""
+    rng = np.random.default_rng(20)
+    hits = 0
+    for trial in range(12):
+        prims = [_random_primitive(k, s, rng) for k, s in KINDS
+                 if k != G.mjGEOM_PLANE or trial % 3 == 0]
+        if trial % 2:
+            a = prims[trial % len(prims)].rot[:, trial % 3].copy()
+        else:
+            a = rng.normal(size=3)
+            a /= np.linalg.norm(a)
+        e = np.ascontiguousarray(np.linalg.svd(a[None])[2][1:])     # the plane normal to a
+        k_lo, n = np.array([-60, -50]), np.array([121, 101])
+        behind = float(rng.uniform(-0.03, 0.0))
+        want_t, want_g = _entry_lattice_reference(prims, e, a, k_lo, n, behind, 5e-4)
+        got_t, got_g = np.empty((121, 101)), np.empty((121, 101), dtype=np.int64)
+        K.entry_lattice(*_ray_primitives(prims), e, a, -60, -50, 5e-4, behind, got_t, got_g)
+        np.testing.assert_array_equal(np.isfinite(got_t), np.isfinite(want_t))
+        fin = np.isfinite(want_t)
+        np.testing.assert_allclose(got_t[fin], want_t[fin], atol=1e-12, rtol=0)
+        np.testing.assert_array_equal(got_g, want_g)
+        hits += fin.sum()
+    assert hits > 1000
+
+
+def test_window_argmin_is_the_first_least_point_of_each_window():
+    """Against a direct scan of every window (clipped to the lattice): the least value,
+    of the rows holding it the first, in it the first point; values drawn from a few
+    levels so that ties are common, queries repeated and at the lattice's edges."""
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        n0, n1 = rng.integers(1, 40, 2)
+        entry = rng.integers(0, 4, (n0, n1)).astype(float)
+        entry[rng.random((n0, n1)) < 0.3] = np.inf
+        r0, r1 = rng.integers(0, 12, 2)
+        iu, iv = rng.integers(0, n0, 60), rng.integers(0, n1, 60)
+        ia, ja, val = K.window_argmin(entry, r0, r1, iu, iv)
+        for q in range(60):
+            i0, j0 = max(0, iu[q] - r0), max(0, iv[q] - r1)
+            w = entry[i0:iu[q] + r0 + 1, j0:iv[q] + r1 + 1]
+            assert val[q] == w.min()
+            if np.isfinite(w.min()):
+                bi, bj = np.argwhere(w == w.min())[0]      # row-major: first row, first point
+                assert (ia[q], ja[q]) == (i0 + bi, j0 + bj)
+                assert entry[ia[q], ja[q]] == val[q]
+    mark = np.full(12, -1, dtype=np.int64)
+    at, first = np.empty(5, dtype=np.int64), np.empty(5, dtype=np.int64)
+    d = K.distinct_points(np.array([1, 0, 1, 2, 0]), np.array([2, 3, 2, 0, 3]), 4, mark, at,
+                          first)
+    assert d == 3 and at.tolist() == [0, 1, 0, 2, 1] and first[:3].tolist() == [0, 1, 3]
+    assert (mark == -1).all()
+
+
+def test_entry_reading_kernel_equals_its_numpy_reference():
+    """The normal bin and the curvature flags where lattice lines enter the mug's and the
+    door's primitives (boxes, cylinders, capsules, the table's half-space)."""
+    rng = np.random.default_rng(4)
+    for name in ("mug", "door_handle", "screwdriver"):
+        scene = Scene.build(name)
+        prims = object_primitives(scene.model, scene.data)
+        rays = _ray_primitives(prims)
+        centre = np.mean([p.pos for p in prims if np.isfinite(p.bound)], axis=0)
+        for _ in range(4):
+            a = rng.normal(size=3)
+            a /= np.linalg.norm(a)
+            e = np.linalg.svd(a[None])[2][1:]
+            pu = centre @ e[0] + rng.uniform(-0.05, 0.05, 400)
+            pv = centre @ e[1] + rng.uniform(-0.05, 0.05, 400)
+            origins = pu[:, None] * e[0] + pv[:, None] * e[1]
+            t = np.full(len(pu), np.inf)
+            owner = np.full(len(pu), -1, dtype=np.int64)
+            for g, prim in enumerate(prims):
+                lo, hi = ray_interval(prim, origins, a)
+                lo = np.where(lo <= hi, lo, np.inf)
+                better = lo < t
+                t, owner = np.where(better, lo, t), np.where(better, g, owner)
+            assert (owner >= 0).sum() > 50
+            want = _entry_reading_reference(prims, owner, pu, pv, t, e, a)
+            got = _entry_reading(rays, owner, pu, pv, t, e, a)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
 
 
 def test_density_kernel_equals_eqs_10_11():
