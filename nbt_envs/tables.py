@@ -153,11 +153,22 @@ def reading_classes(codes: np.ndarray) -> np.ndarray:
     has more than :data:`MAX_READINGS` classes, the position bins are left out (the
     normal bins alone)."""
     touched = codes >= 0
-    if len(np.unique(codes[touched])) > MAX_READINGS:
+    present = _present(codes[touched])
+    if present.sum() > MAX_READINGS:
         codes = np.where(touched, strip_position(codes), codes)
-    _, ids = np.unique(np.where(touched, codes, -1), return_inverse=True)
-    ids = ids.reshape(-1) - int((~touched).any())
-    return np.maximum(ids, 0).astype(np.uint8)
+        present = _present(codes[touched])
+    # A touched cell's id is its code's rank among the template's codes; the rest are 0.
+    rank = np.cumsum(present) - 1
+    ids = np.zeros(len(codes), dtype=np.uint8)
+    ids[touched] = rank[codes[touched]]
+    return ids
+
+
+def _present(codes: np.ndarray) -> np.ndarray:
+    """Bool over 0..max(codes): which values occur (the codes are small integers)."""
+    present = np.zeros(int(codes.max()) + 1 if len(codes) else 0, dtype=bool)
+    present[codes] = True
+    return present
 
 
 _TABLES: dict = {}

@@ -204,3 +204,23 @@ def test_a_hypothesis_first_contact_does_not_depend_on_the_other_hypotheses():
         moved = a.translated(np.array(g) * t.spacing)
         want = quantize_travel(first_contact_travel(t.prims[0], hand, moved, t.points), a.T)
         np.testing.assert_array_equal(t.table(k, g)[0].ravel(), want)
+
+
+def test_reading_classes_are_the_ranks_of_the_codes():
+    """Local class ids: a touched cell's id is the rank of its code among the template's
+    distinct codes (by sorting, the oracle), position bins dropped past 255 classes,
+    untouched cells 0."""
+    from nbt_envs.geometry import strip_position
+    from nbt_envs.tables import MAX_READINGS, reading_classes
+
+    rng = np.random.default_rng(0)
+    for n_codes in (1, 5, 255, 256, 400):
+        for miss in (0.0, 0.3, 1.0):
+            c = rng.choice(rng.choice(786432, n_codes, replace=False), 5000)
+            c[rng.random(5000) < miss] = -1
+            touched = c >= 0
+            want = np.where(touched, c, -1)
+            if len(np.unique(c[touched])) > MAX_READINGS:
+                want = np.where(touched, strip_position(c), -1)
+            ranks = np.searchsorted(np.unique(want[touched]), want)
+            np.testing.assert_array_equal(reading_classes(c), np.where(touched, ranks, 0))
