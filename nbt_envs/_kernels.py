@@ -19,6 +19,7 @@ Each kernel has a plain numpy reference in the module that owns the concept, and
   integrated over each cell, :func:`nbt_envs.sensing.cell_contact_log_likelihood`) and
   :func:`nbt_envs.belief.bayes_reference`;
 * :func:`entropy_nats`: the direct sum :func:`nbt_envs.belief.entropy_reference`;
+* :func:`gain_terms`: the masked numpy expression of ``tests/test_kernels.py``;
 * :func:`shifted_run_sums`: :func:`nbt_envs.inference.blocked_mass_reference` over the
   re-aimed tables.
 
@@ -273,11 +274,21 @@ def entry_reading(kinds, pos, rot, size, owner, pu, pv, t, e, a, dirs, curved_co
 
 
 @njit(nogil=True, error_model="numpy")
-def _alignment(kind, px, py, pz, s0, s1, s2, gx, gy, gz, nx, ny, nz, sdf, reach, window):
+def _arc(kind, s0, window):
+    """The half-angle a curved surface of radius ``s0`` turns through over ``window`` (m)
+    of arc (:func:`_alignment`'s ``theta``; 0 for flat primitives)."""
+    if kind == _BOX or kind == _PLANE:
+        return 0.0
+    return math.asin(min(1.0, window / s0))
+
+
+@njit(nogil=True, error_model="numpy")
+def _alignment(kind, px, py, pz, s0, s1, s2, gx, gy, gz, nx, ny, nz, sdf, reach, theta):
     """The best alignment (cosine) of the measured normal (nx, ny, nz) with the normals of
     one primitive's surface near the local point (px, py, pz): the faces within
     ``|sdf| + reach`` of it and the edges between them (the cone of their normals), a
-    curved side's normals over ``window`` (m) of arc. (gx, gy, gz): the SDF gradient."""
+    curved side's normals over ``theta`` = :func:`_arc` of its window (m) of arc.
+    (gx, gy, gz): the SDF gradient."""
     ad = abs(sdf) + reach
     if kind == _BOX:
         q = (px, py, pz)
@@ -314,7 +325,6 @@ def _alignment(kind, px, py, pz, s0, s1, s2, gx, gy, gz, nx, ny, nz, sdf, reach,
         if side:
             if rho > 1e-12 and hn > 0.0:
                 cphi = min(max((nx * px + ny * py) / (rho * hn), -1.0), 1.0)
-                theta = math.asin(min(1.0, window / s0))
                 r = hn * math.cos(max(0.0, math.acos(cphi) - theta))
             else:
                 r = hn
@@ -330,8 +340,7 @@ def _alignment(kind, px, py, pz, s0, s1, s2, gx, gy, gz, nx, ny, nz, sdf, reach,
     c = min(max(gx * nx + gy * ny + gz * nz, -1.0), 1.0)
     if kind == _PLANE:
         return c
-    theta = math.asin(min(1.0, window / s0))          # sphere, capsule: their radius
-    return math.cos(max(0.0, math.acos(c) - theta))
+    return math.cos(max(0.0, math.acos(c) - theta))  # sphere, capsule: over their radius
 
 
 @njit(nogil=True, error_model="numpy")
@@ -432,6 +441,7 @@ def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0,
             lnx = n[0] * R[0, 0] + n[1] * R[1, 0] + n[2] * R[2, 0]
             lny = n[0] * R[0, 1] + n[1] * R[1, 1] + n[2] * R[2, 1]
             lnz = n[0] * R[0, 2] + n[1] * R[1, 2] + n[2] * R[2, 2]
+            theta = _arc(kinds[p], size[p, 0], window)
             for i in range(lo[0], hi[0]):
                 for j in range(lo[1], hi[1]):
                     for k in range(lo[2], hi[2]):
@@ -451,7 +461,7 @@ def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0,
                         elif d <= best[m, i, j, k] + reach:
                             c = _alignment(kinds[p], px, py, pz, size[p, 0], size[p, 1],
                                            size[p, 2], gx, gy, gz, lnx, lny, lnz, d, reach,
-                                           window)
+                                           theta)
                             t = max(2.0 - 2.0 * c, 0.0)
                             if t < nterm[m, i, j, k]:
                                 nterm[m, i, j, k] = t
@@ -469,10 +479,21 @@ def touch_update_q(log, p, q, q_lo, A, B, R, P, use_tactile, new_log, new_p):
     total = 0.0
     top = -np.inf
     n = q.shape[0]
+    # log v depends on the cell through (i, R[c]) only, and most cells share R[c] (those
+    # beyond the tactile cutoff): each log is taken once per (i, R) met last at i.
+    memo_r = np.full(A.shape[0], np.nan)
+    memo_log = np.empty(A.shape[0])
     for c in range(n):
         i = q[c] - q_lo
-        v = A[i] * R[c] + B[i] * P if use_tactile else A[i]
-        nl = log[c] + math.log(v) if v > 0.0 else -np.inf
+        r = R[c] if use_tactile else 1.0
+        v = A[i] * r + B[i] * P if use_tactile else A[i]
+        if memo_r[i] == r:
+            lv = memo_log[i]
+        else:
+            lv = math.log(v) if v > 0.0 else -np.inf
+            memo_r[i] = r
+            memo_log[i] = lv
+        nl = log[c] + lv
         new_log[c] = nl
         if nl > top:
             top = nl
@@ -498,6 +519,18 @@ def touch_update_q(log, p, q, q_lo, A, B, R, P, use_tactile, new_log, new_p):
         new_log[c] = new_log[c] - top - lt
         new_p[c] /= s
     return 0
+
+
+@njit(nogil=True, error_model="numpy")
+def gain_terms(p, log, before, out):
+    """out[:n] = p * (log - before) over the cells with p > 0, in order; returns n (the
+    terms of :meth:`nbt_envs.belief.Belief.gain_bits`, summed by numpy)."""
+    n = 0
+    for c in range(p.shape[0]):
+        if p[c] > 0.0:
+            out[n] = p[c] * (log[c] - before[c])
+            n += 1
+    return n
 
 
 @njit(nogil=True, error_model="numpy")

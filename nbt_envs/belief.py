@@ -8,10 +8,14 @@ never underflow to an all-zero or NaN belief.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy import ndimage
 
-from nbt_envs._kernels import bayes_update, entropy_nats
+from nbt_envs._kernels import bayes_update, entropy_nats, gain_terms
+
+_LN2 = math.log(2.0)
 
 
 class Belief:
@@ -152,6 +156,15 @@ class Belief:
             log = np.ascontiguousarray(self.log).ravel()
             self._entropy = float(entropy_nats(self.probs.ravel(), log) / np.log(2.0))
         return self._entropy
+
+    def gain_bits(self, before: np.ndarray) -> float:
+        """The information a change brought (bits, >= 0): sum over the cells with mass of
+        p (log p - before), the KL divergence of this belief from the one whose
+        log-weights were ``before`` (same shape)."""
+        terms = np.empty(self.n_cells)
+        n = gain_terms(self.probs.ravel(), np.ascontiguousarray(self.log).ravel(),
+                       np.ascontiguousarray(before, dtype=float).ravel(), terms)
+        return max(float(terms[:n].sum() / _LN2), 0.0)
 
     def model_probabilities(self) -> np.ndarray:
         """Eqs. 16-18: p(m), the marginal over positions."""

@@ -165,7 +165,8 @@ def test_alignment_kernel_equals_its_numpy_reference(kind, size):
         n /= np.linalg.norm(n)
         want = surface_alignment(kind, p, s, grad, n, d, 0.002, 0.0018)
         for i in range(len(p)):
-            got = K._alignment(_KERNEL_KIND[kind], *p[i], *s, *grad[i], *n, d[i], 0.002, 0.0018)
+            got = K._alignment(_KERNEL_KIND[kind], *p[i], *s, *grad[i], *n, d[i], 0.002,
+                               K._arc(_KERNEL_KIND[kind], s[0], 0.0018))
             assert got == pytest.approx(want[i], abs=1e-12)
         assert np.all(want <= 1 + 1e-12) and np.all(want >= -1 - 1e-12)
 
@@ -271,6 +272,25 @@ def test_touch_update_kernel_equals_its_numpy_form():
         live = np.isfinite(want)
         np.testing.assert_allclose(new_log[live], want[live], atol=1e-12)
         np.testing.assert_allclose(new_p, np.exp(want), rtol=1e-12, atol=1e-300)
+
+
+def test_the_information_gain_is_the_masked_kl_sum_bit_for_bit():
+    """Belief.gain_bits against the numpy expression the env used before (the same terms
+    in the same order, summed by numpy: equal, not close); cells without mass (-inf)
+    are left out, and a loss of information reads 0."""
+    rng = np.random.default_rng(2)
+    b = Belief([np.linspace(-0.01, 0.01, 7)] * 3, 2)
+    for _ in range(5):
+        before = b.log.copy()
+        p = rng.gamma(0.3, 1.0, b.shape)
+        p[rng.random(p.shape) < 0.2] = 0.0
+        p /= p.sum()
+        with np.errstate(divide="ignore"):
+            b.assign(np.log(p), p)
+        live = p > 0
+        want = max(float((p[live] * (b.log[live] - before[live])).sum() / math.log(2.0)), 0.0)
+        assert b.gain_bits(before) == want
+    assert b.gain_bits(b.log) == 0.0
 
 
 def test_entropy_and_run_sum_kernels_equal_the_direct_sums():

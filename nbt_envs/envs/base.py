@@ -39,7 +39,6 @@ from nbt_envs.touch import PHYSICS, TouchConfig, Toucher, TouchReading
 
 ACTION_SETS = ("generated", "paper")
 REWARDS = ("entropy", "kl")
-_LN2 = math.log(2.0)
 
 
 def as_touch_env(env) -> TouchEnv:
@@ -193,10 +192,7 @@ class TouchEnv(gym.Env):
         self.inference.update(self.belief, a, reading.measurement())
         self.inference.reaim(self.belief)       # paper III-C: the next candidates aim here
         self._mask = self.inference.masks(self.belief)
-        post = self.belief.probs
-        live = post > 0        # cells the prior excludes stay at -inf: no 0 * nan
-        ig = float((post[live] * (self.belief.log[live] - before[live])).sum() / _LN2)
-        ig = max(ig, 0.0)
+        ig = self.belief.gain_bits(before)     # cells without mass (-inf) left out
         self.touches += 1
         self.path_length += cand.path_length
         self._last_reading = reading
