@@ -20,6 +20,7 @@ Each kernel has a plain numpy reference in the module that owns the concept, and
   :func:`nbt_envs.belief.bayes_reference`;
 * :func:`entropy_nats`: the direct sum :func:`nbt_envs.belief.entropy_reference`;
 * :func:`gain_terms`: the masked numpy expression of ``tests/test_kernels.py``;
+* :func:`smooth_axis`: ``scipy.ndimage.convolve1d`` (the diffusion of Eq. 1);
 * :func:`shifted_run_sums`: :func:`nbt_envs.inference.blocked_mass_reference` over the
   re-aimed tables.
 
@@ -519,6 +520,27 @@ def touch_update_q(log, p, q, q_lo, A, B, R, P, use_tactile, new_log, new_p):
         new_log[c] = new_log[c] - top - lt
         new_p[c] /= s
     return 0
+
+
+@njit(nogil=True, error_model="numpy")
+def smooth_axis(p, axis, share, out):
+    """out = p convolved along axis ``axis`` + 1 of (models, nx, ny, nz) with [share,
+    1 - 2 share, share], the edges reflected (``scipy.ndimage.convolve1d``, mode
+    "nearest", whose arithmetic for a symmetric filter this repeats: equal bit for bit)."""
+    M, X, Y, Z = p.shape
+    w0 = 1.0 - 2.0 * share
+    n = p.shape[axis + 1]
+    for m in range(M):
+        for i in range(X):
+            for j in range(Y):
+                for k in range(Z):
+                    if axis == 0:
+                        a, b = p[m, max(i - 1, 0), j, k], p[m, min(i + 1, n - 1), j, k]
+                    elif axis == 1:
+                        a, b = p[m, i, max(j - 1, 0), k], p[m, i, min(j + 1, n - 1), k]
+                    else:
+                        a, b = p[m, i, j, max(k - 1, 0)], p[m, i, j, min(k + 1, n - 1)]
+                    out[m, i, j, k] = p[m, i, j, k] * w0 + (a + b) * share
 
 
 @njit(nogil=True, error_model="numpy")

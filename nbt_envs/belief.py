@@ -11,9 +11,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import ndimage
 
-from nbt_envs._kernels import bayes_update, entropy_nats, gain_terms
+from nbt_envs._kernels import bayes_update, entropy_nats, gain_terms, smooth_axis
 
 _LN2 = math.log(2.0)
 
@@ -128,11 +127,12 @@ class Belief:
         if not w.any():
             return
         p = np.array(self.probs)
+        spare = np.empty_like(p)
         for i, share in enumerate(w):
             if share > 0 and p.shape[i + 1] > 1:
-                # mode "nearest": the share an edge cell sends off the grid comes back.
-                p = ndimage.convolve1d(p, [share, 1.0 - 2.0 * share, share], axis=i + 1,
-                                       mode="nearest")
+                # The edges reflect: the share an edge cell sends off the grid comes back.
+                smooth_axis(p, i, float(share), spare)
+                p, spare = spare, p
         p /= p.sum()
         with np.errstate(divide="ignore"):
             self.assign(np.log(p), p)

@@ -293,6 +293,23 @@ def test_the_information_gain_is_the_masked_kl_sum_bit_for_bit():
     assert b.gain_bits(b.log) == 0.0
 
 
+def test_the_diffusion_kernel_is_scipys_convolution_bit_for_bit():
+    """smooth_axis against scipy.ndimage.convolve1d (mode "nearest") along every axis,
+    grids with a single cell along an axis included."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(6)
+    for shape in ((2, 9, 7, 5), (1, 1, 6, 4), (3, 5, 1, 8)):
+        p = rng.random(shape) ** 6
+        for axis in range(3):
+            share = float(rng.uniform(0.0, 1 / 3))
+            want = ndimage.convolve1d(p, [share, 1.0 - 2.0 * share, share], axis=axis + 1,
+                                      mode="nearest")
+            got = np.empty_like(p)
+            K.smooth_axis(p, axis, share, got)
+            np.testing.assert_array_equal(got, want)
+
+
 def test_entropy_and_run_sum_kernels_equal_the_direct_sums():
     env = gym.make("nbt_envs/MugCup-v0").unwrapped
     env.reset(seed=0)
