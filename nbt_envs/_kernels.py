@@ -693,29 +693,9 @@ def shifted_moments_many(flat, starts, dims, lo, which, q_lo, p, live, ax, ay, a
 
 
 @njit(nogil=True)
-def _first_minima(vals, lo, hi, r, dq, out):
-    """out[j - lo] = the first index of the least of vals[max(lo, j - r) .. min(hi - 1,
-    j + r)], for j in [lo, hi): a monotone deque (``dq`` scratch of hi - lo), O(hi - lo)
-    whatever the window."""
-    head, tail, nxt = 0, 0, lo
-    for j in range(lo, hi):
-        end = min(hi - 1, j + r)
-        while nxt <= end:
-            x = vals[nxt]
-            while tail > head and vals[dq[tail - 1]] > x:
-                tail -= 1
-            dq[tail] = nxt
-            tail += 1
-            nxt += 1
-        while dq[head] < j - r:
-            head += 1
-        out[j - lo] = dq[head]
-
-
-@njit(nogil=True)
 def _window_argmin(entry, r0, r1, iu, iv, ia, ja, val):
-    """:func:`window_argmin`: :func:`_first_minima` along the rows (over the columns the
-    queries need, keeping the queried columns only), then along those columns."""
+    """:func:`window_argmin`: monotone deques along the rows (over the columns the queries
+    need, storing the queried columns only), then along those columns."""
     n0, n1 = entry.shape
     nq = iu.shape[0]
     if nq == 0:
@@ -735,19 +715,41 @@ def _window_argmin(entry, r0, r1, iu, iv, ia, ja, val):
     rows = i_hi - i_lo
     m1 = np.empty((nc, rows))                       # row minimum over each queried column's
     a1 = np.empty((nc, rows), dtype=np.int64)       # window, and the first column holding it
-    n = max(j_hi - j_lo, rows)
-    dq = np.empty(n, dtype=np.int64)
-    arg = np.empty(n, dtype=np.int64)
+    dq = np.empty(max(j_hi - j_lo, rows), dtype=np.int64)
     for i in range(i_lo, i_hi):
-        _first_minima(entry[i], j_lo, j_hi, r1, dq, arg)
+        row = entry[i]
+        head, tail, nxt = 0, 0, j_lo
         for j in range(j_lo, j_hi):
+            hi = min(j_hi - 1, j + r1)
+            while nxt <= hi:
+                x = row[nxt]
+                while tail > head and row[dq[tail - 1]] > x:
+                    tail -= 1
+                dq[tail] = nxt
+                tail += 1
+                nxt += 1
+            while dq[head] < j - r1:
+                head += 1
             c = col[j]
             if c >= 0:
-                a1[c, i - i_lo] = arg[j - j_lo]
-                m1[c, i - i_lo] = entry[i, arg[j - j_lo]]
+                m1[c, i - i_lo] = row[dq[head]]
+                a1[c, i - i_lo] = dq[head]
     best = np.empty((nc, rows), dtype=np.int64)     # per queried column: the first row
     for c in range(nc):                             # holding the window's minimum
-        _first_minima(m1[c], 0, rows, r0, dq, best[c])
+        m = m1[c]
+        head, tail, nxt = 0, 0, 0
+        for r in range(rows):
+            hi = min(rows - 1, r + r0)
+            while nxt <= hi:
+                x = m[nxt]
+                while tail > head and m[dq[tail - 1]] > x:
+                    tail -= 1
+                dq[tail] = nxt
+                tail += 1
+                nxt += 1
+            while dq[head] < r - r0:
+                head += 1
+            best[c, r] = dq[head]
     for q in range(nq):
         c = col[iv[q]]
         b = best[c, iu[q] - i_lo]
