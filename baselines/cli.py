@@ -445,12 +445,17 @@ def cmd_diagnose(args) -> int:
     _check_record(args)
     if args.json:
         check_writable_file(args.json)
-    n = args.n or {"tactile": 400, "truth": 50, "motion": 30, "bounds": 50,
+    n = args.n or {"tactile": 400, "truth": 50, "motion": 30, "calibration": 50,
                    "physics": 1000}[args.what]
     desc = "touches" if args.what in ("tactile", "physics") else "episodes"
-    per_task = 2 * n if args.what == "motion" else n
+    per_task = 2 * n if args.what in ("motion", "calibration") else n
     bar, tick = _progress(per_task * len(diagnose.task.benchmark_tasks()), desc)
-    rows = diagnose.diagnose(args.what, n, args.seed, progress=tick)
+    if args.what == "calibration":
+        from baselines import calibration
+
+        rows = calibration.calibration(n, args.seed, out=args.out, progress=tick)
+    else:
+        rows = diagnose.diagnose(args.what, n, args.seed, progress=tick)
     bar.close()
     if args.what == "tactile":
         cols = [("env", "env", ""), ("touches", "touches", "d"), ("contacts", "real contacts", "d"),
@@ -473,15 +478,16 @@ def cmd_diagnose(args) -> int:
                      (f"steps_{key}", "steps/touch", ".0f")]
         cols += [("steps_dynamic", "steps/touch, dynamic", ".0f"),
                  ("moved_mm", "object moved, median mm", ".4f"), ("warnings", "warnings", "d")]
-    elif args.what == "bounds":
-        cols = [("env", "env", ""), ("prior_bits", "prior entropy (bits)", ".2f"),
-                ("end_bits", "left at success, median (bits)", ".2f"),
-                ("need_bits", "to gather (bits)", ".2f"),
-                ("contact_ig_bits", "best contact IG at the prior", ".2f"),
-                ("whole_ig_bits", "best whole-reading IG at the prior", ".2f"),
-                ("ratio", "bits / best IG", ".2f"), ("bound", "touches at least", "d"),
-                ("nbt_touches", "NBT touches, mean", ".2f"),
-                ("margin", "NBT above the bound", ".0%")]
+    elif args.what == "calibration":
+        cols = [("env", "env", ""), ("ig", "NBT's IG", ""), ("touches", "touches", "d"),
+                ("predicted", "predicted, mean bits", ".2f"),
+                ("delivered", "delivered, mean bits", ".2f"),
+                ("ratio", "delivered / predicted", ".2f"), ("ratio_lo", "95% low", ".2f"),
+                ("ratio_hi", "95% high", ".2f"), ("median_ratio", "median per touch", ".2f"),
+                ("model_predicted", "model: predicted", ".2f"),
+                ("model_delivered", "model: delivered", ".2f"),
+                ("model_ratio", "model: ratio", ".2f"),
+                ("model_ratio_lo", "95% low", ".2f"), ("model_ratio_hi", "95% high", ".2f")]
     else:
         cols = [("env", "env", ""), ("episodes", "NBT episodes", "d"),
                 ("lost", f"true cell below the {diagnose.TAIL:g} quantile", "d"),
@@ -594,22 +600,26 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="results", help="output folder (default results)")
     c.set_defaults(func=cmd_compare)
     d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")
-    d.add_argument("what", choices=["tactile", "truth", "motion", "bounds", "physics"],
+    d.add_argument("what", choices=["tactile", "truth", "motion", "calibration", "physics"],
                    help="tactile: share of simulated real contacts whose true cell's tactile "
                         "factor is at its floor; truth: share of NBT episodes whose true cell "
                         "ends in the posterior's far tail; motion: how far each touch moves "
-                        "the object, NBT and random touches; bounds: how few touches any "
-                        "agent could need (the bits to gather over the best IG at the "
-                        "prior), beside NBT's; physics: the fast touch against the fully "
+                        "the object, NBT and random touches; calibration: the information "
+                        "NBT's touches were promised (each IG it offers) against what the "
+                        "update delivered; physics: the fast touch against the fully "
                         "stepped one (stop step, contact, object motion)")
     d.add_argument("-n", type=_positive_int, default=None,
                    help="touches per task (tactile, default 400; physics, 1000) or "
-                        "episodes (truth, 50; motion, 30 per agent; bounds, 50)")
+                        "episodes (truth, 50; motion, 30 per agent; calibration, 50 per "
+                        "IG)")
     d.add_argument("--seed", type=_seed, default=0, help="seed of the touches and episodes")
     d.add_argument("--json", help="also write the table as JSON to this path")
     d.add_argument("--record", metavar="PATH.md", default=None,
                    help="also write the table as a Markdown record (command, commit, machine, "
                         "versions) to PATH.md")
+    d.add_argument("--out", default="results/calibration",
+                   help="calibration: the folder of touches.csv (every touch) and "
+                        "reliability.png (default results/calibration)")
     d.set_defaults(func=cmd_diagnose)
     k = sub.add_parser("cache", help="list the precompute's disk cache, or clear it")
     k.add_argument("--clear", action="store_true", help="remove every cached precompute")

@@ -8,8 +8,8 @@
   tail (less mass below it than a small quantile): the belief is confident and wrong.
 * ``motion``: how far each touch moves the object (its actual pose, before and after),
   under NBT and under random touches: DESIGN.md's limit is 1 mm.
-* ``bounds``: how few touches any agent could need, by the information to gather over
-  the most one touch expects (:func:`touch_bound`), beside NBT's touches.
+* ``calibration``: the information NBT's touches were promised against what the update
+  delivered (:mod:`baselines.calibration`).
 * ``physics``: the fast touch (conservative advancement through free space) against
   the fully stepped one, MuJoCo itself the reference (:func:`physics_agreement`).
 """
@@ -140,46 +140,6 @@ def touch_motion(env_id: str, episodes: int = 50, seed: int = 0, progress=None) 
     return rows
 
 
-def touch_bound(env_id: str, episodes: int = 50, seed: int = 0, progress=None) -> dict:
-    """How few touches any agent could need, by the information it must gather: the bits
-    between the prior (its entropy at reset) and the median entropy NBT's successful
-    episodes (seeds ``seed``...) end with, over the most any touch expects at the prior
-    (the best whole-reading IG over the unmasked candidates: the stop and the tactile
-    class). Later touches expect less as the belief narrows (the IG is highest on the
-    broadest belief of an episode, which this does not prove), so the ratio, rounded up,
-    is the bound the README's argument uses; NBT's mean touches on the same episodes
-    beside it."""
-    from baselines.nbt import NBTAgent
-    from nbt_envs.information import InformationGain
-    from nbt_envs.metrics import run_episode
-
-    env = gym.make(env_id)
-    base = env.unwrapped
-    _, info = env.reset(seed=seed)
-    mask = np.asarray(info["action_mask"], dtype=bool)
-    prior_bits = float(base.belief.entropy_bits())
-    contact = float(InformationGain(base.inference).scores(base.belief)[mask].max())
-    whole = float(InformationGain(base.inference, tactile=True).scores(base.belief)[mask].max())
-    agent = NBTAgent(env)
-    ends, touches = [], []
-    for i in range(episodes):
-        ep = run_episode(env, agent, seed + i)
-        touches.append(ep.touches)
-        if ep.success:
-            ends.append(ep.entropy_bits[-1])
-        if progress is not None:
-            progress(1)
-    env.close()
-    end_bits = float(np.median(ends)) if ends else float("nan")
-    need = prior_bits - end_bits
-    ratio = need / whole if whole > 0 else float("inf")
-    bound = int(np.ceil(ratio)) if ends and whole > 0 else -1
-    mean = float(np.mean(touches))
-    return {"env": env_id, "prior_bits": prior_bits, "end_bits": end_bits, "need_bits": need,
-            "contact_ig_bits": contact, "whole_ig_bits": whole, "ratio": ratio,
-            "bound": bound, "nbt_touches": mean, "margin": (mean - bound) / mean}
-
-
 PERTURBATION = 1e-9
 """Offset (m) of the reference's twin: how far MuJoCo's own outcome moves for a
 nanometre, the floor any comparison of two simulations sits on."""
@@ -273,5 +233,5 @@ def diagnose(what: str, n: int, seed: int = 0, progress=None) -> list[dict]:
     if what == "motion":
         return [r for t in task.benchmark_tasks() for r in touch_motion(t.id, n, seed, progress)]
     fn = {"tactile": tactile_floor_share, "truth": truth_in_tail_share,
-          "bounds": touch_bound, "physics": physics_agreement}[what]
+          "physics": physics_agreement}[what]
     return [fn(t.id, n, seed, progress) for t in task.benchmark_tasks()]

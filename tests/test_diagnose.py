@@ -43,18 +43,66 @@ def test_touches_barely_move_the_screwdriver():
     assert rand["median_mm"] < 0.1                   # most touches do not move it at all
 
 
-def test_the_touch_bound_is_the_bits_to_gather_over_the_best_ig():
-    import math
+def test_calibration_rows_are_the_agents_promise_and_the_envs_kl():
+    """Replayed by hand: the first touch of an episode starts from the belief the agent
+    scored (no diffusion yet), so its prediction is the agent's own score and its delivery
+    the env's KL; later touches start from the diffused belief, which only Eq. 1 moves."""
+    from baselines import calibration
+    from baselines.nbt import NBTAgent
 
-    from baselines import diagnose
+    rows = calibration.touches_of("nbt_envs/MugCup-v0", "whole", episodes=2, seed=4)
+    env = gym.make("nbt_envs/MugCup-v0")
+    agent = NBTAgent(env, tactile=True)
+    got = []
+    for seed in (4, 5):
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            a = agent.act(obs, info)
+            pm = env.unwrapped.belief.model_probabilities()
+            score = agent.scores()[a]
+            obs, _, term, trunc, info = env.step(a)
+            done = term or trunc
+            if info["action_valid"]:
+                after = env.unwrapped.belief.model_probabilities()
+                kl = float(np.sum(after * np.log2(after / pm)))
+                got.append((seed, a, score, info["ig_bits"], kl))
+    assert [(r["seed"], r["action"]) for r in rows] == [g[:2] for g in got]
+    for r, (_, _, score, ig, kl) in zip(rows, got, strict=True):
+        assert r["delivered"] == ig
+        assert r["delivered_model"] == pytest.approx(kl, abs=1e-9)
+        if r["touch"] == 0:
+            assert r["predicted"] == pytest.approx(score, rel=1e-12)
+        else:
+            assert r["predicted"] == pytest.approx(score, rel=0.05, abs=0.02)
+        assert 0 <= r["predicted_model"] <= r["predicted"] + 1e-9
 
-    r = diagnose.touch_bound("nbt_envs/DoorHandle-v0", episodes=3, seed=0)
-    env = gym.make("nbt_envs/DoorHandle-v0").unwrapped
-    cells = int(np.prod(env.inference.shape))
-    assert r["prior_bits"] == pytest.approx(math.log2(cells), rel=1e-9)   # uniform prior
-    assert 0 < r["end_bits"] < r["prior_bits"]
-    assert r["need_bits"] == pytest.approx(r["prior_bits"] - r["end_bits"])
-    # The whole reading tells at least what its stop alone tells.
-    assert r["whole_ig_bits"] >= r["contact_ig_bits"] > 0
-    assert r["bound"] == math.ceil(r["need_bits"] / r["whole_ig_bits"]) >= 1
-    assert r["nbt_touches"] >= r["bound"]                                  # NBT obeys it
+
+def test_calibration_summary_is_the_ratio_of_the_means():
+    from baselines import calibration
+
+    rows = [{"seed": s, "predicted": p, "delivered": d}
+            for s, p, d in [(0, 1.0, 0.5), (0, 2.0, 2.5), (1, 1.0, 0.0), (2, 4.0, 5.0),
+                            (3, 0.001, 3.0)]]
+    out = calibration.summarize(rows, "e", "whole")
+    assert out["touches"] == 5 and out["episodes"] == 4
+    assert out["ratio"] == pytest.approx(11.0 / 8.001)
+    assert out["ratio_lo"] <= out["ratio"] <= out["ratio_hi"]
+    # The touch promised under MIN_PREDICTED is left out of the per-touch median only.
+    assert out["median_ratio"] == pytest.approx(np.median([0.5, 1.25, 0.0, 1.25]))
+    assert np.isnan(out["model_ratio"])             # no model part in these rows
+
+
+def test_diagnose_calibration_writes_touches_and_the_reliability_plot(tmp_path, capsys):
+    from baselines.cli import main
+    out = tmp_path / "cal"
+    assert main(["diagnose", "calibration", "-n", "1", "--out", str(out),
+                 "--json", str(tmp_path / "c.json")]) == 0
+    assert "delivered / predicted" in capsys.readouterr().out
+    rows = json.loads((tmp_path / "c.json").read_text())["rows"]
+    assert [(r["env"], r["ig"]) for r in rows][:2] == [("nbt_envs/DoorHandle-v0", "contact"),
+                                                       ("nbt_envs/DoorHandle-v0", "whole")]
+    assert len(rows) == 8
+    lines = (out / "touches.csv").read_text().splitlines()
+    assert len(lines) == 1 + sum(r["touches"] for r in rows)
+    assert (out / "reliability.png").stat().st_size > 1000

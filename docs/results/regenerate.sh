@@ -21,7 +21,8 @@ nbt-bench figures --record $r/figures.md
 nbt-bench diagnose tactile --record $r/diagnose-tactile.md
 nbt-bench diagnose truth --record $r/diagnose-truth.md
 nbt-bench diagnose motion --record $r/diagnose-motion.md
-nbt-bench diagnose bounds --record $r/diagnose-bounds.md
+nbt-bench diagnose calibration --record $r/diagnose-calibration.md --out results/calibration
+cp results/calibration/reliability.png docs/calibration.png
 nbt-bench diagnose physics --record $r/diagnose-physics.md
 pytest tests/test_reliability.py tests/test_faults.py --reliability-record $r/reliability.md
 python -m baselines.record README.md
