@@ -449,7 +449,8 @@ def cmd_diagnose(args) -> int:
                    "physics": 1000}[args.what]
     desc = "touches" if args.what in ("tactile", "physics") else "episodes"
     per_task = 2 * n if args.what in ("motion", "calibration") else n
-    bar, tick = _progress(per_task * len(diagnose.task.benchmark_tasks()), desc)
+    bar, tick = _progress(per_task * len(diagnose.task.benchmark_tasks()), desc,
+                          unit=desc[:-1])
     if args.what == "calibration":
         from baselines import calibration
 

@@ -67,15 +67,33 @@ def compute_screwdriver(radius_bin: int = 6, touches: int = 3, seeds=range(20),
     std = prior_std_mm / 1000
     prior = {"kind": "gaussian", "mean": [0.0, 0.0, 0.0], "std": [std] * 3}
     truth = {"position": [0.004, -0.006, 0.003], "model": radius_bin}
-    for s in seeds:         # the first seed whose touches read no false positive
-        out = _screwdriver_episode(env, NBTAgent(env), prior, truth, s, touches)
-        if not any(out["phantom"]):
-            break
+    episodes = [_screwdriver_episode(env, NBTAgent(env), prior, truth, s, touches)
+                for s in seeds]
+    # The example: the first seed whose touches read no false positive.
+    out = next((e for e in episodes if not any(e["phantom"])), episodes[0])
+    out["over_seeds"] = _over_seeds(episodes, touches)
+    out["example"] = ("the first of seeds {}-{} whose touches read no false positive"
+                      .format(min(seeds), max(seeds)))
     out["prior"] = {"kind": "gaussian", "std_mm": [prior_std_mm] * 3,
                     "radius": "uniform over the bins"}
     out["true_radius_mm"] = 1000 * base.spec_task.parameter.values[radius_bin]
     out["true_position_mm"] = [1000 * v for v in truth["position"]]
     return out
+
+
+def _over_seeds(episodes: list[dict], touches: int) -> dict:
+    """Fig. 8d over every seed: the summed variance after each touch (an episode that
+    stopped earlier keeps its last value), its quartiles, and the episodes with a false
+    positive."""
+    trace = np.array([(e["trace_cov_mm2"] + e["trace_cov_mm2"][-1:] * touches)[:touches + 1]
+                      for e in episodes])
+    q = np.percentile(trace, [25, 50, 75], axis=0)
+    return {"seeds": len(episodes), "phantom_episodes": int(sum(any(e["phantom"])
+                                                                for e in episodes)),
+            "trace_cov_mm2_q25": q[0].tolist(), "trace_cov_mm2_median": q[1].tolist(),
+            "trace_cov_mm2_q75": q[2].tolist(),
+            "radius_error_mm_median": float(np.median([e["radius_error_mm"]
+                                                       for e in episodes]))}
 
 
 def _screwdriver_episode(env, agent, prior, truth, seed, touches) -> dict:
@@ -191,12 +209,13 @@ def _door_episode(action_set: str, seed: int) -> dict:
     return episode
 
 
-def compute_door(seed: int = 0) -> dict:
+def compute_door(seed: int = 0, seeds=range(20)) -> dict:
     """Paper Fig. 7 (the best action for priors diffuse along z, y and both z-y diagonals,
     and the posterior after that touch's contact, the handle at the nominal pose) and Fig.
     12 (NBT episodes from the uniform prior, with the paper's templates as in the paper
     and with the generated ones: the uncertainty after each touch against the threshold;
-    the belief marginalised over x)."""
+    the belief marginalised over x). The example episode is ``seed``'s (not chosen for its
+    outcome); ``over_seeds`` holds every seed's touches beside it."""
     out = {"priors": {}}
     for action_set in ("paper", "generated"):
         env = gym.make("nbt_envs/DoorHandle-v0", action_set=action_set).unwrapped
@@ -204,6 +223,14 @@ def compute_door(seed: int = 0) -> dict:
                    InformationGain(env.inference, tactile=True), action_set, out)
     out["paper_episode"] = _door_episode("paper", seed)
     out["episode"] = _door_episode("generated", seed)
+    out["over_seeds"] = {}
+    for action_set in ("paper", "generated"):
+        eps = [_door_episode(action_set, s) for s in seeds]
+        touches = [e["touches"] for e in eps]
+        out["over_seeds"][action_set] = {
+            "seeds": [int(s) for s in seeds], "touches": touches,
+            "median_touches": float(np.median(touches)),
+            "resolved": float(np.mean([e["terminated"] for e in eps]))}
     return out
 
 
@@ -372,10 +399,18 @@ def tables(results: dict) -> list[tuple[str, str]]:
     rows = [[k, "prior" if k == 0 else sd["order"][k - 1], sd["trace_cov_mm2"][k],
              " / ".join(f"{v:.1f}" for v in var[k]), sd["radius_mm_after"][k]]
             for k in range(len(sd["trace_cov_mm2"]))]
+    o = sd["over_seeds"]
     out.append((f"Screwdriver, NBT over the paper's actions (Fig. 8d; seed {sd['seed']}, "
-                f"true radius {sd['true_radius_mm']:g} mm):",
+                f"{sd['example']}; true radius {sd['true_radius_mm']:g} mm):",
                 _md(["touch", "action", "summed variance (mm^2)", "variance x / y / z (mm^2)",
                      "radius estimate (mm)"], rows)))
+    rows = [[k, o["trace_cov_mm2_median"][k],
+             f"{o['trace_cov_mm2_q25'][k]:.1f} - {o['trace_cov_mm2_q75'][k]:.1f}"]
+            for k in range(len(o["trace_cov_mm2_median"]))]
+    out.append((f"Screwdriver, the same over all {o['seeds']} seeds (Fig. 8d's distribution; "
+                f"{o['phantom_episodes']} of them read a false positive; median radius error "
+                f"{o['radius_error_mm_median']:.2f} mm):",
+                _md(["touch", "summed variance, median (mm^2)", "quartiles (mm^2)"], rows)))
     rows = []
     for name, row in door["priors"].items():
         p, g = row["paper"], row["generated"]
@@ -389,9 +424,18 @@ def tables(results: dict) -> list[tuple[str, str]]:
              _arrow(ep["trace_cov_mm2"]), f"{ep['threshold_trace_mm2']:g}",
              f"{ep['error_mm']:.2f}"]
             for ep in (door["paper_episode"], door["episode"])]
-    out.append((f"Door, NBT from the uniform prior (Fig. 12; seed {door['episode']['seed']}):",
+    out.append((f"Door, NBT from the uniform prior (Fig. 12; seed {door['episode']['seed']}, "
+                "the first seed, not chosen for its outcome):",
                 _md(["actions", "touches", "chosen", "summed variance (mm^2)",
                      "threshold (mm^2)", "error (mm)"], rows)))
+    rows = []
+    for action_set, o in door["over_seeds"].items():
+        rows.append([action_set, f"{o['median_touches']:g}", f"{o['resolved']:.0%}",
+                     ", ".join(str(t) for t in o["touches"])])
+    seeds = door["over_seeds"]["paper"]["seeds"]
+    out.append((f"Door, the same over seeds {seeds[0]}-{seeds[-1]} (Fig. 12's distribution; "
+                "the paper's Fig. 12 takes 3 touches):",
+                _md(["actions", "median touches", "resolved", "touches per seed"], rows)))
     return out
 
 

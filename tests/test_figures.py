@@ -30,6 +30,13 @@ def test_screwdriver_radius_is_found_and_y_z_localized():
     var = np.array(r["variance_mm2"])
     assert var[-1, 1] < 10 and var[-1, 2] < 10                 # y and z localized
     assert r["trace_cov_mm2"][-1] < r["trace_cov_mm2"][0]
+    # Fig. 8d over every seed beside the example (which is one of them).
+    o = r["over_seeds"]
+    assert o["seeds"] == 20 and 0 <= o["phantom_episodes"] < 20
+    assert o["trace_cov_mm2_median"][0] == pytest.approx(r["trace_cov_mm2"][0])
+    assert len(o["trace_cov_mm2_median"]) == 4
+    assert all(a <= b <= c for a, b, c in zip(o["trace_cov_mm2_q25"], o["trace_cov_mm2_median"],
+                                              o["trace_cov_mm2_q75"], strict=True))
 
 
 def test_door_best_actions_follow_the_prior_and_an_episode_reaches_the_threshold():
@@ -51,6 +58,11 @@ def test_door_best_actions_follow_the_prior_and_an_episode_reaches_the_threshold
     # Fig. 12 with the paper's templates: the side first, then the tops.
     acts = r["paper_episode"]["actions"]
     assert acts[0] == "side" and all(a.startswith("top") for a in acts[1:])
+    # Fig. 12's distribution: the example is seed 0's episode, the first of the seeds.
+    for key, action_set in (("episode", "generated"), ("paper_episode", "paper")):
+        o = r["over_seeds"][action_set]
+        assert o["seeds"] == list(range(20)) and o["touches"][0] == r[key]["touches"]
+        assert o["median_touches"] == np.median(o["touches"]) and 0 < o["resolved"] <= 1
 
 
 def test_figures_command_writes_pngs_and_json(tmp_path):
@@ -60,9 +72,9 @@ def test_figures_command_writes_pngs_and_json(tmp_path):
         assert (tmp_path / name).stat().st_size > 1000
     # The printed / recorded tables carry the numbers of figures.json.
     tabs = figures.tables(res)
-    assert len(tabs) == 5
+    assert len(tabs) == 7
     mug = res["mug_cup"]["localized"]
     handle = next(line for line in tabs[0][1].splitlines() if "| handle |" in line)
     assert f"| {mug['ig_bits'][0]:.2f} | {mug['class_ig_bits'][0]:.2f} |" in handle
-    episode = tabs[4][1].splitlines()[-1]
+    episode = tabs[5][1].splitlines()[-1]
     assert f"| {res['door']['episode']['touches']} |" in episode
