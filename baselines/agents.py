@@ -21,11 +21,18 @@ LEARNED: tuple[str, ...] = ALGOS
 AGENTS: tuple[str, ...] = (*SIMPLE, *LEARNED)
 
 
+READINGS = ("task", "contact", "whole")
+"""What NBT scores: the task's default (:attr:`nbt_envs.task.TaskSpec.nbt_reading`), the
+stop alone, or the whole reading."""
+
+
 def make_agent(name: str, env, seed: int | None = None, model: str | None = None,
-               trusted: bool = False, tactile: bool = False):
+               trusted: bool = False, reading: str = "task"):
     """The agent ``name`` on ``env`` (a learned one from the model zip ``model``; see
-    :class:`baselines.rl.RLAgent` for ``trusted``; ``tactile``: NBT scores the information
-    of the whole reading, else of the stop alone)."""
+    :class:`baselines.rl.RLAgent` for ``trusted``; ``reading``: what NBT scores, one of
+    :data:`READINGS`; the other agents ignore it)."""
+    if reading not in READINGS:
+        raise ValueError(f"reading must be one of {READINGS}, got {reading!r}")
     if name in LEARNED:
         from baselines.rl import RLAgent
         if model is None:
@@ -36,7 +43,8 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
                          f"got {model!r}")
     if name == "nbt":
         from baselines.nbt import NBTAgent
-        return NBTAgent(env, seed=seed, tactile=tactile)
+        return NBTAgent(env, seed=seed,
+                        tactile=None if reading == "task" else reading == "whole")
     if name == "planner":
         from baselines.planning import PlannerAgent
         return PlannerAgent(env, seed=seed)
@@ -50,16 +58,16 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
 
 
 def run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches,
-            env_kwargs: dict | None = None, whole_reading: bool = False) -> list:
+            env_kwargs: dict | None = None, reading: str = "task") -> list:
     """One agent on one task for ``episodes`` seeds, in a fresh env (``env_kwargs``, and
     ``max_touches`` when not None): the same episodes whichever process runs it (every
-    episode is reset with its own seed). ``whole_reading``: NBT scores the information of
-    the whole reading."""
+    episode is reset with its own seed). ``reading``: what NBT scores
+    (:data:`READINGS`)."""
     kwargs = dict(env_kwargs or {})
     if max_touches is not None:
         kwargs["max_touches"] = max_touches
     env = gym.make(env_id, **kwargs)
-    agent = make_agent(name, env, seed, model, tactile=whole_reading and name == "nbt")
+    agent = make_agent(name, env, seed, model, reading=reading)
     eps = [run_episode(env, agent, seed + i, env_id, name) for i in range(episodes)]
     env.close()
     return eps

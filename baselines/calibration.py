@@ -127,7 +127,7 @@ def summarize(rows: list[dict], env_id: str, kind: str, seed: int = 0) -> dict:
         if not rows or p_key not in rows[0]:
             for key in ("predicted", "delivered", "ratio", "ratio_lo", "ratio_hi",
                         "median_ratio"):
-                out[part + key] = float("nan")
+                out[part + key] = None          # one model: no model part
             continue
         p = np.array([r[p_key] for r in rows])
         d = np.array([r[d_key] for r in rows])

@@ -74,8 +74,12 @@ def _seed(text: str) -> int:
 
 def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
     head = [c[1] for c in columns]
-    body = [[format(r.get(k, ""), f) if isinstance(r.get(k), (int, float)) else str(r.get(k, ""))
-             for k, _, f in columns] for r in rows]
+    def cell(v, f):
+        if v is None:
+            return "-"
+        return format(v, f) if isinstance(v, (int, float)) else str(v)
+
+    body = [[cell(r.get(k, ""), f) for k, _, f in columns] for r in rows]
     widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
 
     def line(cells):
@@ -318,10 +322,12 @@ def _run_into(args, out: Path) -> None:
         print(f"using the shipped model {model}")
     if args.trust_model and args.agent not in LEARNED:
         raise ValueError(f"--trust-model is for the learned agents, not {args.agent!r}")
-    if args.whole_reading and args.agent != "nbt":
-        raise ValueError(f"--whole-reading is for the nbt agent, not {args.agent!r}")
+    reading = _reading(args)
+    if reading != "task" and args.agent != "nbt":
+        raise ValueError(f"--reading / --whole-reading are for the nbt agent, not "
+                         f"{args.agent!r}")
     agent = make_agent(args.agent, env, args.seed, model, trusted=args.trust_model,
-                       tactile=args.whole_reading)
+                       reading=reading)
     episodes = []
     for i in tqdm(range(args.episodes), desc=f"{args.agent} on {args.env}", unit="episode",
                   leave=False):
@@ -335,7 +341,8 @@ def _run_into(args, out: Path) -> None:
     (out / "summary.json").write_text(json.dumps({
         "env": args.env, "agent": args.agent, "episodes": args.episodes, "seed": args.seed,
         "action_set": args.action_set, "reaim": not args.no_reaim,
-        "ig": "whole reading" if args.whole_reading else "contact", "machine": _machine(),
+        "ig": ("whole reading" if getattr(agent, "tactile", False) else "contact")
+        if args.agent == "nbt" else None, "machine": _machine(),
         "summary": summary,
         "per_episode": [vars(e) for e in episodes]}, indent=2))
 
@@ -382,7 +389,7 @@ def cmd_compare(args) -> int:
                           train_steps=args.train_steps, max_touches=max_touches,
                           progress=bar.update, log=lambda m: tqdm.write(m),
                           workers=args.workers, ray=args.ray, agents=agents, tasks=tasks,
-                          action_set=args.action_set, whole_reading=args.whole_reading,
+                          action_set=args.action_set, reading=_reading(args),
                           reaim=not args.no_reaim)
     tables = [("", cmp.table(res["summary"]))]
     if res["training"]:
@@ -497,6 +504,20 @@ def cmd_diagnose(args) -> int:
     return _report(rows, cols, args.json, args)
 
 
+def _reading_arguments(parser) -> None:
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--reading", choices=["task", "contact", "whole"], default="task",
+                   help="what NBT scores: the task's default (task: the whole reading on "
+                        "the door, the stop alone elsewhere), the stop alone (contact), or "
+                        "the stop and the tactile reading's class (whole)")
+    g.add_argument("--whole-reading", action="store_true",
+                   help="the same as --reading whole")
+
+
+def _reading(args) -> str:
+    return "whole" if args.whole_reading else args.reading
+
+
 def build_parser() -> argparse.ArgumentParser:
     from nbt_envs import task
 
@@ -532,9 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-reaim", action="store_true",
                    help="keep the candidates aimed at the prior's mean (reaim=False): the "
                         "fixed set, to measure what re-aiming at the belief does")
-    r.add_argument("--whole-reading", action="store_true",
-                   help="NBT scores the information of the whole reading (the stop and the "
-                        "tactile reading's class) instead of the stop alone")
+    _reading_arguments(r)
     r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
     r.add_argument("--model", help="model zip of a learned agent (default: the shipped one), "
                                    "loaded as weights and plain data")
@@ -589,9 +608,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="tasks to run (default: every benchmark task)")
     c.add_argument("--action-set", choices=["generated", "paper"], default="generated",
                    help="the candidates (the learned comparators need the generated ones)")
-    c.add_argument("--whole-reading", action="store_true",
-                   help="NBT scores the information of the whole reading (the stop and the "
-                        "tactile reading's class) instead of the stop alone")
+    _reading_arguments(c)
     c.add_argument("--no-reaim", action="store_true",
                    help="keep the candidates aimed at the prior's mean (the env's "
                         "reaim=False; not for the learned comparators)")

@@ -65,7 +65,7 @@ def model_path(algo: str, env_id: str, root: Path = MODELS) -> Path:
 
 def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
              progress=None, ray: str | None = None, env_kwargs: dict | None = None,
-             whole_reading: bool = False) -> list:
+             reading: str = "task") -> list:
     """The episodes of each ``(env_id, agent, model)`` job, in the jobs' order: in this
     process, over ``workers`` spawned processes, or as Ray tasks (``ray``: a cluster's
     address, or ``"local"``), :func:`baselines.cluster.map_jobs`; the same results, a job
@@ -77,7 +77,7 @@ def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
         # each computing them (a no-op when they are cached or the cache is off).
         for env_id in dict.fromkeys(job[0] for job in jobs):
             gym.make(env_id).close()
-    return map_jobs(run_job, [(*job, episodes, seed, max_touches, env_kwargs, whole_reading)
+    return map_jobs(run_job, [(*job, episodes, seed, max_touches, env_kwargs, reading)
                               for job in jobs], workers, ray, progress, step=episodes)
 
 
@@ -85,7 +85,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             train_steps: int | None = None, max_touches: int | None = None,
             models: Path = MODELS, progress=None, log=print, workers: int = 1,
             ray: str | None = None, agents=None, tasks=None, action_set: str = "generated",
-            whole_reading: bool = False, reaim: bool = True) -> dict:
+            reading: str = "task", reaim: bool = True) -> dict:
     """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...), one
     (task, agent) job at a time on each of ``workers`` processes (the results do not
     depend on it, the decision times aside), or as Ray tasks (``ray``: a cluster's address,
@@ -99,15 +99,19 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
 
     ``agents`` / ``tasks``: a subset of :data:`baselines.agents.AGENTS` / of the benchmark's
     tasks (default all); ``action_set``: the candidates (the learned comparators exist for
-    the generated ones only); ``whole_reading``: NBT scores the whole reading's
-    information; ``reaim=False``: the candidates stay aimed at the prior's mean (the env's
-    ``reaim``; the learned comparators are trained with re-aiming)."""
+    the generated ones only); ``reading``: what NBT scores
+    (:data:`baselines.agents.READINGS`); ``reaim=False``: the candidates stay aimed at the
+    prior's mean (the env's ``reaim``; the learned comparators are trained with
+    re-aiming)."""
     from baselines.agents import AGENTS
     agents = list(AGENTS) if agents is None else _subset("agents", agents, AGENTS)
     tasks = list(task_ids()) if tasks is None else _subset(
         "tasks", [task.get(t).id for t in tasks], task_ids())
     if action_set not in ("generated", "paper"):
         raise ValueError(f"action_set must be 'generated' or 'paper', got {action_set!r}")
+    from baselines.agents import READINGS
+    if reading not in READINGS:
+        raise ValueError(f"reading must be one of {READINGS}, got {reading!r}")
     if action_set != "generated" and any(a in LEARNED for a in agents):
         raise ValueError("the learned comparators are trained on the generated candidates: "
                          f"leave them out of agents with action_set={action_set!r}")
@@ -148,7 +152,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             stale_models.append(f"{name} on {env_id}: trained on env revision "
                                 f"{revision}, the env is at {task.ENV_REVISION}")
     results = run_jobs(jobs, episodes, seed, max_touches, workers, progress, ray=ray,
-                       env_kwargs=env_kwargs, whole_reading=whole_reading)
+                       env_kwargs=env_kwargs, reading=reading)
     for (env_id, name, _), eps in zip(jobs, results, strict=True):
         episodes_all.extend(eps)
         for row in summarize(eps, seed):
@@ -163,7 +167,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     (out / "summary.json").write_text(json.dumps({
         "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
         "agents": agents, "tasks": tasks, "action_set": action_set,
-        "whole_reading": whole_reading, "reaim": reaim,
+        "reading": reading, "reaim": reaim,
         "stale": stale_models, "env_revision": task.ENV_REVISION,
         "summary": summary, "entropy_bits": [
             {"task": e.env, "agent": e.agent, "seed": e.seed, "entropy_bits": e.entropy_bits}

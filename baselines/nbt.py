@@ -12,30 +12,37 @@ class NBTAgent:
     """Greedy information-gain agent over the env's candidates and belief.
 
     ``gamma`` (>= 0; default: the env's ``gamma``) weighs the action cost (hand path
-    length, m) against the information gain (bits). ``tactile`` (default False) scores the
+    length, m) against the information gain (bits). ``tactile``: True scores the
     information of the whole reading (the stop and the tactile reading's class, paper Eq.
-    8); False scores the stop alone (the contact-only IG;
-    :class:`nbt_envs.information.InformationGain`). The default is the contact-only IG
-    because it is the better selector measured here: the whole reading's classes tell
-    sub-millimetre features (the screwdriver's 1.8 mm blade tip) that the belief's tactile
-    update (sigma_p about 1.2 mm) cannot resolve, and NBT chases radius information it
-    never gets (README, "The information of the whole reading"). Masked candidates are never chosen;
+    8), False the stop alone (the contact-only IG;
+    :class:`nbt_envs.information.InformationGain`); None (the default) the task's choice,
+    :attr:`nbt_envs.task.TaskSpec.nbt_reading`: the whole reading on the door (the paper's
+    measurement, whose IG the update delivers there: ``nbt-bench diagnose calibration``),
+    the stop alone elsewhere (on the screwdriver the whole reading's classes tell
+    sub-millimetre features that the belief's tactile update, sigma_p about 1.2 mm, cannot
+    resolve, and NBT chases radius information it never gets; README, "The information of
+    the whole reading"). Masked candidates are never chosen;
     ties go to the lowest index. The stopping rule (uncertainty below the threshold) is
     the env's termination. ``seed`` is accepted for the common agent interface; the
     choice is deterministic.
     """
 
     def __init__(self, env, seed: int | None = None, gamma: float | None = None,
-                 tactile: bool = False):
+                 tactile: bool | None = None):
         base = as_touch_env(env)
         if gamma is not None and not (isinstance(gamma, (int, float))
                                       and not isinstance(gamma, bool) and gamma >= 0
                                       and np.isfinite(gamma)):
             raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
+        if tactile is None:
+            tactile = base.spec_task.nbt_reading == "whole"
+        elif not isinstance(tactile, (bool, np.bool_)):
+            raise ValueError(f"tactile must be True, False or None, got {tactile!r}")
+        self.tactile = bool(tactile)
         self.env = base
         self.gamma = base.gamma if gamma is None else float(gamma)
         self.seed = seed
-        self._ig = InformationGain(base.inference, tactile=tactile)   # once per env
+        self._ig = InformationGain(base.inference, tactile=self.tactile)   # once per env
         self._scores = np.zeros(len(base.candidates))
 
     def reset(self) -> None:

@@ -36,6 +36,10 @@ class ModelParameter:
     tolerance_mm: float
 
 
+READINGS = ("contact", "whole")
+"""The information gains NBT offers (:attr:`TaskSpec.nbt_reading`)."""
+
+
 @dataclass(frozen=True)
 class TaskSpec:
     """What a task is.
@@ -70,6 +74,9 @@ class TaskSpec:
     * ``extra_actions(origin, half_width)``: templates added to the generated set (the
       ring of pokes that finds a handle at any yaw); ``clear_of_all_models``: start poses
       are backed off from every model, not only ``clearance_model``.
+    * ``nbt_reading``: the information NBT scores by default on this task, ``"contact"``
+      (the stop alone) or ``"whole"`` (the stop and the tactile reading's class; see
+      :class:`nbt_envs.information.InformationGain`).
     """
 
     name: str
@@ -96,8 +103,11 @@ class TaskSpec:
     accepts: tuple | None = None
     extra_actions: Callable | None = None
     clear_of_all_models: bool = False
+    nbt_reading: str = "contact"
 
     def __post_init__(self):
+        if self.nbt_reading not in READINGS:
+            raise ValueError(f"nbt_reading must be one of {READINGS}, got {self.nbt_reading!r}")
         n = len(self.scenes)
         if n < 1 or len(self.labels) != n:
             raise ValueError(f"task {self.name!r}: scenes and labels must have the same "

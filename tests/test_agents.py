@@ -29,9 +29,33 @@ def test_nbt_picks_the_best_unmasked_value_and_reports_the_scores():
     assert s.shape == (len(env.candidates),) and np.all(s >= 0)
     value = np.where(env.action_masks(), s - 2.0 * env.costs, -np.inf)
     assert a == int(np.argmax(value))
+    assert agent.tactile           # the door's default: the whole reading (the paper's)
     for k in (a, int(np.argmin(np.where(env.action_masks(), s, np.inf)))):
-        assert s[k] == pytest.approx(reference_information_gain(env.inference, env.belief, k),
+        assert s[k] == pytest.approx(reference_information_gain(env.inference, env.belief, k,
+                                                                tactile=True),
                                      rel=1e-9, abs=1e-12)
+
+
+def test_nbt_scores_the_tasks_reading_unless_told():
+    import dataclasses
+
+    from baselines.agents import make_agent
+    from nbt_envs import task
+
+    for env_id, whole in (("nbt_envs/DoorHandle-v0", True), ("nbt_envs/MugCup-v0", False)):
+        env = gym.make(env_id, action_set="paper")
+        assert (env.unwrapped.spec_task.nbt_reading == "whole") is whole
+        assert NBTAgent(env).tactile is whole
+        assert NBTAgent(env, tactile=not whole).tactile is not whole
+        assert make_agent("nbt", env, reading="contact").tactile is False
+        assert make_agent("nbt", env, reading="whole").tactile is True
+    with pytest.raises(ValueError, match="tactile must be True, False or None"):
+        NBTAgent(env, tactile="yes")
+    with pytest.raises(ValueError, match="reading must be one of"):
+        make_agent("nbt", env, reading="both")
+    spec = task.get("MugCup-v0")
+    with pytest.raises(ValueError, match="nbt_reading must be one of"):
+        dataclasses.replace(spec, nbt_reading="tactile")
 
 
 def test_nbt_localizes_the_door_handle_within_the_budget():

@@ -111,4 +111,9 @@ def test_run_with_the_whole_reading_scores_it(tmp_path, capsys):
     assert int(np.argmax(np.where(env.action_masks(), s, -np.inf))) == 0
     assert main(["run", "--env", "MugCup-v0", "--agent", "random", "--episodes", "1",
                  "--whole-reading", "--out", str(tmp_path / "r")]) == 2
-    assert "--whole-reading is for the nbt agent" in capsys.readouterr().err
+    assert "--reading / --whole-reading are for the nbt agent" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        main(["run", "--env", "MugCup-v0", "--episodes", "1", "--reading", "whole",
+              "--whole-reading", "--out", str(tmp_path / "w")])
+    assert stop.value.code == 2
+    assert "not allowed with argument" in capsys.readouterr().err

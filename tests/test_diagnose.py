@@ -90,7 +90,7 @@ def test_calibration_summary_is_the_ratio_of_the_means():
     assert out["ratio_lo"] <= out["ratio"] <= out["ratio_hi"]
     # The touch promised under MIN_PREDICTED is left out of the per-touch median only.
     assert out["median_ratio"] == pytest.approx(np.median([0.5, 1.25, 0.0, 1.25]))
-    assert np.isnan(out["model_ratio"])             # no model part in these rows
+    assert out["model_ratio"] is None               # no model part in these rows
 
 
 def test_diagnose_calibration_writes_touches_and_the_reliability_plot(tmp_path, capsys):

@@ -89,6 +89,29 @@ def test_env_copies_continue_identically(how):
             break
 
 
+def test_a_move_seen_not_to_start_stays_masked_at_its_aim():
+    # Seed 0's truth lies 1.1 mm past its cell's centre, where the near top's start pose
+    # overlaps the door slab by 0.15 mm (MuJoCo's contact): the move cannot start, the
+    # reading carries no information, and an agent offered it again would repeat it.
+    env = gym.make(DOOR, action_set="paper").unwrapped
+    env.reset(seed=0)
+    near = [c.name for c in env.candidates].index("top_near")
+    assert env.action_masks()[near]
+    aim = env.inference.shifts[near].copy()
+    *_, info = env.step(near)
+    assert np.array_equal(env.inference.shifts[near], aim)      # nothing moved it
+    assert env.last_reading.start_blocked and info["ig_bits"] < 1e-9
+    assert not env.action_masks()[near] and not info["action_mask"][near]
+    assert env.action_masks().sum() == len(env.candidates) - 1
+    twin = pickle.loads(pickle.dumps(env))          # the memory is part of the state
+    assert np.array_equal(twin.action_masks(), env.action_masks())
+    env.step([c.name for c in env.candidates].index("side"))
+    moved = not np.array_equal(env.inference.shifts[near], aim)
+    assert env.action_masks()[near] == (moved and env.inference.masks(env.belief)[near])
+    env.reset(seed=0)
+    assert env.action_masks()[near]                  # a new episode forgets it
+
+
 def test_async_vector_env_with_two_workers():
     vec = gym.make_vec(DOOR, num_envs=2, vectorization_mode="async",
                        action_set="paper", max_touches=2)

@@ -30,6 +30,7 @@ from nbt_envs._checks import (
 from nbt_envs.belief import Belief, diffusion_share
 from nbt_envs.envs import _observation
 from nbt_envs.envs._render import Frames
+from nbt_envs.envs._state import Pickling
 from nbt_envs.inference import InferenceModel
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import MeasurementModel, SensorNoise
@@ -50,7 +51,7 @@ def as_touch_env(env) -> TouchEnv:
     return base
 
 
-class TouchEnv(gym.Env):
+class TouchEnv(Pickling, gym.Env):
     """Base class of the touch tasks; see the task classes for the full documentation.
     ``task`` names a registered task (:mod:`nbt_envs.task`) for an env without a class."""
 
@@ -146,9 +147,9 @@ class TouchEnv(gym.Env):
         except BaseException:
             self._np_random, self._np_random_seed = saved
             raise
-        self.belief = inf.new_belief(log_prior)
+        self.belief, self._blocked = inf.new_belief(log_prior), {}
         inf.reaim(self.belief)
-        self._mask = inf.masks(self.belief)
+        self._mask = self._masks()
         self._entropy = self.belief.entropy_bits()
         scene = self._scene(self.true_model)
         mujoco.mj_resetData(scene.model, scene.data)
@@ -189,9 +190,11 @@ class TouchEnv(gym.Env):
         offset, at = self._placed
         self.true_position = offset + (self._scenes[self.true_model].object_position() - at)
         before = self.belief.log.copy()
+        if reading.start_blocked:
+            self._blocked[a] = self.inference.shifts[a].copy()
         self.inference.update(self.belief, a, reading.measurement())
         self.inference.reaim(self.belief)       # paper III-C: the next candidates aim here
-        self._mask = self.inference.masks(self.belief)
+        self._mask = self._masks()
         ig = self.belief.gain_bits(before)     # cells without mass (-inf) left out
         self.touches += 1
         self.path_length += cand.path_length
@@ -214,6 +217,13 @@ class TouchEnv(gym.Env):
         if self.belief is None:
             return np.ones(len(self.candidates), dtype=bool)
         return self._mask.copy()
+
+    def _masks(self) -> np.ndarray:
+        # A move seen not to start (the start pose hit the object) stays masked at its aim.
+        mask = self.inference.masks(self.belief)
+        for a, shift in self._blocked.items():
+            mask[a] &= not np.array_equal(self.inference.shifts[a], shift)
+        return mask
 
     def model_confidence(self, belief=None) -> float:
         """P(the reported model is right) (:meth:`nbt_envs.task.TaskSpec.model_confidence`)
@@ -252,45 +262,3 @@ class TouchEnv(gym.Env):
 
     def close(self):
         self._frames.close()
-
-    # --- pickling (MjModel/MjData are rebuilt, never pickled) -----------------------
-    def __getstate__(self):
-        state = {"kwargs": self._kwargs, "reset_called": self._reset_called}
-        if self._reset_called:
-            scene = self._scene(self.true_model)
-            kind = mujoco.mjtState.mjSTATE_INTEGRATION
-            sim = np.empty(mujoco.mj_stateSize(scene.model, kind))
-            mujoco.mj_getState(scene.model, scene.data, sim, kind)
-            state.update(rng=self.np_random.bit_generator.state, true_model=self.true_model,
-                         true_position=self.true_position, placed=self._placed,
-                         belief=self.belief.log.copy(), probs=np.array(self.belief.probs),
-                         touches=self.touches, steps=self.steps, path_length=self.path_length,
-                         done=self._done, reading=self._last_reading, entropy=self._entropy,
-                         sim=sim)
-        return state
-
-    def __setstate__(self, state):
-        self.__init__(**state["kwargs"])
-        if not state["reset_called"]:
-            return
-        self.reset()
-        self.np_random.bit_generator.state = state["rng"]
-        self.true_model = state["true_model"]
-        self.true_position, self._placed = state["true_position"], state["placed"]
-        self.belief.assign(state["belief"].copy(), state["probs"].copy())
-        self.inference.reaim(self.belief)
-        self._mask = self.inference.masks(self.belief)
-        self._entropy = state["entropy"]
-        self.touches, self.steps, self._last_reading = (state[k] for k in
-                                                        ("touches", "steps", "reading"))
-        self.path_length, self._done = state["path_length"], state["done"]
-        scene = self._scene(self.true_model)
-        mujoco.mj_resetData(scene.model, scene.data)
-        mujoco.mj_setState(scene.model, scene.data, state["sim"],
-                           mujoco.mjtState.mjSTATE_INTEGRATION)
-        mujoco.mj_forward(scene.model, scene.data)
-
-    def __deepcopy__(self, memo):
-        new = type(self).__new__(type(self))
-        new.__setstate__(self.__getstate__())
-        return new
