@@ -508,8 +508,8 @@ def _reading_arguments(parser) -> None:
     g = parser.add_mutually_exclusive_group()
     g.add_argument("--reading", choices=["task", "contact", "whole"], default="task",
                    help="what NBT scores: the task's default (task: the whole reading on "
-                        "the door, the stop alone elsewhere), the stop alone (contact), or "
-                        "the stop and the tactile reading's class (whole)")
+                        "the door and the mug, the stop alone elsewhere), the stop alone "
+                        "(contact), or the stop and the tactile reading's class (whole)")
     g.add_argument("--whole-reading", action="store_true",
                    help="the same as --reading whole")
 

@@ -17,11 +17,12 @@ class NBTAgent:
     8), False the stop alone (the contact-only IG;
     :class:`nbt_envs.information.InformationGain`); None (the default) the task's choice,
     :attr:`nbt_envs.task.TaskSpec.nbt_reading`: the whole reading on the door (the paper's
-    measurement, whose IG the update delivers there: ``nbt-bench diagnose calibration``),
-    the stop alone elsewhere (on the screwdriver the whole reading's classes tell
-    sub-millimetre features that the belief's tactile update, sigma_p about 1.2 mm, cannot
-    resolve, and NBT chases radius information it never gets; README, "The information of
-    the whole reading"). Masked candidates are never chosen;
+    measurement) and on the mug (where it tells the class better than the thesis's stop
+    alone), whose IG the update delivers there (``nbt-bench diagnose calibration``); the
+    stop alone on the screwdriver, where the whole reading's classes tell sub-millimetre
+    features that the belief's tactile update (sigma_p about 1.2 mm) cannot resolve and NBT
+    chases radius information it never gets, and on ``MugCupYaw-v0``, where it succeeds
+    less often (README, "The information of the whole reading"). Masked candidates are never chosen;
     ties go to the lowest index. The stopping rule (uncertainty below the threshold) is
     the env's termination. ``seed`` is accepted for the common agent interface; the
     choice is deterministic.

@@ -42,7 +42,7 @@ def test_nbt_scores_the_tasks_reading_unless_told():
     from baselines.agents import make_agent
     from nbt_envs import task
 
-    for env_id, whole in (("nbt_envs/DoorHandle-v0", True), ("nbt_envs/MugCup-v0", False)):
+    for env_id, whole in (("nbt_envs/MugCup-v0", True), ("nbt_envs/Screwdriver-v0", False)):
         env = gym.make(env_id, action_set="paper")
         assert (env.unwrapped.spec_task.nbt_reading == "whole") is whole
         assert NBTAgent(env).tactile is whole
