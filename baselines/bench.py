@@ -230,7 +230,7 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
 
 def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
     """Decision latency of NBT per task: scoring all K candidates (exact IG of the contact
-    outcome, NBT's default; and of the whole reading, ``--whole-reading``) on the default
+    outcome, and of the whole reading, ``--reading whole``) on the default
     belief after the per-episode precompute, median over ``repeats``; and, in the same
     process, one numpy pass (sum) over a float64 array of cells x K, the memory-bound
     limit, with the ratio of the contact IG's time to it. Beside them the planner's whole

@@ -57,9 +57,12 @@ def touches_of(env_id: str, kind: str, episodes: int = 50, seed: int = 0,
     """The touches of ``episodes`` NBT episodes (seeds ``seed``...) with the IG ``kind``
     (see :data:`KINDS`): one row per executed touch (see the module's docstring)."""
     from baselines.nbt import NBTAgent
+    from nbt_envs._checks import check_int
 
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    check_int("episodes", episodes, 1, 10 ** 6)
+    env_id = task.get(env_id).id
     env = gym.make(env_id)
     base = env.unwrapped
     igs = {k: InformationGain(base.inference, tactile=(k == "whole")) for k in KINDS}
@@ -104,15 +107,17 @@ def touches_of(env_id: str, kind: str, episodes: int = 50, seed: int = 0,
 def _ratio_interval(by_episode: list[tuple[float, float]], seed: int = 0,
                     draws: int = 2000) -> tuple[float, float]:
     """95% percentile bootstrap interval of sum(delivered) / sum(predicted), resampling
-    episodes (pairs of per-episode sums)."""
+    episodes (pairs of per-episode sums); (None, None) from fewer than 2 episodes."""
     x = np.array(by_episode, dtype=float)
     if len(x) < 2:
-        return float("nan"), float("nan")
+        return None, None                       # no interval from one episode
     rng = np.random.default_rng(seed)
     idx = rng.integers(len(x), size=(draws, len(x)))
     s = x[idx].sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = s[:, 1] / s[:, 0]
+    if np.isnan(r).all():
+        return None, None
     lo, hi = np.nanpercentile(r, [2.5, 97.5])
     return float(lo), float(hi)
 
@@ -140,10 +145,10 @@ def summarize(rows: list[dict], env_id: str, kind: str, seed: int = 0) -> dict:
         big = p >= MIN_PREDICTED
         out[part + "predicted"] = float(p.mean())
         out[part + "delivered"] = float(d.mean())
-        out[part + "ratio"] = float(d.sum() / p.sum()) if p.sum() > 0 else float("nan")
+        out[part + "ratio"] = float(d.sum() / p.sum()) if p.sum() > 0 else None
         out[part + "ratio_lo"], out[part + "ratio_hi"] = lo, hi
         out[part + "median_ratio"] = (float(np.median(d[big] / p[big])) if big.any()
-                                      else float("nan"))
+                                      else None)
     return out
 
 
@@ -214,7 +219,10 @@ def calibration(episodes: int = 50, seed: int = 0, out: str | Path | None = None
                 progress=None, env_ids=None) -> list[dict]:
     """:func:`summarize` of every benchmark task (or ``env_ids``) x IG; with ``out``, also
     ``touches.csv`` (every touch) and ``reliability.png`` there."""
-    ids = [t.id for t in task.benchmark_tasks()] if env_ids is None else list(env_ids)
+    ids = ([t.id for t in task.benchmark_tasks()] if env_ids is None
+           else [task.get(e).id for e in env_ids])
+    if not ids:
+        raise ValueError("env_ids must name at least one task")
     summary, every = [], []
     for env_id in ids:
         for kind in KINDS:

@@ -452,19 +452,24 @@ def cmd_diagnose(args) -> int:
     _check_record(args)
     if args.json:
         check_writable_file(args.json)
+    if args.out is not None and args.what != "calibration":
+        raise ValueError(f"--out is for diagnose calibration, not {args.what}")
     n = args.n or {"tactile": 400, "truth": 50, "motion": 30, "calibration": 50,
                    "physics": 1000}[args.what]
     desc = "touches" if args.what in ("tactile", "physics") else "episodes"
     per_task = 2 * n if args.what in ("motion", "calibration") else n
+    staged = StagedOutput(args.out or "results/calibration") \
+        if args.what == "calibration" else None
     bar, tick = _progress(per_task * len(diagnose.task.benchmark_tasks()), desc,
                           unit=desc[:-1])
-    if args.what == "calibration":
-        from baselines import calibration
-
-        rows = calibration.calibration(n, args.seed, out=args.out, progress=tick)
+    if staged is not None:
+        with staged as folder:
+            rows = diagnose.diagnose(args.what, n, args.seed, progress=tick, out=folder)
     else:
         rows = diagnose.diagnose(args.what, n, args.seed, progress=tick)
     bar.close()
+    if staged is not None:
+        print(f"wrote touches.csv and reliability.png into {staged.target}")
     if args.what == "tactile":
         cols = [("env", "env", ""), ("touches", "touches", "d"), ("contacts", "real contacts", "d"),
                 ("at_floor", "true cell at the floor", "d"),
@@ -635,8 +640,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--record", metavar="PATH.md", default=None,
                    help="also write the table as a Markdown record (command, commit, machine, "
                         "versions) to PATH.md")
-    d.add_argument("--out", default="results/calibration",
-                   help="calibration: the folder of touches.csv (every touch) and "
+    d.add_argument("--out", default=None,
+                   help="calibration only: the folder of touches.csv (every touch) and "
                         "reliability.png (default results/calibration)")
     d.set_defaults(func=cmd_diagnose)
     k = sub.add_parser("cache", help="list the precompute's disk cache, or clear it")

@@ -168,6 +168,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
         "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
         "agents": agents, "tasks": tasks, "action_set": action_set,
         "reading": reading, "reaim": reaim,
+        "nbt_scores": {t: task.get(t).nbt_reading if reading == "task" else reading
+                       for t in tasks},
         "stale": stale_models, "env_revision": task.ENV_REVISION,
         "summary": summary, "entropy_bits": [
             {"task": e.env, "agent": e.agent, "seed": e.seed, "entropy_bits": e.entropy_bits}

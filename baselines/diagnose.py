@@ -228,10 +228,20 @@ def physics_agreement(env_id: str, touches: int = 1000, seed: int = 0, progress=
     return row
 
 
-def diagnose(what: str, n: int, seed: int = 0, progress=None) -> list[dict]:
-    """One row per benchmark task (two for ``motion``: NBT and random)."""
+WHATS = ("tactile", "truth", "motion", "calibration", "physics")
+"""What ``nbt-bench diagnose`` measures."""
+
+
+def diagnose(what: str, n: int, seed: int = 0, progress=None, out=None) -> list[dict]:
+    """One row per benchmark task (two for ``motion``: NBT and random; two for
+    ``calibration``: per IG, its files into ``out``)."""
+    if what not in WHATS:
+        raise ValueError(f"what must be one of {WHATS}, got {what!r}")
     if what == "motion":
         return [r for t in task.benchmark_tasks() for r in touch_motion(t.id, n, seed, progress)]
+    if what == "calibration":
+        from baselines.calibration import calibration
+        return calibration(n, seed, out=out, progress=progress)
     fn = {"tactile": tactile_floor_share, "truth": truth_in_tail_share,
           "physics": physics_agreement}[what]
     return [fn(t.id, n, seed, progress) for t in task.benchmark_tasks()]

@@ -67,13 +67,19 @@ def compute_screwdriver(radius_bin: int = 6, touches: int = 3, seeds=range(20),
     std = prior_std_mm / 1000
     prior = {"kind": "gaussian", "mean": [0.0, 0.0, 0.0], "std": [std] * 3}
     truth = {"position": [0.004, -0.006, 0.003], "model": radius_bin}
+    seeds = list(seeds)
+    if not seeds:
+        raise ValueError("seeds must hold at least one seed")
     episodes = [_screwdriver_episode(env, NBTAgent(env), prior, truth, s, touches)
                 for s in seeds]
     # The example: the first seed whose touches read no false positive.
-    out = next((e for e in episodes if not any(e["phantom"])), episodes[0])
+    clean = [e for e in episodes if not any(e["phantom"])]
+    out = dict(clean[0] if clean else episodes[0])
     out["over_seeds"] = _over_seeds(episodes, touches)
-    out["example"] = ("the first of seeds {}-{} whose touches read no false positive"
-                      .format(min(seeds), max(seeds)))
+    out["example"] = (f"the first of seeds {min(seeds)}-{max(seeds)} whose touches read no "
+                      "false positive" if clean else
+                      f"seed {seeds[0]}: every one of seeds {min(seeds)}-{max(seeds)} read a "
+                      "false positive")
     out["prior"] = {"kind": "gaussian", "std_mm": [prior_std_mm] * 3,
                     "radius": "uniform over the bins"}
     out["true_radius_mm"] = 1000 * base.spec_task.parameter.values[radius_bin]
@@ -221,14 +227,18 @@ def compute_door(seed: int = 0, seeds=range(20)) -> dict:
         env = gym.make("nbt_envs/DoorHandle-v0", action_set=action_set).unwrapped
         _door_fig7(env, InformationGain(env.inference),
                    InformationGain(env.inference, tactile=True), action_set, out)
-    out["paper_episode"] = _door_episode("paper", seed)
-    out["episode"] = _door_episode("generated", seed)
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must hold at least one seed")
     out["over_seeds"] = {}
-    for action_set in ("paper", "generated"):
+    for action_set, key in (("paper", "paper_episode"), ("generated", "episode")):
         eps = [_door_episode(action_set, s) for s in seeds]
+        out[key] = eps[seeds.index(seed)] if seed in seeds else _door_episode(action_set, seed)
+        out[key]["example"] = ("the first seed, not chosen for its outcome" if seed == seeds[0]
+                               else "not chosen for its outcome")
         touches = [e["touches"] for e in eps]
         out["over_seeds"][action_set] = {
-            "seeds": [int(s) for s in seeds], "touches": touches,
+            "seeds": seeds, "touches": touches,
             "median_touches": float(np.median(touches)),
             "resolved": float(np.mean([e["terminated"] for e in eps]))}
     return out
@@ -425,7 +435,7 @@ def tables(results: dict) -> list[tuple[str, str]]:
              f"{ep['error_mm']:.2f}"]
             for ep in (door["paper_episode"], door["episode"])]
     out.append((f"Door, NBT from the uniform prior (Fig. 12; seed {door['episode']['seed']}, "
-                "the first seed, not chosen for its outcome):",
+                f"{door['episode']['example']}):",
                 _md(["actions", "touches", "chosen", "summed variance (mm^2)",
                      "threshold (mm^2)", "error (mm)"], rows)))
     rows = []

@@ -95,20 +95,31 @@ def test_run_without_reaiming_keeps_the_prior_aim(tmp_path, capsys):
 
 
 def test_run_with_the_whole_reading_scores_it(tmp_path, capsys):
-    from nbt_envs.information import InformationGain
-
-    out = tmp_path / "whole"
-    assert main(["run", "--env", "MugCup-v0", "--episodes", "1", "--action-set", "paper",
-                 "--seed", "2", "--out", str(out), "--whole-reading"]) == 0
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["ig"] == "whole reading"
-    # The first touch is the argmax of the whole reading's IG at reset (the handle).
     import gymnasium as gym
+
+    from nbt_envs.information import InformationGain
     env = gym.make("nbt_envs/MugCup-v0", action_set="paper").unwrapped
     env.reset(seed=2)
-    s = InformationGain(env.inference, tactile=True).scores(env.belief)
-    assert summary["per_episode"][0]["ig_bits"] is not None
-    assert int(np.argmax(np.where(env.action_masks(), s, -np.inf))) == 0
+    first = {}
+    for tactile in (True, False):
+        s = InformationGain(env.inference, tactile=tactile).scores(env.belief)
+        first[tactile] = int(np.argmax(np.where(env.action_masks(), s, -np.inf)))
+    assert first == {True: 0, False: 1}     # the handle on the whole reading, else the side
+    # The mug's default is the whole reading; --reading contact and --whole-reading pick.
+    for flags, ig, tactile in ((["--reading", "contact"], "contact", False),
+                               (["--whole-reading"], "whole reading", True),
+                               ([], "whole reading", True)):
+        out = tmp_path / f"r{len(flags)}{ig[0]}"
+        assert main(["run", "--env", "MugCup-v0", "--episodes", "1", "--action-set", "paper",
+                     "--seed", "2", "--max-touches", "1", "--out", str(out), *flags]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["ig"] == ig
+        # The first touch is the argmax of that IG at reset: the env stepped with it by
+        # hand delivers the same information.
+        twin = gym.make("nbt_envs/MugCup-v0", action_set="paper", max_touches=1)
+        twin.reset(seed=2)
+        *_, info = twin.step(first[tactile])
+        assert summary["per_episode"][0]["ig_bits"] == [info["ig_bits"]]
     assert main(["run", "--env", "MugCup-v0", "--agent", "random", "--episodes", "1",
                  "--whole-reading", "--out", str(tmp_path / "r")]) == 2
     assert "--reading / --whole-reading are for the nbt agent" in capsys.readouterr().err

@@ -32,6 +32,9 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     assert any("dqn on nbt_envs/DoorHandle-v0" in s for s in res["skipped"])
     data = json.loads((out / "summary.json").read_text())
     assert data["summary"] and data["entropy_bits"]
+    assert data["reading"] == "task" and data["nbt_scores"] == {
+        "nbt_envs/DoorHandle-v0": "whole", "nbt_envs/Screwdriver-v0": "contact",
+        "nbt_envs/MugCup-v0": "whole", "nbt_envs/MugCupYaw-v0": "contact"}
     assert "| DoorHandle-v0 | nbt |" in cmp.table(res["summary"])
     # The freshly trained model is of this env revision: not stale.
     assert not res["stale"] and all(r["stale"] == "" for r in rows)

@@ -87,13 +87,14 @@ def test_calibration_summary_is_the_ratio_of_the_means():
     out = calibration.summarize(rows, "e", "whole")
     assert out["touches"] == 5 and out["episodes"] == 4
     assert out["ratio"] == pytest.approx(11.0 / 8.001)
-    assert out["ratio_lo"] <= out["ratio"] <= out["ratio_hi"]
+    assert 0 <= out["ratio_lo"] <= out["ratio_hi"] < np.inf
     # The touch promised under MIN_PREDICTED is left out of the per-touch median only.
     assert out["median_ratio"] == pytest.approx(np.median([0.5, 1.25, 0.0, 1.25]))
     assert out["model_ratio"] is None               # no model part in these rows
 
 
 def test_diagnose_calibration_writes_touches_and_the_reliability_plot(tmp_path, capsys):
+    from baselines import calibration
     from baselines.cli import main
     out = tmp_path / "cal"
     assert main(["diagnose", "calibration", "-n", "1", "--out", str(out),
@@ -106,3 +107,10 @@ def test_diagnose_calibration_writes_touches_and_the_reliability_plot(tmp_path, 
     lines = (out / "touches.csv").read_text().splitlines()
     assert len(lines) == 1 + sum(r["touches"] for r in rows)
     assert (out / "reliability.png").stat().st_size > 1000
+    assert rows[0]["ratio_lo"] is None              # one episode: no interval
+    assert main(["diagnose", "truth", "-n", "1", "--out", str(out)]) == 2
+    assert "--out is for diagnose calibration" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="what must be one of"):
+        diagnose.diagnose("bounds", 1)
+    with pytest.raises(ValueError, match="episodes must be an integer"):
+        calibration.touches_of("nbt_envs/DoorHandle-v0", "whole", episodes=0)

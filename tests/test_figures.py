@@ -64,7 +64,9 @@ def test_door_best_actions_follow_the_prior_and_an_episode_reaches_the_threshold
     for key, action_set in (("episode", "generated"), ("paper_episode", "paper")):
         o = r["over_seeds"][action_set]
         assert o["seeds"] == list(range(20)) and o["touches"][0] == r[key]["touches"]
-        assert o["median_touches"] == np.median(o["touches"]) and 0 < o["resolved"] <= 1
+        assert 0 < o["resolved"] <= 1
+        # Another seed's episode, run on its own, took the touches the distribution says.
+        assert o["touches"][7] == figures._door_episode(action_set, 7)["touches"]
 
 
 def test_figures_command_writes_pngs_and_json(tmp_path):

@@ -21,7 +21,8 @@ from nbt_envs.metrics import run_episode
 def test_depth_one_is_nbts_choice(env_id):
     env = gym.make(env_id, gamma=0.5)
     base = env.unwrapped
-    planner, nbt = PlannerAgent(env, depth=1), NBTAgent(env)
+    # The planner plans on the contact alone: at depth 1 it is NBT on the stop alone.
+    planner, nbt = PlannerAgent(env, depth=1), NBTAgent(env, tactile=False)
     rng = np.random.default_rng(0)
     checked = 0
     for seed in range(3):

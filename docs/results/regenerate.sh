@@ -15,7 +15,9 @@ nbt-bench compare --record $r/compare.md
 nbt-bench compare --quick --record $r/compare-quick.md --out results/quick
 nbt-bench compare --agents nbt planner random scripted --episodes 50 --record $r/agents-50.md --out results/agents-50
 nbt-bench compare --agents nbt --whole-reading --episodes 50 --record $r/whole-reading-50.md --out results/whole-reading-50
+nbt-bench compare --agents nbt --reading contact --episodes 50 --record $r/contact-50.md --out results/contact-50
 nbt-bench compare --agents nbt --action-set paper --episodes 50 --record $r/paper-set-50.md --out results/paper-set-50
+nbt-bench compare --agents nbt --action-set paper --reading contact --episodes 50 --record $r/paper-set-contact-50.md --out results/paper-set-contact-50
 nbt-bench compare --agents nbt --no-reaim --tasks Screwdriver-v0 --episodes 50 --record $r/no-reaim-50.md --out results/no-reaim-50
 nbt-bench figures --record $r/figures.md
 nbt-bench diagnose tactile --record $r/diagnose-tactile.md

@@ -213,7 +213,8 @@ class TouchEnv(Pickling, gym.Env):
                            ended=terminated or truncated, terminated=terminated))
 
     def action_masks(self) -> np.ndarray:
-        """Bool (K,): candidates whose start pose is in contact for at most 1% of the belief."""
+        """Bool (K,): candidates whose start pose is in contact for at most 1% of the belief,
+        less any seen not to start at its current aim."""
         if self.belief is None:
             return np.ones(len(self.candidates), dtype=bool)
         return self._mask.copy()
