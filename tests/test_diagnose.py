@@ -93,24 +93,34 @@ def test_calibration_summary_is_the_ratio_of_the_means():
     assert out["model_ratio"] is None               # no model part in these rows
 
 
-def test_diagnose_calibration_writes_touches_and_the_reliability_plot(tmp_path, capsys):
+def test_calibration_writes_touches_and_the_reliability_plot(tmp_path, capsys):
     from baselines import calibration
     from baselines.cli import main
     out = tmp_path / "cal"
-    assert main(["diagnose", "calibration", "-n", "1", "--out", str(out),
-                 "--json", str(tmp_path / "c.json")]) == 0
-    assert "delivered / predicted" in capsys.readouterr().out
-    rows = json.loads((tmp_path / "c.json").read_text())["rows"]
-    assert [(r["env"], r["ig"]) for r in rows][:2] == [("nbt_envs/DoorHandle-v0", "contact"),
-                                                       ("nbt_envs/DoorHandle-v0", "whole")]
-    assert len(rows) == 8
+    rows = calibration.calibration(1, out=out, env_ids=["DoorHandle-v0", "MugCup-v0"])
+    assert [(r["env"], r["ig"]) for r in rows] == [
+        ("nbt_envs/DoorHandle-v0", "contact"), ("nbt_envs/DoorHandle-v0", "whole"),
+        ("nbt_envs/MugCup-v0", "contact"), ("nbt_envs/MugCup-v0", "whole")]
     lines = (out / "touches.csv").read_text().splitlines()
     assert len(lines) == 1 + sum(r["touches"] for r in rows)
     assert (out / "reliability.png").stat().st_size > 1000
     assert rows[0]["ratio_lo"] is None              # one episode: no interval
+    assert rows[0]["model_ratio"] is None and rows[2]["model_ratio"] is not None
     assert main(["diagnose", "truth", "-n", "1", "--out", str(out)]) == 2
     assert "--out is for diagnose calibration" in capsys.readouterr().err
     with pytest.raises(ValueError, match="what must be one of"):
         diagnose.diagnose("bounds", 1)
     with pytest.raises(ValueError, match="episodes must be an integer"):
         calibration.touches_of("nbt_envs/DoorHandle-v0", "whole", episodes=0)
+    with pytest.raises(ValueError, match="unknown task"):
+        calibration.calibration(1, env_ids=["Door-v9"])
+
+
+@pytest.mark.slow
+def test_diagnose_calibration_prints_its_table(tmp_path, capsys):
+    from baselines.cli import main
+    assert main(["diagnose", "calibration", "-n", "1", "--out", str(tmp_path / "cal"),
+                 "--json", str(tmp_path / "c.json")]) == 0
+    assert "delivered / predicted" in capsys.readouterr().out
+    rows = json.loads((tmp_path / "c.json").read_text())["rows"]
+    assert len(rows) == 8 and (tmp_path / "cal" / "touches.csv").is_file()
