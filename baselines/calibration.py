@@ -200,14 +200,15 @@ def plot(rows: list[dict], path: Path) -> bool:
                 es.append(d[m].std(ddof=1) / math.sqrt(m.sum()))
             ax.errorbar(xs, ys, yerr=es, marker="o", color=color, capsize=2,
                         label=f"{kind} IG (ratio {d.sum() / p.sum():.2f})")
-            top = max(top, max(xs + ys, default=0.0))
+            tops = [y + e for y, e in zip(ys, es, strict=True)]
+            top = max(top, max(xs, default=0.0), max(tops, default=0.0))
         top = 1.05 * top if top > 0 else 1.0
         ax.plot([0, top], [0, top], color="0.6", lw=1, ls="--")
         ax.set_xlim(0, top)
         ax.set_ylim(0, top)
         ax.set_title(env_id.split("/")[-1], fontsize=9)
         ax.set_xlabel("predicted IG (bits)")
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=7, loc="lower right")
     axes[0][0].set_ylabel("delivered KL (bits)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
