@@ -36,7 +36,7 @@ import gymnasium as gym
 import numpy as np
 
 from nbt_envs import task
-from nbt_envs.belief import Belief, diffusion_share
+from nbt_envs.belief import Belief
 from nbt_envs.information import InformationGain
 
 KINDS = ("contact", "whole")
@@ -68,7 +68,6 @@ def touches_of(env_id: str, kind: str, episodes: int = 50, seed: int = 0,
     igs = {k: InformationGain(base.inference, tactile=(k == "whole")) for k in KINDS}
     other = KINDS[1 - KINDS.index(kind)]
     agent = NBTAgent(env, tactile=(kind == "whole"))
-    shares = [diffusion_share(d, base.grid_spacing) for d in base.diffusion]
     several = base.inference.n_models > 1
     rows = []
     for i in range(episodes):
@@ -82,7 +81,7 @@ def touches_of(env_id: str, kind: str, episodes: int = 50, seed: int = 0,
                 # The belief the update will start from: the agent's, moved by Eq. 1.
                 start = Belief(base.belief.axes, base.belief.shape[0], base.belief.log)
                 if base.touches > 0:
-                    start.diffuse(shares)
+                    start.diffuse(base.diffusion_shares)
                 row = {"env": env_id, "kind": kind, "seed": seed + i, "touch": base.touches,
                        "action": int(a),
                        "predicted": float(igs[kind].scores(start)[a]),

@@ -97,7 +97,8 @@ class TouchEnv(Pickling, gym.Env):
                                         self.n_models, reaim=check_bool("reaim", reaim))
         self.diffusion = check_diffusion(spec.diffusion if diffusion is None else diffusion,
                                          self.grid_spacing)
-        self._shares = [diffusion_share(d, self.grid_spacing) for d in self.diffusion]
+        self.diffusion_shares = tuple(diffusion_share(d, self.grid_spacing)
+                                      for d in self.diffusion)   # Belief.diffuse's steps
         self.costs = np.array([a.path_length for a in self.candidates])
         self.action_space = spaces.Discrete(len(self.candidates))
         self.observation_space = _observation.observation_space()
@@ -183,7 +184,7 @@ class TouchEnv(Pickling, gym.Env):
                     self._info(ig=0.0, valid=False, cost=0.0, ended=truncated))
         cand = self.candidates[a]
         if self.touches > 0:
-            self.belief.diffuse(self._shares)   # Eq. 1: the last touch may have moved it
+            self.belief.diffuse(self.diffusion_shares)   # Eq. 1: the last touch may have moved it
         reading = self._touchers[self.true_model].execute(
             cand, self.noise, self.np_random, observer=self._frames.observer(cand))
         # The object's actual pose now (a touch may nudge a free object).
