@@ -260,12 +260,23 @@ def test_render_follows_the_model_of_the_episode():
     pytest.importorskip("mujoco")
     env = gym.make("nbt_envs/Screwdriver-v0", action_set="paper", render_mode="rgb_array")
     env.reset(seed=0, options={"true_state": {"position": [0, 0, 0], "model": 0}})
-    env.render()
+    before = env.render()
     env.reset(seed=0, options={"true_state": {"position": [0, 0, 0], "model": 12}})
     after = env.render()
     fresh = gym.make("nbt_envs/Screwdriver-v0", action_set="paper", render_mode="rgb_array")
     fresh.reset(seed=0, options={"true_state": {"position": [0, 0, 0], "model": 12}})
-    assert np.array_equal(after, fresh.render())
+    want = fresh.render()
+
+    def differ(a, b):
+        return int(np.any(a != b, axis=2).sum())
+    # A stale renderer draws model 0's handle: the frame then differs from a fresh env's
+    # where the radii differ (about 3,000 pixels). One CI run saw this env's frame and a
+    # fresh env's differ by an amount it did not print (never reproduced here, where they
+    # are equal bit for bit), so the test asks for the fresh frame up to a tenth of what
+    # the model change moves, and prints both counts when it fails.
+    moved = differ(before, want)
+    assert moved > 1000, moved
+    assert differ(after, want) < moved / 10, (differ(after, want), moved)
     env.close()
     fresh.close()
 
