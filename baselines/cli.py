@@ -383,6 +383,7 @@ def cmd_compare(args) -> int:
     agents = args.agents or list(AGENTS)
     tasks = args.tasks or list(cmp.task_ids())
     total = episodes * len(tasks) * len(agents)
+    _check_reference(args, episodes, max_touches)
     staged = StagedOutput(args.out)
     with staged as folder, tqdm(total=total, desc="compare", unit="episode", leave=False) as bar:
         res = cmp.compare(episodes, args.seed, folder, train=args.train,
@@ -409,6 +410,65 @@ def cmd_compare(args) -> int:
         from baselines import record
         path = record.write(args.record, "nbt-bench " + " ".join(args.argv), tables)
         print(f"wrote the record {path}")
+    if args.reference:
+        _write_reference(args, {**res, "tasks": tasks, "episodes_n": episodes})
+    print(f"wrote {', '.join(res['files'])} into {args.out}")
+    return 0
+
+
+def _write_reference(args, res) -> None:
+    from baselines import record
+    from baselines.evaluate import budgets, protocol_fields, write_reference
+
+    meta = {**protocol_fields(budgets(res["tasks"]), res["episodes_n"], args.seed),
+            "commit": record.commit(), "command": "nbt-bench " + " ".join(args.argv),
+            "versions": record.versions(), "machine": record.machine(),
+            "agents": sorted({e.agent for e in res["episodes"]})}
+    files = write_reference(args.reference, res["episodes"], meta)
+    print("wrote the reference " + ", ".join(str(f) for f in files))
+
+
+def _check_reference(args, episodes: int, max_touches) -> None:
+    # The reference is the protocol's run: every agent and task at their defaults.
+    if args.reference is None:
+        return
+    from baselines.evaluate import PROTOCOL_EPISODES, PROTOCOL_SEED
+    off = [flag for flag, bad in (
+        ("--episodes", episodes != PROTOCOL_EPISODES), ("--seed", args.seed != PROTOCOL_SEED),
+        ("--quick / --max-touches", max_touches is not None), ("--train", args.train),
+        ("--agents", args.agents is not None), ("--tasks", args.tasks is not None),
+        ("--action-set", args.action_set != "generated"), ("--no-reaim", args.no_reaim),
+        ("--reading / --whole-reading", _reading(args) != "task")) if bad]
+    if off:
+        raise ValueError(f"--reference records the protocol's run (every agent and task, "
+                         f"{PROTOCOL_EPISODES} episodes from seed {PROTOCOL_SEED}, the "
+                         f"defaults): leave out {', '.join(off)}")
+
+
+def cmd_evaluate(args) -> int:
+    from tqdm import tqdm
+
+    from baselines import compare as cmp
+    from baselines import evaluate as ev
+
+    factory = ev.load_factory(args.agent)
+    tasks = args.tasks or list(cmp.task_ids())
+    staged = StagedOutput(args.out)
+    with staged as folder, tqdm(total=args.episodes * len(tasks), desc=f"evaluate {args.name}",
+                                unit="episode", leave=False) as bar:
+        res = ev.evaluate(factory, args.name, tasks, args.episodes, args.seed, folder,
+                          progress=bar.update, spec=args.agent, log=lambda m: tqdm.write(m))
+    tables = [("", cmp.table(res["summary"]))]
+    if res["aggregate"]:
+        tables.append(("Across tasks, rliable's estimates [95% stratified-bootstrap CI] "
+                       "(aggregate.csv):", cmp.aggregate_table(res["aggregate"])))
+    for i, (caption, text) in enumerate(tables):
+        print(("\n" if i else "") + (caption + "\n" if caption else "") + text)
+    ref = res["reference"]
+    if ref is not None:
+        print(f"the shipped agents' rows: their reference episodes on the same seeds "
+              f"(commit {ref['commit']}, {ref['machine']}), not rerun")
+    print(f"machine: {_machine()}")
     print(f"wrote {', '.join(res['files'])} into {args.out}")
     return 0
 
@@ -621,7 +681,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the tables as a Markdown record (the command, commit, "
                         "machine and versions first) to PATH.md, e.g. docs/results/compare.md")
     c.add_argument("--out", default="results", help="output folder (default results)")
+    c.add_argument("--reference", metavar="DIR", default=None,
+                   help="also write every episode and the protocol into DIR, the shipped "
+                        "agents' reference that nbt-bench evaluate puts beside a user's "
+                        "agent (the protocol's run only: no other option)")
     c.set_defaults(func=cmd_compare)
+    e = sub.add_parser("evaluate", help="your own agent on the benchmark's protocol, "
+                                        "beside the shipped agents")
+    e.add_argument("--agent", required=True, metavar="MODULE:FACTORY",
+                   help="factory(env, seed) -> agent with act(obs, info) and reset(): "
+                        "module:name (importable) or path/to/file.py:name")
+    e.add_argument("--name", default="yours", help="the agent's label in the tables")
+    e.add_argument("--tasks", nargs="+", type=_env_id, default=None,
+                   help="a subset of the benchmark's tasks (default all)")
+    e.add_argument("--episodes", type=_positive_int, default=30,
+                   help="episodes per task (default 30, the protocol's)")
+    e.add_argument("--seed", type=_seed, default=0,
+                   help="seed of the first episode (default 0, the protocol's)")
+    e.add_argument("--out", default="results/evaluate",
+                   help="output folder (default results/evaluate)")
+    e.set_defaults(func=cmd_evaluate)
     d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")
     d.add_argument("what", choices=["tactile", "truth", "motion", "calibration", "physics"],
                    help="tactile: share of simulated real contacts whose true cell's tactile "

@@ -174,7 +174,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
         "summary": summary, "entropy_bits": [
             {"task": e.env, "agent": e.agent, "seed": e.seed, "entropy_bits": e.entropy_bits}
             for e in episodes_all]}, indent=1))
-    files = ["summary.csv", "summary.json", "episodes.csv", *_plots(episodes_all, summary, out)]
+    files = ["summary.csv", "summary.json", "episodes.csv",
+             *episode_plots(episodes_all, summary, out)]
     learned = [a for a in LEARNED if a in agents]
     training = [r for r in training_summary(models)
                 if r["agent"] in learned and f"nbt_envs/{r['task']}" in tasks]
@@ -197,7 +198,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     except ValueError as err:        # rliable missing: the rest stands
         log(f"no aggregates: {err}")
     return {"summary": summary, "files": files, "skipped": skipped, "training": training,
-            "stale": stale_models, "seeds": seeds, "aggregate": aggregate}
+            "stale": stale_models, "seeds": seeds, "aggregate": aggregate,
+            "episodes": episodes_all}
 
 
 def _subset(name: str, values, allowed) -> list:
@@ -416,7 +418,9 @@ def table(summary: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _plots(episodes, summary, out: Path) -> list[str]:
+def episode_plots(episodes, summary, out: Path) -> list[str]:
+    """``touches.png``, ``entropy.png`` and ``success.png`` of ``episodes`` (EpisodeMetrics)
+    and their ``summary`` rows into ``out`` (none without matplotlib); the file names."""
     try:
         import matplotlib
     except ImportError:

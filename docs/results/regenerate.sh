@@ -11,7 +11,7 @@ nbt-bench bench envs --touches 60 --record $r/bench-envs.md
 nbt-bench bench decide --record $r/bench-decide.md
 nbt-bench bench touch --record $r/bench-touch.md
 nbt-bench bench scenes --record $r/bench-scenes.md
-nbt-bench compare --record $r/compare.md
+nbt-bench compare --record $r/compare.md --reference baselines/reference
 nbt-bench compare --quick --record $r/compare-quick.md --out results/quick
 nbt-bench compare --agents nbt planner random scripted --episodes 50 --record $r/agents-50.md --out results/agents-50
 nbt-bench compare --agents nbt --whole-reading --episodes 50 --record $r/whole-reading-50.md --out results/whole-reading-50
