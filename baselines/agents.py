@@ -58,16 +58,20 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
 
 
 def run_job(env_id: str, name: str, model, episodes: int, seed: int, max_touches,
-            env_kwargs: dict | None = None, reading: str = "task") -> list:
+            env_kwargs: dict | None = None, reading: str = "task", tick=None) -> list:
     """One agent on one task for ``episodes`` seeds, in a fresh env (``env_kwargs``, and
     ``max_touches`` when not None): the same episodes whichever process runs it (every
     episode is reset with its own seed). ``reading``: what NBT scores
-    (:data:`READINGS`)."""
+    (:data:`READINGS`); ``tick(1)`` after each episode, if given."""
     kwargs = dict(env_kwargs or {})
     if max_touches is not None:
         kwargs["max_touches"] = max_touches
     env = gym.make(env_id, **kwargs)
     agent = make_agent(name, env, seed, model, reading=reading)
-    eps = [run_episode(env, agent, seed + i, env_id, name) for i in range(episodes)]
+    eps = []
+    for i in range(episodes):
+        eps.append(run_episode(env, agent, seed + i, env_id, name))
+        if tick is not None:
+            tick(1)
     env.close()
     return eps

@@ -41,19 +41,34 @@ def ray_session(address: str, cpus: int = 1):
             ray.shutdown()
 
 
+class QueueTick:
+    """``tick(n)`` in a worker process: ``n`` units of progress put on a queue that the
+    parent drains (picklable, unlike a callback)."""
+
+    def __init__(self, queue):
+        self.queue = queue
+
+    def __call__(self, n: int = 1) -> None:
+        self.queue.put(int(n))
+
+
 def map_jobs(fn, jobs, workers: int = 1, ray: str | None = None, progress=None,
-             step: int = 1) -> list:
+             step: int = 1, ticks: bool = False) -> list:
     """``[fn(*job) for job in jobs]``, in the jobs' order: in this process (``workers`` 1,
     or a single job), over a pool of ``workers`` fresh processes (spawned, so no state is
     shared), or as Ray tasks of one CPU each (``ray``: a cluster's address, or ``"local"``
     for a Ray of ``workers`` CPUs: :func:`ray_session`). ``progress(step)`` as each job
-    finishes. ``fn`` must be importable by name (a module-level function)."""
+    finishes; with ``ticks`` (not on Ray), ``fn`` takes a keyword ``tick`` and reports its
+    own ``step`` units with ``tick(n)`` as it goes (a bar that moves within a job), passed
+    on to ``progress`` from the workers. ``fn`` must be importable by name (a
+    module-level function)."""
     jobs = list(jobs)
     out = [None] * len(jobs)
+    ticks = ticks and ray is None and progress is not None
 
     def done(k, value):
         out[k] = value
-        if progress is not None:
+        if progress is not None and not ticks:
             progress(step)
 
     if ray is not None:
@@ -68,16 +83,30 @@ def map_jobs(fn, jobs, workers: int = 1, ray: str | None = None, progress=None,
                     done(where[ref], r.get(ref))
         return out
     if workers <= 1 or len(jobs) <= 1:
+        extra = {"tick": progress} if ticks else {}
         for k, job in enumerate(jobs):
-            done(k, fn(*job))
+            done(k, fn(*job, **extra))
         return out
     import multiprocessing
+    import threading
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx)
+    manager = drain = None
+    extra = {}
+    if ticks:
+        manager = ctx.Manager()
+        queue = manager.Queue()
+        extra = {"tick": QueueTick(queue)}
+
+        def pass_on():
+            while (n := queue.get()) is not None:
+                progress(n)
+        drain = threading.Thread(target=pass_on, daemon=True)
+        drain.start()
     try:
-        futures = {pool.submit(fn, *job): k for k, job in enumerate(jobs)}
+        futures = {pool.submit(fn, *job, **extra): k for k, job in enumerate(jobs)}
         for f in as_completed(futures):
             done(futures[f], f.result())
     except BaseException:
@@ -90,5 +119,10 @@ def map_jobs(fn, jobs, workers: int = 1, ray: str | None = None, progress=None,
         for p in workers_now:
             p.join(5)
         raise
+    finally:
+        if manager is not None:
+            queue.put(None)                      # after every worker's ticks
+            drain.join(5)
+            manager.shutdown()
     pool.shutdown()
     return out

@@ -69,7 +69,8 @@ def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
     """The episodes of each ``(env_id, agent, model)`` job, in the jobs' order: in this
     process, over ``workers`` spawned processes, or as Ray tasks (``ray``: a cluster's
     address, or ``"local"``), :func:`baselines.cluster.map_jobs`; the same results, a job
-    depending on its seeds only. ``progress(episodes)`` as jobs finish."""
+    depending on its seeds only. ``progress(1)`` after each episode (``progress(episodes)``
+    per job on Ray)."""
     from baselines.cluster import map_jobs
 
     if ray is not None or (workers > 1 and len(jobs) > 1):
@@ -78,7 +79,8 @@ def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
         for env_id in dict.fromkeys(job[0] for job in jobs):
             gym.make(env_id).close()
     return map_jobs(run_job, [(*job, episodes, seed, max_touches, env_kwargs, reading)
-                              for job in jobs], workers, ray, progress, step=episodes)
+                              for job in jobs], workers, ray, progress, step=episodes,
+                    ticks=True)
 
 
 def compare(episodes: int, seed: int, out: str | Path, train: bool = False,

@@ -30,8 +30,9 @@ from pathlib import Path
 
 import gymnasium as gym
 
+import nbt_envs
 from baselines.io import write_csv
-from nbt_envs import __version__, task
+from nbt_envs import task
 from nbt_envs.metrics import EpisodeMetrics, run_episode, summarize
 
 REFERENCE = Path(__file__).resolve().parent / "reference"
@@ -128,7 +129,8 @@ def budgets(tasks) -> dict:
 def protocol_fields(budget: dict, episodes: int, seed: int) -> dict:
     """What a run of the protocol is: package, env revision, tasks with their budgets
     (``budget``, :func:`budgets`), the seeds and the candidates."""
-    return {"package": "nbt-envs", "version": __version__, "env_revision": task.ENV_REVISION,
+    return {"package": "nbt-envs", "version": nbt_envs.__version__,
+            "env_revision": task.ENV_REVISION,
             "tasks": dict(budget), "episodes": episodes,
             "seeds": [seed, seed + episodes - 1], "action_set": "generated", "reaim": True}
 

@@ -1,14 +1,18 @@
 """Results that regenerate: a command's tables written as a Markdown *record* (the
 command line, the commit, the machine and the versions, then the tables), committed
-under ``docs/results/``, and held verbatim in the README between markers::
+under ``docs/results/``, and held verbatim in the README and the documentation's pages
+(``docs/*.md``) between markers::
 
     <!-- record: docs/results/compare.md -->
     ...the file's content...
     <!-- /record -->
 
+The path in the marker is relative to the repository root, in every file.
 ``nbt-bench compare --record docs/results/compare.md`` writes one;
-``python -m baselines.record README.md`` copies every record into its block, and the
-tests check that the README's blocks equal the files (``tests/test_records.py``).
+``python -m baselines.record README.md docs/*.md`` copies every record into its blocks
+in the files it is given (with no arguments: :func:`documents`), and the tests check
+that every block equals its file and that every record is in some block
+(``tests/test_records.py``).
 """
 
 from __future__ import annotations
@@ -123,12 +127,25 @@ def sync(markdown: str | Path, root: str | Path = ROOT) -> list[str]:
     return done
 
 
+def documents(root: str | Path = ROOT) -> list[Path]:
+    """The Markdown files that hold record blocks: the README and the documentation's
+    pages (``docs/*.md``; the records themselves, ``docs/results/``, are not among
+    them)."""
+    root = Path(root)
+    return [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+
+
+def sync_all(markdowns, root: str | Path = ROOT) -> dict[str, list[str]]:
+    """:func:`sync` each of ``markdowns``; returns the paths copied, per file."""
+    return {str(m): sync(m, root) for m in markdowns}
+
+
 def without_provenance(text: str) -> str:
     """A record with its provenance line (commit and machine) left out."""
     return "\n".join(line for line in text.split("\n") if not line.startswith(PROVENANCE))
 
 
 if __name__ == "__main__":
-    for target in sys.argv[1:] or ["README.md"]:
-        for p in sync(target):
+    for target, paths in sync_all(sys.argv[1:] or documents()).items():
+        for p in paths:
             print(f"{target}: {p}")

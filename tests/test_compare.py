@@ -218,3 +218,23 @@ def test_compare_without_reaiming_runs_the_env_with_reaim_false(tmp_path):
         cmp.compare(1, 0, tmp_path / "x", agents=["ppo"], reaim=False)
     with pytest.raises(TypeError, match="reaim must be True or False"):
         cmp.compare(1, 0, tmp_path / "x", agents=["nbt"], reaim="no")
+
+
+def test_the_bar_moves_per_episode_in_every_process_and_the_results_stay():
+    # issue 28, item 3: the workers report each episode as it ends, not each job.
+    from baselines.agents import run_job
+    from baselines.cluster import map_jobs
+    jobs = [("nbt_envs/DoorHandle-v0", "random", None, 3, 0, 2, None, "task"),
+            ("nbt_envs/DoorHandle-v0", "scripted", None, 3, 5, 2, None, "task")]
+    serial = [run_job(*job) for job in jobs]
+    for workers in (1, 2):
+        seen = []
+        got = map_jobs(run_job, jobs, workers, progress=seen.append, step=3, ticks=True)
+        assert seen == [1] * 6, (workers, seen)
+        def rows(results):                 # the decision times aside
+            return [[{k: v for k, v in e.row().items() if k != "decision_ms_mean"}
+                     for e in eps] for eps in results]
+        assert rows(got) == rows(serial)
+    seen = []
+    map_jobs(run_job, jobs, 1, progress=seen.append, step=3)       # a job at a time
+    assert seen == [3, 3]

@@ -119,8 +119,8 @@ def test_the_first_precompute_shows_each_of_its_steps(monkeypatch):
 
 
 def test_the_readmes_physics_snippet_prints_what_its_comment_says():
-    readme = (ROOT / "README.md").read_text()
-    code = re.findall(r"```python\n(.*?)```", readme, re.S)[1]
+    readme = (ROOT / "docs" / "physics.md").read_text()
+    code = re.findall(r"```python\n(.*?)```", readme, re.S)[0]
     assert "Toucher" in code
     said = re.search(r"# (\d+) \[([0-9. ]+)\] \[([-0-9. ]+)\]", code)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -1,6 +1,10 @@
-"""Results that regenerate: the README holds every committed record verbatim, and a rerun
-of ``compare --quick`` writes its committed record again (slow)."""
+"""Results that regenerate: the README and the documentation's pages hold every committed
+record verbatim, and a rerun of ``compare --quick`` writes its committed record again
+(slow); the README stays a short front door, and the pages build as a site."""
 
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -12,16 +16,53 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 
 
-def test_the_readme_holds_every_record_verbatim():
-    found = record.blocks((ROOT / "README.md").read_text())
-    assert found, "the README has no record blocks"
-    for path, body in found:
-        assert (ROOT / path).is_file(), path
-        assert body == (ROOT / path).read_text(), \
-            f"README's block of {path} differs from the file: python -m baselines.record"
-    named = {p for p, _ in found}
+def test_the_readme_and_the_docs_hold_every_record_verbatim():
+    named = set()
+    for doc in record.documents(ROOT):
+        for path, body in record.blocks(doc.read_text()):
+            assert (ROOT / path).is_file(), f"{doc.name} names {path}, which does not exist"
+            assert body == (ROOT / path).read_text(), (
+                f"{doc.relative_to(ROOT)}'s block of {path} differs from the file: "
+                "python -m baselines.record README.md docs/*.md")
+            named.add(path)
+    assert named, "neither the README nor docs/*.md has a record block"
     for file in RESULTS.glob("*.md"):
-        assert str(file.relative_to(ROOT)) in named, f"{file.name} is not in the README"
+        assert str(file.relative_to(ROOT)) in named, \
+            f"{file.name} is in no block of README.md or docs/*.md"
+
+
+# The README's quick start, byte for byte: CI runs the second line (.ci/run).
+QUICK_START = (
+    'pip install torch==2.13.0 && pip install ".[rl,plots]" && nbt-bench compare'
+    '        # install, run the benchmark',
+    'pip install torch==2.13.0 && pip install ".[test,rl,zoo,plots,video,dm,ray]" && pytest'
+    '      # install, run the tests',
+)
+
+
+def test_the_readme_is_a_short_front_door_with_the_quick_start():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 250, len(readme.splitlines())
+    quick = readme.split("\n## Quick start\n", 1)[1].split("\n## ", 1)[0]
+    lines = quick.splitlines()
+    for command in QUICK_START:
+        assert command in lines, command
+    assert QUICK_START[1].split("  ")[0] in (ROOT / ".ci" / "run").read_text()
+    # Every link stays inside the repository and names a file there.
+    for target in re.findall(r"\]\(([^)\s]+)\)", readme):
+        assert not target.startswith(("../", "/", "http:", "https:")), target
+        assert (ROOT / target.split("#")[0]).exists(), target
+
+
+def test_the_docs_build_strictly_with_mkdocs(tmp_path):
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings")
+    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict",
+                           "--site-dir", str(tmp_path / "site")], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    out = done.stdout + done.stderr
+    assert done.returncode == 0, out[-3000:]
+    assert (tmp_path / "site" / "api" / "index.html").is_file(), out[-3000:]
 
 
 def test_sync_copies_records_into_their_blocks_and_names_a_missing_one(tmp_path):
@@ -34,6 +75,13 @@ def test_sync_copies_records_into_their_blocks_and_names_a_missing_one(tmp_path)
     with pytest.raises(ValueError, match="gone.md"):
         record.sync(doc, tmp_path)
     assert main(["compare", "--quick", "--record", str(tmp_path / "x.txt")]) == 2
+    # Several files at once, each with its own blocks.
+    a, b = tmp_path / "a.md", tmp_path / "b.md"
+    a.write_text("<!-- record: r.md -->\n<!-- /record -->\n")
+    b.write_text("b\n<!-- record: r.md -->\nstale\n<!-- /record -->\n")
+    assert record.sync_all([a, b], tmp_path) == {str(a): ["r.md"], str(b): ["r.md"]}
+    assert record.blocks(a.read_text()) == record.blocks(b.read_text()) == \
+        [("r.md", "| a |\n|---|\n| 1 |\n")]
 
 
 @pytest.mark.slow

@@ -27,4 +27,4 @@ nbt-bench diagnose calibration --record $r/diagnose-calibration.md --out results
 cp results/calibration/reliability.png docs/calibration.png
 nbt-bench diagnose physics --record $r/diagnose-physics.md
 pytest tests/test_reliability.py tests/test_faults.py --reliability-record $r/reliability.md
-python -m baselines.record README.md
+python -m baselines.record README.md docs/*.md

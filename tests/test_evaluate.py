@@ -1,0 +1,164 @@
+"""nbt-bench evaluate: a user's agent on the protocol, beside the shipped agents' reference
+episodes, which must be what the shipped agents do now."""
+
+import csv
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+
+from baselines import evaluate as ev
+from baselines.agents import make_agent
+from baselines.cli import main
+from nbt_envs import task
+from nbt_envs.metrics import run_episode
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "spread_agent.py"
+DOOR, MUG = "nbt_envs/DoorHandle-v0", "nbt_envs/MugCup-v0"
+
+
+def _same(a, b):
+    keys = ("touches", "steps", "terminated", "success", "error_mm", "position_std_mm",
+            "model_correct", "radius_error_mm", "entropy_bits", "ig_bits")
+    return {k: getattr(a, k) for k in keys} == {k: getattr(b, k) for k in keys}
+
+
+@pytest.mark.parametrize("spec, word", [
+    ("nocolon", "module:factory"), ("mod:", "module:factory"), (":make", "module:factory"),
+    ("mod:not-a-name", "module:factory"), (3, "module:factory"),
+    ("no/such/file.py:make", "does not exist"), ("no_such_module_xyz:make", "no module"),
+    ("json:no_such_name", "no attribute"), ("json:__doc__", "not a callable")])
+def test_a_bad_agent_spec_names_itself_and_what_is_allowed(spec, word):
+    with pytest.raises(ValueError, match=word):
+        ev.load_factory(spec)
+
+
+def test_the_example_loads_from_its_file_and_from_its_module(monkeypatch):
+    assert ev.load_factory(f"{EXAMPLE}:make_agent").__name__ == "make_agent"
+    monkeypatch.syspath_prepend(str(EXAMPLE.parent))
+    assert callable(ev.load_factory("spread_agent:make_agent"))
+
+
+def test_bad_arguments_are_refused_before_any_episode():
+    def factory(env, seed):
+        raise AssertionError("never called")
+    for kwargs, word in (({"name": ""}, "name"), ({"name": "a,b"}, "name"),
+                         ({"episodes": 0}, "episodes"), ({"seed": -1}, "seed"),
+                         ({"episodes": True}, "episodes"), ({"tasks": []}, "tasks"),
+                         ({"tasks": ["nbt_envs/Nope-v0"]}, "Nope")):
+        with pytest.raises(ValueError, match=word):
+            ev.evaluate(factory, **kwargs)
+    with pytest.raises(ValueError, match="factory"):
+        ev.evaluate("not callable")
+
+
+def test_an_agent_without_act_is_named():
+    with pytest.raises(ValueError, match="mine.*no act"):
+        ev.evaluate(lambda env, seed: object(), "mine", [DOOR], 1)
+
+
+def test_an_agent_that_fails_says_where(tmp_path):
+    class Bad:
+        def reset(self):
+            pass
+
+        def act(self, obs, info):
+            return 10_000                         # no such candidate
+    with pytest.raises(ValueError) as err:
+        ev.evaluate(lambda env, seed: Bad(), "bad", [DOOR], 1)
+    assert "agent 'bad' on nbt_envs/DoorHandle-v0, episode seed 0" in str(err.value.__notes__)
+
+
+def test_the_reference_is_what_the_shipped_agents_do_now():
+    # The reference's episodes, rerun: NBT on every task, and random, the planner and a
+    # learned comparator on the door; the same touches, errors and entropies, bit for bit.
+    meta = ev.protocol()
+    assert meta["env_revision"] == task.ENV_REVISION
+    assert meta["seeds"] == [0, 29] and meta["episodes"] == 30
+    ids = [t.id for t in task.benchmark_tasks()]
+    assert set(meta["tasks"]) == set(ids)
+    ref = {(e.env, e.agent, e.seed): e for e in ev.reference_episodes(ids, range(30))}
+    assert len(ref) == 30 * len(ids) * len(meta["agents"])
+    jobs = [(t, "nbt") for t in ids] + [(DOOR, "random"), (DOOR, "planner"), (DOOR, "ppo")]
+    for env_id, name in jobs:
+        env = gym.make(env_id)
+        model = None
+        if name == "ppo":
+            from baselines.compare import model_path
+            pytest.importorskip("sb3_contrib")
+            model = str(model_path("ppo", env_id))
+        agent = make_agent(name, env, 0, model)
+        # random draws from one stream over the job's episodes: its first two, in order
+        for seed in (0, 1) if name == "random" else (0, 7):
+            now = run_episode(env, agent, seed, env_id, name)
+            assert _same(now, ref[(env_id, name, seed)]), (env_id, name, seed)
+        env.close()
+
+
+def test_your_nbt_is_the_shipped_nbt_beside_it(tmp_path):
+    # A user's factory that builds NBT gets NBT's reference rows: the same summary.
+    from baselines.nbt import NBTAgent
+    res = ev.evaluate(lambda env, seed: NBTAgent(env, seed=seed), "my-nbt", [DOOR, MUG], 2,
+                      out=tmp_path, spec="inline")
+    rows = {(r["task"], r["agent"], r["metric"]): r for r in res["summary"]}
+    for name in ("DoorHandle-v0", "MugCup-v0"):
+        for metric in ("touches", "success", "error_mm"):
+            mine, shipped = rows[(name, "my-nbt", metric)], rows[(name, "nbt", metric)]
+            assert mine["source"] == "this run" and shipped["source"] == "reference"
+            assert {k: mine[k] for k in ("mean", "ci95_low", "ci95_high", "n")} == \
+                {k: shipped[k] for k in ("mean", "ci95_low", "ci95_high", "n")}
+    with pytest.raises(ValueError, match="shipped agent"):
+        ev.evaluate(lambda env, seed: NBTAgent(env, seed=seed), "nbt", [DOOR], 1)
+
+
+def test_the_example_runs_from_the_command_line_beside_the_shipped_agents(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "out"
+    assert main(["evaluate", "--agent", f"{EXAMPLE}:make_agent", "--name", "spread",
+                 "--tasks", "DoorHandle-v0", "MugCup-v0", "--episodes", "2",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| DoorHandle-v0 | spread |" in text and "| MugCup-v0 | nbt |" in text
+    assert "| MugCup-v0 | ppo |" in text and "not rerun" in text
+    for name in ("episodes.csv", "summary.csv", "results.json", "touches.png",
+                 "aggregate.csv"):
+        assert (out / name).is_file(), name
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert {r["source"] for r in rows} == {"this run", "reference"}
+    assert {r["agent"] for r in rows if r["source"] == "this run"} == {"spread"}
+    data = json.loads((out / "results.json").read_text())
+    p = data["protocol"]
+    assert p["env_revision"] == task.ENV_REVISION and p["seeds"] == [0, 1]
+    assert p["tasks"] == {DOOR: 10, MUG: 10} and p["action_set"] == "generated"
+    assert data["agent"] == {"name": "spread", "spec": f"{EXAMPLE}:make_agent"}
+    assert data["reference"]["commit"] == ev.protocol()["commit"]
+    assert len(data["episodes"]) == 4
+    agents = {r["agent"] for r in csv.DictReader(open(out / "aggregate.csv"))}
+    assert {"spread", "nbt", "planner"} <= agents
+
+
+def test_seeds_outside_the_reference_run_alone(tmp_path):
+    logged = []
+    res = ev.evaluate(lambda env, seed: make_agent("random", env, seed), "r", [DOOR], 1,
+                      seed=100, log=logged.append)
+    assert {r["agent"] for r in res["summary"]} == {"r"}
+    assert any("seeds 0-29" in m for m in logged)
+
+
+def test_compare_writes_a_reference_only_for_the_protocol(tmp_path, capsys):
+    for extra in (["--episodes", "3"], ["--quick"], ["--agents", "nbt"], ["--seed", "1"],
+                  ["--reading", "contact"], ["--tasks", "DoorHandle-v0"]):
+        assert main(["compare", "--reference", str(tmp_path / "ref"), *extra]) == 2
+        assert "leave out" in capsys.readouterr().err
+    assert not (tmp_path / "ref").exists()
+
+
+def test_the_reference_is_the_compare_records_run():
+    # The shipped reference and the README's compare record come from one run.
+    rec = (ROOT / "docs" / "results" / "compare.md").read_text()
+    meta = ev.protocol()
+    assert f"commit {meta['commit']};" in rec
+    assert meta["command"].startswith("nbt-bench compare --record docs/results/compare.md "
+                                      "--reference baselines/reference")
