@@ -18,6 +18,7 @@ validation:
 nav:
   - Home: index.md
   - Quick start: quickstart.md
+  - Your own agent: evaluate.md
   - The environments: environments.md
   - "The NBT agent and the papers' results": nbt.md
   - Planning beyond one touch: planning.md
