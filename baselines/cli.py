@@ -14,6 +14,7 @@ import json
 import os
 import platform
 import sys
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -384,6 +385,8 @@ def cmd_compare(args) -> int:
     tasks = args.tasks or list(cmp.task_ids())
     total = episodes * len(tasks) * len(agents)
     _check_reference(args, episodes, max_touches)
+    print(_plan(agents, tasks, episodes, args.workers, args.action_set, args.ray), flush=True)
+    started = time.perf_counter()
     staged = StagedOutput(args.out)
     with staged as folder, tqdm(total=total, desc="compare", unit="episode", leave=False) as bar:
         res = cmp.compare(episodes, args.seed, folder, train=args.train,
@@ -411,7 +414,8 @@ def cmd_compare(args) -> int:
         path = record.write(args.record, "nbt-bench " + " ".join(args.argv), tables)
         print(f"wrote the record {path}")
     if args.reference:
-        _write_reference(args, {**res, "tasks": tasks, "episodes_n": episodes})
+        _write_reference(args, {**res, "tasks": tasks, "episodes_n": episodes,
+                                "wall_s": round(time.perf_counter() - started, 1)})
     print(f"wrote {', '.join(res['files'])} into {args.out}")
     return 0
 
@@ -423,9 +427,43 @@ def _write_reference(args, res) -> None:
     meta = {**protocol_fields(budgets(res["tasks"]), res["episodes_n"], args.seed),
             "commit": record.commit(), "command": "nbt-bench " + " ".join(args.argv),
             "versions": record.versions(), "machine": record.machine(),
+            "workers": args.workers, "wall_s": res["wall_s"],
             "agents": sorted({e.agent for e in res["episodes"]})}
     files = write_reference(args.reference, res["episodes"], meta)
     print("wrote the reference " + ", ".join(str(f) for f in files))
+
+
+def _plan(agents, tasks, episodes: int, workers: int, action_set: str, ray) -> str:
+    """What compare will do, said before it starts: the episodes, the processes, the
+    tasks whose precompute comes first, and how long the compare record's run took."""
+    import inspect
+
+    from baselines.evaluate import protocol
+    from nbt_envs import tables, task
+    from nbt_envs.envs.base import TouchEnv
+
+    spacing = inspect.signature(TouchEnv.__init__).parameters["grid_spacing"].default
+    jobs = len(agents) * len(tasks)
+    where = f"as Ray tasks ({ray})" if ray else \
+        f"on {min(workers, jobs)} process{'es' if min(workers, jobs) > 1 else ''}"
+    def n(k, word):
+        return f"{k} {word}{'' if k == 1 else 's'}"
+    text = (f"compare: {n(len(agents), 'agent')} x {n(len(tasks), 'task')} x "
+            f"{n(episodes, 'episode')} = {n(jobs * episodes, 'episode')}, {where}")
+    cold = [t.split("/")[1] for t in tasks
+            if not tables.cached(task.get(t), spacing, action_set)]
+    if cold:
+        text += (f"; first the precompute of {', '.join(cold)}, not in the disk cache "
+                 "(once: later runs read it)")
+    try:
+        ref = protocol()
+    except ValueError:
+        ref = {}
+    if ref.get("wall_s"):
+        text += (f". The compare record's run ({ref['episodes']} episodes of every agent "
+                 f"and task, precompute cached) took {ref['wall_s'] / 60:.0f} min on "
+                 f"{ref['machine']}, {ref['workers']} processes")
+    return text + "."
 
 
 def _check_reference(args, episodes: int, max_touches) -> None:

@@ -112,6 +112,13 @@ def _path(key, spec) -> Path | None:
     return None if d is None else d / f"{key[0]}-{fingerprint(key, spec)}.npz"
 
 
+def has(key, spec) -> bool:
+    """Whether the cache holds a file for ``key`` (it may still fail :func:`load`'s
+    checks, and is then recomputed)."""
+    path = _path(key, spec)
+    return path is not None and path.is_file()
+
+
 def _miss(path: Path, why: str) -> None:
     warnings.warn(f"nbt_envs: ignoring the cache file {path} ({why}); recomputing and "
                   "replacing it", stacklevel=4)

@@ -269,6 +269,13 @@ def check_memory(spec, spacing: float, action_set: str, limit_gb: float) -> None
                          "coarser grid_spacing, or max_memory_gb above the estimate to allow it")
 
 
+def cached(spec, spacing: float, action_set: str) -> bool:
+    """Whether the tables of this configuration are at hand, in this process or in the
+    disk cache (a first env then reads them instead of precomputing them)."""
+    key = (spec.name, float(spacing), action_set)
+    return key in _TABLES or _cache.has(key, spec)
+
+
 def clear_tables() -> None:
     """Forget the tables computed in this process (the disk cache stays)."""
     _TABLES.clear()

@@ -238,3 +238,28 @@ def test_the_bar_moves_per_episode_in_every_process_and_the_results_stay():
     seen = []
     map_jobs(run_job, jobs, 1, progress=seen.append, step=3)       # a job at a time
     assert seen == [3, 3]
+
+
+def test_compare_says_what_it_will_do_before_it_starts(tmp_path, capsys, monkeypatch):
+    # issue 28, item 3: the plan, the tasks whose precompute comes first, the reference
+    # run's time; then the table.
+    from baselines.cli import main
+    from baselines.evaluate import protocol
+    monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path / "cache"))
+    from nbt_envs import tables
+    tables.clear_tables()
+    try:
+        assert main(["compare", "--quick", "--agents", "random", "scripted", "--tasks",
+                     "DoorHandle-v0", "--workers", "1", "--out", str(tmp_path / "a")]) == 0
+        first = capsys.readouterr().out
+        assert first.startswith("compare: 2 agents x 1 task x 3 episodes = 6 episodes, on 1 "
+                                "process; first the precompute of DoorHandle-v0, not in the "
+                                "disk cache")
+        assert first.index("compare: ") < first.index("| DoorHandle-v0 | random |")
+        if protocol().get("wall_s"):
+            assert "The compare record's run" in first
+        assert main(["compare", "--quick", "--agents", "random", "--tasks", "DoorHandle-v0",
+                     "--workers", "1", "--out", str(tmp_path / "b")]) == 0
+        assert "precompute" not in capsys.readouterr().out.split("\n")[0]   # cached now
+    finally:
+        tables.clear_tables()
