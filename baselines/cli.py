@@ -489,13 +489,25 @@ def cmd_evaluate(args) -> int:
     from baselines import compare as cmp
     from baselines import evaluate as ev
 
-    factory = ev.load_factory(args.agent)
+    if (args.agent is None) == (args.model is None):
+        raise ValueError("evaluate takes --agent MODULE:FACTORY or --model PATH.zip --algo "
+                         "ALGO, one of them")
+    if args.model is not None:
+        if args.algo is None:
+            raise ValueError(f"--model needs --algo, one of {', '.join(LEARNED)}")
+        factory = ev.model_factory(args.algo, args.model)
+        spec = f"{args.algo}:{args.model}"
+    else:
+        if args.algo is not None:
+            raise ValueError("--algo goes with --model, not --agent")
+        factory = ev.load_factory(args.agent)
+        spec = args.agent
     tasks = args.tasks or list(cmp.task_ids())
     staged = StagedOutput(args.out)
     with staged as folder, tqdm(total=args.episodes * len(tasks), desc=f"evaluate {args.name}",
                                 unit="episode", leave=False) as bar:
         res = ev.evaluate(factory, args.name, tasks, args.episodes, args.seed, folder,
-                          progress=bar.update, spec=args.agent, log=lambda m: tqdm.write(m))
+                          progress=bar.update, spec=spec, log=lambda m: tqdm.write(m))
     tables = [("", cmp.table(res["summary"]))]
     if res["aggregate"]:
         tables.append(("Across tasks, rliable's estimates [95% stratified-bootstrap CI] "
@@ -726,9 +738,15 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_compare)
     e = sub.add_parser("evaluate", help="your own agent on the benchmark's protocol, "
                                         "beside the shipped agents")
-    e.add_argument("--agent", required=True, metavar="MODULE:FACTORY",
+    e.add_argument("--agent", metavar="MODULE:FACTORY", default=None,
                    help="factory(env, seed) -> agent with act(obs, info) and reset(): "
                         "module:name (importable) or path/to/file.py:name")
+    e.add_argument("--model", metavar="PATH.zip", default=None,
+                   help="instead of --agent: a model zip trained as the comparators are "
+                        "(nbt-bench train, or RL Zoo with baselines/zoo's files), loaded "
+                        "as weights only; needs --algo")
+    e.add_argument("--algo", choices=LEARNED, default=None,
+                   help="the algorithm of --model")
     e.add_argument("--name", default="yours", help="the agent's label in the tables")
     e.add_argument("--tasks", nargs="+", type=_env_id, default=None,
                    help="a subset of the benchmark's tasks (default all)")

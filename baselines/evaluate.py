@@ -79,6 +79,23 @@ def load_factory(spec: str) -> Callable:
     return factory
 
 
+def model_factory(algo: str, model: str | Path) -> Callable:
+    """The factory of a model zip trained as the learned comparators are (``algo`` one of
+    :data:`baselines.rl.ALGOS`, on their observation wrappers): an
+    :class:`baselines.rl.RLAgent` per task, its weights read without unpickling. The file
+    is checked here, before any episode."""
+    from baselines.rl import ALGOS, RLAgent
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {algo!r}")
+    path = Path(model)
+    if not path.is_file():
+        raise ValueError(f"model file {str(path)!r} does not exist")
+
+    def factory(env, seed):
+        return RLAgent(env, algo, path, seed=seed)
+    return factory
+
+
 def _check_agent(agent, label: str):
     for method in ("act", "reset"):
         if not callable(getattr(agent, method, None)):

@@ -162,3 +162,23 @@ def test_the_reference_is_the_compare_records_run():
     assert f"commit {meta['commit']};" in rec
     assert meta["command"].startswith("nbt-bench compare --record docs/results/compare.md "
                                       "--reference baselines/reference")
+
+
+def test_a_model_zip_is_scored_as_the_shipped_comparator_it_is(tmp_path, capsys):
+    # The shipped PPO's zip, evaluated as a user's model: the reference PPO's numbers.
+    pytest.importorskip("sb3_contrib")
+    from baselines.compare import model_path
+    zip_path = str(model_path("ppo", DOOR))
+    assert main(["evaluate", "--model", zip_path, "--algo", "ppo", "--name", "my-ppo",
+                 "--tasks", "DoorHandle-v0", "--episodes", "3", "--out",
+                 str(tmp_path / "o")]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "o" / "summary.csv")))
+    got = {(r["agent"], r["metric"]): r["mean"] for r in rows}
+    for metric in ("touches", "success", "error_mm"):
+        assert got[("my-ppo", metric)] == got[("ppo", metric)]
+    for argv, word in ((["--model", zip_path], "--algo"), (["--agent", "x:y", "--algo", "ppo"],
+                       "--algo goes with --model"), ([], "one of them"),
+                       (["--model", str(tmp_path / "none.zip"), "--algo", "dqn"],
+                        "does not exist")):
+        assert main(["evaluate", *argv, "--out", str(tmp_path / "x")]) == 2
+        assert word in capsys.readouterr().err
