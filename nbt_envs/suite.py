@@ -7,6 +7,11 @@ the belief is resolved, 1 when the touch budget ends it), and whose ``physics`` 
 ``dm_control.mujoco.Physics`` of the episode's scene (the live model and data: its
 ``render`` and ``named`` views show the simulation as it is). A step after the last one
 starts a new episode, as dm_env asks. Needs ``pip install "nbt-envs[dm]"``.
+
+The environment is a ``dm_control.rl.control.Environment`` (it overrides every method),
+so the tools written for dm_control's suite take it as one of theirs: Shimmy's
+``DmControlCompatibilityV0(suite.load("door_handle"))`` is a Gymnasium env again, its
+``reset(seed=...)`` seeding the episode through ``task.random``.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from __future__ import annotations
 import dm_env
 import gymnasium as gym
 import numpy as np
+from dm_control.rl import control
 from dm_env import specs
 from gymnasium import spaces
 
@@ -47,16 +53,54 @@ def _spec(name: str, space) -> specs.Array:
     return specs.Array(space.shape, space.dtype, name=name)
 
 
-class TouchEnvironment(dm_env.Environment):
-    """A touch task (a Gymnasium env of :mod:`nbt_envs`) behind dm_env's interface."""
+class TouchTask:
+    """The task's side of dm_control's ``Environment``: its ``random`` state. Setting one
+    (as dm_control's tools do to seed an environment) seeds the next episode from it."""
+
+    def __init__(self, environment: TouchEnvironment):
+        self._environment = environment
+        self._state = np.random.RandomState(environment.seed_of_next_episode)
+
+    @property
+    def random(self) -> np.random.RandomState:
+        return self._state
+
+    @random.setter
+    def random(self, value: np.random.RandomState) -> None:
+        if not isinstance(value, np.random.RandomState):
+            raise TypeError(f"task.random must be a numpy RandomState, got {value!r}")
+        self._state = value
+        self._environment.seed_of_next_episode = int(value.randint(0, 2 ** 31 - 1))
+
+    # dm_control's own tasks keep it here, and Shimmy reads and writes it so.
+    _random = random
+
+
+class TouchEnvironment(control.Environment):
+    """A touch task (a Gymnasium env of :mod:`nbt_envs`) behind dm_env's interface, as a
+    ``dm_control.rl.control.Environment`` (:attr:`physics`, :attr:`task`,
+    :meth:`control_timestep`); ``control.Environment.__init__`` is not called, every
+    method is this class's own."""
 
     def __init__(self, env: gym.Env, seed: int | None = None):
         self._env = env
         self._base = as_touch_env(env)
-        self._seed = seed
+        self.seed_of_next_episode = seed
         self._last = None                 # the step type of the last TimeStep
         self._physics = {}
         self._obs_spec = {k: _spec(k, s) for k, s in env.observation_space.spaces.items()}
+        self._task = TouchTask(self)
+
+    @property
+    def task(self) -> TouchTask:
+        """The task's random state (:class:`TouchTask`)."""
+        return self._task
+
+    def control_timestep(self) -> float:
+        """Seconds of simulated time between two decisions: the median candidate's whole
+        move at the hand's speed (a touch stops earlier, at contact)."""
+        speed = self._base.touch_config.speed
+        return float(np.median([c.path_length for c in self._base.candidates]) / speed)
 
     @property
     def gym_env(self) -> gym.Env:
@@ -69,15 +113,15 @@ class TouchEnvironment(dm_env.Environment):
         from dm_control import mujoco as dm_mujoco
         from dm_control.mujoco import wrapper
 
-        if self._last is None:
-            raise RuntimeError("physics before reset(): call reset() first")
-        m = self._base.true_model
+        # Before the first reset: the reference model's scene, at rest where it was built.
+        m = self._base.spec_task.reference_model if self._last is None else \
+            self._base.true_model
         if m not in self._physics:
             self._physics[m] = dm_mujoco.Physics(wrapper.MjData(self._base._scene(m).data))
         return self._physics[m]
 
     def reset(self) -> dm_env.TimeStep:
-        seed, self._seed = self._seed, None
+        seed, self.seed_of_next_episode = self.seed_of_next_episode, None
         obs, _ = self._env.reset(seed=seed)
         self._last = dm_env.StepType.FIRST
         return dm_env.restart(obs)
@@ -97,6 +141,10 @@ class TouchEnvironment(dm_env.Environment):
             return dm_env.truncation(float(reward), obs)
         self._last = dm_env.StepType.MID
         return dm_env.transition(float(reward), obs)
+
+    def step_spec(self) -> None:
+        """No additional step specs (dm_control's default for a task)."""
+        return None
 
     def observation_spec(self) -> dict:
         return dict(self._obs_spec)

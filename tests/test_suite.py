@@ -71,3 +71,31 @@ def test_load_is_deterministic_and_checks_its_arguments():
     with pytest.raises(ValueError, match="grid_spacing"):
         suite.load("door_handle", grid_spacing=1.0)
 
+
+
+def test_shimmy_takes_the_suite_env_as_a_dm_control_one():
+    # issue 28, item 4: Shimmy's conversion back to Gymnasium, as its users write it; its
+    # seeded resets give the Gymnasium env's episodes, its steps the same readings.
+    shimmy = pytest.importorskip("shimmy")
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    env = shimmy.DmControlCompatibilityV0(suite.load("door_handle", action_set="paper"))
+    assert env.control_timestep() > 0
+    direct = gym.make("nbt_envs/DoorHandle-v0", action_set="paper")
+    for seed in (3, 4):
+        obs, _ = env.reset(seed=seed)
+        ref = np.random.RandomState(seed).randint(0, 2 ** 31 - 1)
+        want, _ = direct.reset(seed=int(ref))
+        for key in want:
+            np.testing.assert_array_equal(obs[key], want[key])
+        for a in (0, 1, 2):
+            got = env.step(np.int64(a))
+            exp = direct.step(a)
+            assert (got[1], got[2], got[3]) == (exp[1], exp[2], exp[3])
+            for key in exp[0]:
+                np.testing.assert_array_equal(got[0][key], exp[0][key])
+            if got[2] or got[3]:
+                break
+    check_env(env, skip_render_check=True)
+    env.close()

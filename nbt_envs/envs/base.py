@@ -120,6 +120,8 @@ class TouchEnv(Pickling, gym.Env):
     candidates = property(lambda self: self.inference.candidates,
                           doc="The candidates (TouchActions) at their current aim: slot k is "
                               "template k re-aimed at the belief after every touch.")
+    touch_config = property(lambda self: self._touch_config,
+                            doc="How a touch is executed (:class:`nbt_envs.touch.TouchConfig`).")
     last_reading = property(lambda self: self._last_reading,
                             doc="The readings of the last executed touch (None before one).")
 
