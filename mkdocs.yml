@@ -20,6 +20,7 @@ nav:
   - Quick start: quickstart.md
   - Your own agent: evaluate.md
   - The environments: environments.md
+  - RL libraries: clients.md
   - "The NBT agent and the papers' results": nbt.md
   - Planning beyond one touch: planning.md
   - "The mug's handle at any angle": mug-yaw.md

@@ -7,9 +7,11 @@
   agents that act on readings only (:func:`reading_history`: the last ``k`` of them,
   through Gymnasium's frame stack).
 * :class:`EntropyReward`: the training reward of the learned comparators.
+* :class:`MaskedObservation`: the observation flattened beside the action mask, under
+  the keys the RL library with action masking reads (:data:`MASK_KEYS`: Tianshou,
+  RLlib, TorchRL).
 
-The observation wrappers give a flat ``Box`` of float32, as Stable-Baselines3 policies
-expect.
+The first two give a flat ``Box`` of float32, as Stable-Baselines3 policies expect.
 """
 
 from __future__ import annotations
@@ -142,3 +144,42 @@ class EntropyReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         reward = self._entropy - info["entropy_bits"] - self.touch_cost
         self._entropy = info["entropy_bits"]
         return obs, float(reward), terminated, truncated, info
+
+
+MASK_KEYS = {"tianshou": ("obs", "mask"), "rllib": ("observations", "action_mask"),
+             "torchrl": ("observation", "action_mask")}
+"""The keys of the observation and of the action mask, per library: Tianshou's
+``Batch(obs=..., mask=...)``, RLlib's action-masking models, TorchRL's ``ActionMask``
+transform (its default key)."""
+
+
+class MaskedObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Observation = ``{obs_key: the env's observation flattened to a float32 Box,
+    mask_key: the action mask (MultiBinary(K), 1 where the candidate may start)}``, the
+    mask as ``info["action_mask"]`` and ``env.unwrapped.action_masks()`` give it, for the
+    RL libraries that read it from the observation. ``library`` picks the keys
+    (:data:`MASK_KEYS`); the env under it may be a feature wrapper
+    (:class:`BeliefFeatures`) or the env itself (its Dict observation is flattened with
+    ``gymnasium.spaces.flatten``)."""
+
+    def __init__(self, env: gym.Env, library: str = "torchrl"):
+        if library not in MASK_KEYS:
+            raise ValueError(f"library must be one of {', '.join(MASK_KEYS)}, got {library!r}")
+        gym.utils.RecordConstructorArgs.__init__(self, library=library)
+        gym.ObservationWrapper.__init__(self, env)
+        if not isinstance(env.action_space, spaces.Discrete):
+            raise ValueError(f"MaskedObservation needs a Discrete action space, got "
+                             f"{env.action_space!r}")
+        self.library = library
+        self.obs_key, self.mask_key = MASK_KEYS[library]
+        self._inner = env.observation_space
+        flat = spaces.flatten_space(self._inner)
+        self.observation_space = spaces.Dict({
+            self.obs_key: spaces.Box(flat.low.astype(np.float32), flat.high.astype(np.float32),
+                                     flat.shape, np.float32),
+            self.mask_key: spaces.MultiBinary(int(env.action_space.n))})
+
+    def observation(self, observation):
+        flat = spaces.flatten(self._inner, observation).astype(np.float32)
+        mask = as_touch_env(self.env).action_masks().astype(np.int8)
+        return {self.obs_key: flat, self.mask_key: mask}

@@ -35,7 +35,7 @@ def test_the_readme_and_the_docs_hold_every_record_verbatim():
 QUICK_START = (
     'pip install torch==2.13.0 && pip install ".[rl,plots]" && nbt-bench compare'
     '        # install, run the benchmark',
-    'pip install torch==2.13.0 && pip install ".[test,rl,zoo,plots,video,dm,ray]" && pytest'
+    'pip install torch==2.13.0 && pip install ".[test,rl,zoo,plots,video,dm,ray,clients]" && pytest'
     '      # install, run the tests',
 )
 
