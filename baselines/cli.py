@@ -489,6 +489,7 @@ def cmd_evaluate(args) -> int:
     from baselines import compare as cmp
     from baselines import evaluate as ev
 
+    _check_record(args)
     if (args.agent is None) == (args.model is None):
         raise ValueError("evaluate takes --agent MODULE:FACTORY or --model PATH.zip --algo "
                          "ALGO, one of them")
@@ -512,13 +513,17 @@ def cmd_evaluate(args) -> int:
     if res["aggregate"]:
         tables.append(("Across tasks, rliable's estimates [95% stratified-bootstrap CI] "
                        "(aggregate.csv):", cmp.aggregate_table(res["aggregate"])))
-    for i, (caption, text) in enumerate(tables):
-        print(("\n" if i else "") + (caption + "\n" if caption else "") + text)
     ref = res["reference"]
     if ref is not None:
-        print(f"the shipped agents' rows: their reference episodes on the same seeds "
-              f"(commit {ref['commit']}, {ref['machine']}), not rerun")
+        tables.append(("", f"The shipped agents' rows: their reference episodes on the same "
+                           f"seeds (commit {ref['commit']}, {ref['machine']}), not rerun."))
+    for i, (caption, text) in enumerate(tables):
+        print(("\n" if i else "") + (caption + "\n" if caption else "") + text)
     print(f"machine: {_machine()}")
+    if args.record:
+        from baselines import record
+        path = record.write(args.record, "nbt-bench " + " ".join(args.argv), tables)
+        print(f"wrote the record {path}")
     print(f"wrote {', '.join(res['files'])} into {args.out}")
     return 0
 
@@ -756,6 +761,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seed of the first episode (default 0, the protocol's)")
     e.add_argument("--out", default="results/evaluate",
                    help="output folder (default results/evaluate)")
+    e.add_argument("--record", metavar="PATH.md", default=None,
+                   help="also write the tables as a Markdown record (command, commit, "
+                        "machine, versions) to PATH.md")
     e.set_defaults(func=cmd_evaluate)
     d = sub.add_parser("diagnose", help="does the belief's measurement model keep the truth?")
     d.add_argument("what", choices=["tactile", "truth", "motion", "calibration", "physics"],

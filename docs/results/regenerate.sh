@@ -2,7 +2,7 @@
 # Every record under docs/results/ (the README holds each verbatim), from the commands
 # that write them. Run from the repository root on a quiet machine (the bench records are
 # timings), then commit. About 25 minutes on 2 cores, the first precompute included.
-# The last line copies every record into the README's blocks.
+# The last line copies every record into its blocks in the README and docs/*.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl
@@ -19,6 +19,7 @@ nbt-bench compare --agents nbt --reading contact --episodes 50 --record $r/conta
 nbt-bench compare --agents nbt --action-set paper --episodes 50 --record $r/paper-set-50.md --out results/paper-set-50
 nbt-bench compare --agents nbt --action-set paper --reading contact --episodes 50 --record $r/paper-set-contact-50.md --out results/paper-set-contact-50
 nbt-bench compare --agents nbt --no-reaim --tasks Screwdriver-v0 --episodes 50 --record $r/no-reaim-50.md --out results/no-reaim-50
+nbt-bench evaluate --agent examples/spread_agent.py:make_agent --name spread --record $r/evaluate-spread.md --out results/evaluate-spread
 nbt-bench figures --record $r/figures.md
 nbt-bench diagnose tactile --record $r/diagnose-tactile.md
 nbt-bench diagnose truth --record $r/diagnose-truth.md
