@@ -23,6 +23,7 @@ import numpy as np
 import nbt_envs
 from baselines.agents import AGENTS, LEARNED, make_agent
 from baselines.io import StagedOutput, check_writable_file, write_file_atomically
+from baselines.rl import LOADABLE
 
 
 class _Help(argparse.HelpFormatter):
@@ -495,7 +496,7 @@ def cmd_evaluate(args) -> int:
                          "ALGO, one of them")
     if args.model is not None:
         if args.algo is None:
-            raise ValueError(f"--model needs --algo, one of {', '.join(LEARNED)}")
+            raise ValueError(f"--model needs --algo, one of {', '.join(LOADABLE)}")
         factory = ev.model_factory(args.algo, args.model)
         spec = f"{args.algo}:{args.model}"
     else:
@@ -750,8 +751,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="instead of --agent: a model zip trained as the comparators are "
                         "(nbt-bench train, or RL Zoo with baselines/zoo's files), loaded "
                         "as weights only; needs --algo")
-    e.add_argument("--algo", choices=LEARNED, default=None,
-                   help="the algorithm of --model")
+    e.add_argument("--algo", choices=LOADABLE, default=None,
+                   help="the algorithm of --model (the comparators', or A2C, TRPO, QR-DQN "
+                        "on BeliefFeatures)")
     e.add_argument("--name", default="yours", help="the agent's label in the tables")
     e.add_argument("--tasks", nargs="+", type=_env_id, default=None,
                    help="a subset of the benchmark's tasks (default all)")

@@ -80,13 +80,13 @@ def load_factory(spec: str) -> Callable:
 
 
 def model_factory(algo: str, model: str | Path) -> Callable:
-    """The factory of a model zip trained as the learned comparators are (``algo`` one of
-    :data:`baselines.rl.ALGOS`, on their observation wrappers): an
-    :class:`baselines.rl.RLAgent` per task, its weights read without unpickling. The file
-    is checked here, before any episode."""
-    from baselines.rl import ALGOS, RLAgent
-    if algo not in ALGOS:
-        raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {algo!r}")
+    """The factory of a model zip of a discrete-action Stable-Baselines3 or sb3-contrib
+    algorithm (``algo`` one of :data:`baselines.rl.LOADABLE`) trained on the comparators'
+    observation wrappers: an :class:`baselines.rl.RLAgent` per task, its weights read
+    without unpickling. The file is checked here, before any episode."""
+    from baselines.rl import LOADABLE, RLAgent
+    if algo not in LOADABLE:
+        raise ValueError(f"algo must be one of {', '.join(LOADABLE)}, got {algo!r}")
     path = Path(model)
     if not path.is_file():
         raise ValueError(f"model file {str(path)!r} does not exist")

@@ -46,14 +46,22 @@ def _require():
                          'pip install ".[rl]"') from None
 
 
-def _algo_class(algo: str):
+LOADABLE: tuple[str, ...] = (*ALGOS, "a2c", "trpo", "qrdqn")
+"""The algorithms whose model zips :class:`RLAgent` loads (weights only): the comparators'
+and the other discrete-action ones of Stable-Baselines3 and sb3-contrib, each trained on
+:class:`~nbt_envs.wrappers.BeliefFeatures` (RecurrentPPO on
+:class:`~nbt_envs.wrappers.ReadingAndAction`), as :func:`features` says."""
+
+
+def _algo_class(algo: str, allowed: tuple[str, ...] = ALGOS):
     _require()
     import sb3_contrib
     import stable_baselines3 as sb3
     classes = {"ppo": sb3.PPO, "dqn": sb3.DQN, "maskable_ppo": sb3_contrib.MaskablePPO,
-               "recurrent_ppo": sb3_contrib.RecurrentPPO}
-    if algo not in classes:
-        raise ValueError(f"unknown algo {algo!r}: choose from {', '.join(ALGOS)}")
+               "recurrent_ppo": sb3_contrib.RecurrentPPO, "a2c": sb3.A2C,
+               "trpo": sb3_contrib.TRPO, "qrdqn": sb3_contrib.QRDQN}
+    if algo not in allowed:
+        raise ValueError(f"unknown algo {algo!r}: choose from {', '.join(allowed)}")
     return classes[algo]
 
 
@@ -391,10 +399,16 @@ def train_on_ray(address: str, algo: str, env_id: str, steps: int, seed: int,
 _POLICY_MODULES = {"ppo": "stable_baselines3.common.policies",
                    "dqn": "stable_baselines3.dqn.policies",
                    "maskable_ppo": "sb3_contrib.common.maskable.policies",
-                   "recurrent_ppo": "sb3_contrib.common.recurrent.policies"}
+                   "recurrent_ppo": "sb3_contrib.common.recurrent.policies",
+                   "a2c": "stable_baselines3.common.policies",
+                   "trpo": "stable_baselines3.common.policies",
+                   "qrdqn": "sb3_contrib.qrdqn.policies"}
 _POLICY_KWARGS = ("lstm_hidden_size", "n_lstm_layers", "net_arch", "shared_lstm",
-                  "enable_critic_lstm")
+                  "enable_critic_lstm", "n_quantiles")
 """The policy keywords a model file may set (plain JSON values only)."""
+_TRAINING_KWARGS = ("optimizer_class", "optimizer_kwargs")
+"""Policy keywords of training alone (A2C's RMSprop), left out unread: acting needs no
+optimizer."""
 
 
 MODEL_LIMITS = {"data": 1 << 20, "policy.pth": 256 << 20, "width": 4096, "layers": 8,
@@ -446,6 +460,12 @@ def _check_policy_kwargs(path: Path, kwargs: dict, n_in: int, n_out: int) -> Non
                               or not lo + (key == "lstm_hidden_size") <= v <= hi):
             raise ValueError(f"model {str(path)!r}: policy keyword {key} must be an integer "
                              f"in [{lo + (key == 'lstm_hidden_size')}, {hi}], got {v!r}")
+    nq = kwargs.get("n_quantiles", 1)
+    if "n_quantiles" in kwargs and (not isinstance(nq, int) or isinstance(nq, bool)
+                                    or not 1 <= nq <= 1000):
+        raise ValueError(f"model {str(path)!r}: policy keyword n_quantiles must be an "
+                         f"integer in [1, 1000], got {nq!r}")
+    n_out = n_out * nq
     for key in ("shared_lstm", "enable_critic_lstm"):
         if key in kwargs and not isinstance(kwargs[key], bool):
             raise ValueError(f"model {str(path)!r}: policy keyword {key} must be true or "
@@ -468,11 +488,15 @@ def _policy_class(algo: str):
     _require()
     import sb3_contrib.common.maskable.policies as maskable
     import sb3_contrib.common.recurrent.policies as recurrent
+    from sb3_contrib.qrdqn.policies import QRDQNPolicy
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.dqn.policies import DQNPolicy
+    if algo not in LOADABLE:
+        raise ValueError(f"unknown algo {algo!r}: choose from {', '.join(LOADABLE)}")
     return {"ppo": ActorCriticPolicy, "dqn": DQNPolicy,
             "maskable_ppo": maskable.MaskableActorCriticPolicy,
-            "recurrent_ppo": recurrent.RecurrentActorCriticPolicy}[algo]
+            "recurrent_ppo": recurrent.RecurrentActorCriticPolicy,
+            "a2c": ActorCriticPolicy, "trpo": ActorCriticPolicy, "qrdqn": QRDQNPolicy}[algo]
 
 
 def load_policy(algo: str, path: str | Path, observation_space, action_space):
@@ -500,7 +524,13 @@ def load_policy(algo: str, path: str | Path, observation_space, action_space):
             if not isinstance(data, dict):
                 raise ValueError(f"model {str(path)!r} is not a Stable-Baselines3 model zip")
             kwargs = data.get("policy_kwargs") or {}
-            if not isinstance(kwargs, dict) or ":serialized:" in kwargs \
+            if isinstance(kwargs, dict):
+                # SB3 writes a dict with a value JSON cannot hold as a pickle (":type:",
+                # ":serialized:", never decoded here) beside its items, each as JSON or
+                # as its str: the plain items are read, the training ones left out.
+                kwargs = {k: v for k, v in kwargs.items()
+                          if k not in (*_TRAINING_KWARGS, ":type:", ":serialized:")}
+            if not isinstance(kwargs, dict) \
                     or set(kwargs) - set(_POLICY_KWARGS):
                 raise ValueError(f"model {str(path)!r} has policy keywords this loader does not "
                                  f"take ({sorted(kwargs) if isinstance(kwargs, dict) else kwargs!r}"
@@ -551,7 +581,7 @@ class RLAgent:
 
     def __init__(self, env, algo: str, model, seed: int | None = None, trusted: bool = False):
         base = as_touch_env(env)
-        cls = _algo_class(algo)
+        cls = _algo_class(algo, LOADABLE)
         path = Path(model)
         if path.is_dir():
             raise ValueError(f"model file {str(path)!r} is a folder, not a model zip")

@@ -182,3 +182,35 @@ def test_a_model_zip_is_scored_as_the_shipped_comparator_it_is(tmp_path, capsys)
                         "does not exist")):
         assert main(["evaluate", *argv, "--out", str(tmp_path / "x")]) == 2
         assert word in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("algo", ["a2c", "trpo", "qrdqn"])
+def test_other_sb3_algorithms_load_weights_only_and_act_as_their_own_loader(algo, tmp_path):
+    # A model trained elsewhere with another discrete-action algorithm: the weights-only
+    # loader's actions are those of Stable-Baselines3's own (unpickling) loader.
+    pytest.importorskip("sb3_contrib")
+    import sb3_contrib
+    import stable_baselines3 as sb3
+
+    from baselines.rl import RLAgent
+    from nbt_envs.wrappers import BeliefFeatures
+    cls, kwargs = {"a2c": (sb3.A2C, {"n_steps": 8}),
+                   "trpo": (sb3_contrib.TRPO, {"n_steps": 32, "batch_size": 32}),
+                   "qrdqn": (sb3_contrib.QRDQN, {"learning_starts": 0, "train_freq": 4,
+                                                 "policy_kwargs": {"n_quantiles": 7}})}[algo]
+    model = cls("MlpPolicy", BeliefFeatures(gym.make(DOOR)), seed=0, device="cpu", **kwargs)
+    model.learn(64)
+    path = tmp_path / f"{algo}.zip"
+    model.save(path)
+    env = gym.make(DOOR)
+    mine = RLAgent(env, algo, path)
+    theirs = RLAgent(env, algo, path, trusted=True)
+    obs, info = env.reset(seed=4)
+    for _ in range(6):
+        a = mine.act(obs, info)
+        assert a == theirs.act(obs, info)
+        obs, _, terminated, truncated, info = env.step(a)
+        if terminated or truncated:
+            break
+    res = ev.evaluate(ev.model_factory(algo, path), f"my-{algo}", [DOOR], 2)
+    assert {r["agent"] for r in res["summary"]} >= {f"my-{algo}", "nbt"}
