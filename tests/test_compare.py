@@ -260,6 +260,6 @@ def test_compare_says_what_it_will_do_before_it_starts(tmp_path, capsys, monkeyp
             assert "The compare record's run" in first
         assert main(["compare", "--quick", "--agents", "random", "--tasks", "DoorHandle-v0",
                      "--workers", "1", "--out", str(tmp_path / "b")]) == 0
-        assert "precompute" not in capsys.readouterr().out.split("\n")[0]   # cached now
+        assert "first the precompute" not in capsys.readouterr().out.split("\n")[0]  # cached
     finally:
         tables.clear_tables()

@@ -644,12 +644,13 @@ def test_sigterm_stops_compare_and_its_workers_and_leaves_nothing(tmp_path):
         cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     workers = []
-    while time.time() < deadline and len(workers) < 2 and proc.poll() is None:
-        # The pool's workers (spawned: a resource tracker is a child too).
+    while time.time() < deadline and len(workers) < 3 and proc.poll() is None:
+        # The pool's two workers and the manager that passes their progress on (spawned:
+        # a resource tracker is a child too).
         workers = [c for c in children(proc.pid)
                    if "spawn_main" in open(f"/proc/{c}/cmdline").read()]
         time.sleep(0.2)
-    assert proc.poll() is None and len(workers) == 2, "the workers never started"
+    assert proc.poll() is None and len(workers) == 3, "the workers never started"
     time.sleep(1.0)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
