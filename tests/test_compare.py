@@ -106,6 +106,8 @@ def _files(out):
     return rows, summary
 
 
+@pytest.mark.slow     # 45 s; the pool's results against the serial ones are also checked by
+#                       test_the_bar_moves_per_episode_in_every_process_and_the_results_stay
 def test_compare_over_two_processes_gives_the_in_process_results(tmp_path):
     # The shipped comparators included: every (task, agent) job in a fresh spawned process
     # against all of them in this one. Everything but the wall-clock decision times agrees.
@@ -123,6 +125,7 @@ def test_compare_over_two_processes_gives_the_in_process_results(tmp_path):
     assert len(got[1][0]) == len(tasks) * (len(cmp.SIMPLE) + len(cmp.LEARNED))
 
 
+@pytest.mark.slow     # 54 s: a local Ray cluster starts and stops
 def test_compare_on_a_local_ray_gives_the_in_process_results(tmp_path):
     # issue 14: `compare --quick --ray` equals `compare --quick`, file for file (the
     # decision times, wall clock, aside), on a local Ray of 2 CPUs.

@@ -98,7 +98,8 @@ def planner_root_rate(env, root):
                for c in range(len(env.candidates)) if m[c])
 
 
-@pytest.mark.parametrize("env_id", ["nbt_envs/DoorHandle-v0", "nbt_envs/MugCup-v0"])
+@pytest.mark.parametrize("env_id", ["nbt_envs/DoorHandle-v0", pytest.param(
+    "nbt_envs/MugCup-v0", marks=pytest.mark.slow)])       # the mug: 27 s more, slow
 def test_lookahead_values_equal_a_brute_force_expectation(env_id):
     # A small belief: 24 cells (of both models on the mug) around the nominal pose, the
     # paper's three candidates, every outcome expanded.
