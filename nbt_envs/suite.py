@@ -131,7 +131,10 @@ class TouchEnvironment(control.Environment):
             return self.reset()
         # The Gym env's own rule: an integer index (a 0-d integer array too), never a
         # float, bool, string or a 1-element array; the message names the action.
-        a = check_action(action, int(self._env.action_space.n))
+        if isinstance(self._env.action_space, spaces.Box):    # continuous=True: the env
+            a = np.asarray(action)                              # checks the poke itself
+        else:
+            a = check_action(action, int(self._env.action_space.n))
         obs, reward, terminated, truncated, _ = self._env.step(a)
         if terminated:
             self._last = dm_env.StepType.LAST
@@ -149,9 +152,12 @@ class TouchEnvironment(control.Environment):
     def observation_spec(self) -> dict:
         return dict(self._obs_spec)
 
-    def action_spec(self) -> specs.DiscreteArray:
-        return specs.DiscreteArray(int(self._env.action_space.n), dtype=np.int64,
-                                   name="candidate")
+    def action_spec(self) -> specs.DiscreteArray | specs.BoundedArray:
+        space = self._env.action_space
+        if isinstance(space, spaces.Box):
+            return specs.BoundedArray(space.shape, space.dtype, space.low, space.high,
+                                      name="touch")
+        return specs.DiscreteArray(int(space.n), dtype=np.int64, name="candidate")
 
     def reward_spec(self) -> specs.Array:
         return specs.Array((), np.float64, name="reward")

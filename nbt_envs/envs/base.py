@@ -29,8 +29,11 @@ from nbt_envs._checks import (
 )
 from nbt_envs.belief import Belief, diffusion_share
 from nbt_envs.envs import _observation
+from nbt_envs.envs._continuous import ContinuousTouches
+from nbt_envs.envs._continuous import action_space as continuous_space
 from nbt_envs.envs._render import Frames
 from nbt_envs.envs._state import Pickling
+from nbt_envs.hand import HandModel
 from nbt_envs.inference import InferenceModel
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import MeasurementModel, SensorNoise
@@ -65,7 +68,7 @@ class TouchEnv(Pickling, gym.Env):
                  max_memory_gb: float = 1.0, diffusion=None, reward: str = "entropy",
                  reaim: bool = True, task: str | None = None, width: int = 480,
                  height: int = 360, camera_name: str = "viewer", touch_frames: int = 12,
-                 physics: str = "fast"):
+                 physics: str = "fast", continuous: bool = False, touch_surface: str = "tips"):
         # Every keyword but task (added below when given): the pickle rebuilds from them.
         self._kwargs = {k: v for k, v in locals().items() if k not in ("self", "task", "__class__")}
         if task is not None:
@@ -109,6 +112,14 @@ class TouchEnv(Pickling, gym.Env):
         self._last_reading: TouchReading | None = None
         self._done = True
         self._reset_called = False
+        self.continuous = check_bool("continuous", continuous)
+        self._continuous = None                 # touch anywhere (envs/_continuous.py)
+        if self.continuous:
+            hand = HandModel.from_model(self._scene(spec.reference_model).model)
+            self._continuous = ContinuousTouches(spec, self.inference, hand, touch_surface)
+            self.action_space = continuous_space()
+        elif touch_surface != "tips":
+            raise ValueError(f"touch_surface is for continuous=True, got {touch_surface!r}")
 
     def _scene(self, m: int) -> Scene:
         if m not in self._scenes:
@@ -174,9 +185,13 @@ class TouchEnv(Pickling, gym.Env):
             raise RuntimeError("step() called before reset(): call reset() first")
         if self._done:
             raise RuntimeError("step() called after the episode ended: call reset()")
-        a = check_action(action, len(self.candidates))
+        if self.continuous:                     # any poke: its own model, never masked
+            (cand, model), a = self._continuous.touch(action, self.belief), 0
+        else:
+            a = check_action(action, len(self.candidates))
+            cand, model = self.candidates[a], self.inference
         self.steps += 1
-        if not self._mask[a]:
+        if not self.continuous and not self._mask[a]:
             # Documented no-op: a masked candidate is not executed (its start pose would
             # collide); the step counts towards max_touches, the belief is unchanged.
             truncated = self.steps >= self.max_touches
@@ -184,7 +199,6 @@ class TouchEnv(Pickling, gym.Env):
             self._frames.add()
             return (self._observation(self._last_reading), 0.0, False, truncated,
                     self._info(ig=0.0, valid=False, cost=0.0, ended=truncated))
-        cand = self.candidates[a]
         if self.touches > 0:
             self.belief.diffuse(self.diffusion_shares)   # Eq. 1: the last touch may have moved it
         reading = self._touchers[self.true_model].execute(
@@ -193,9 +207,9 @@ class TouchEnv(Pickling, gym.Env):
         offset, at = self._placed
         self.true_position = offset + (self._scenes[self.true_model].object_position() - at)
         before = self.belief.log.copy()
-        if reading.start_blocked:
+        if reading.start_blocked and not self.continuous:
             self._blocked[a] = self.inference.shifts[a].copy()
-        self.inference.update(self.belief, a, reading.measurement())
+        model.update(self.belief, a, reading.measurement())
         self.inference.reaim(self.belief)       # paper III-C: the next candidates aim here
         self._mask = self._masks()
         ig = self.belief.gain_bits(before)     # cells without mass (-inf) left out

@@ -1,0 +1,117 @@
+"""Touch anywhere (continuous=True): a Box action that parameterises one poke relative to
+the belief, its model computed on demand. The env's own suites: checkers, determinism,
+pickling, bad input; the update is the on-demand model's of the executed touch."""
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import nbt_envs  # noqa: F401
+from nbt_envs.belief import Belief
+
+DOOR, SCREWDRIVER, MUG = ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
+                          "nbt_envs/MugCup-v0")
+
+
+def _actions(seed, n):
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(-1, 1, (n, 5)).astype(np.float32)
+    a[:, 2:4] *= 0.5
+    return a
+
+
+def test_the_continuous_env_passes_gymnasiums_and_sb3s_checkers():
+    from gymnasium.utils.env_checker import check_env
+    env = gym.make(DOOR, continuous=True)
+    assert env.action_space == gym.spaces.Box(-1, 1, (5,), np.float32)
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3.check_env(gym.make(DOOR, continuous=True), warn=False)
+
+
+@pytest.mark.parametrize("env_id", [DOOR, SCREWDRIVER, MUG])
+def test_the_first_touch_updates_the_belief_with_the_model_of_the_executed_poke(env_id):
+    env = gym.make(env_id, continuous=True)
+    base = env.unwrapped
+    env.reset(seed=3)
+    prior = Belief(base.inference.axes, base.n_models)
+    prior.assign(base.belief.log.copy(), np.array(base.belief.probs))
+    action = _actions(1, 1)[0]
+    cand, model = base._continuous.touch(action, prior)
+    _, _, _, _, info = env.step(action)
+    model.update(prior, 0, base.last_reading.measurement())
+    np.testing.assert_array_equal(prior.log, base.belief.log)
+    assert info["ig_bits"] > 0 and info["action_valid"]
+    # The poke passes the belief's mean along the action's direction, started clear.
+    d = cand.direction
+    np.testing.assert_allclose(d, base._continuous.direction(action.astype(float)))
+
+
+def test_random_pokes_aimed_at_the_belief_localise_the_door():
+    # Eight episodes of random pokes: each resolved within the budget, the truth in
+    # reach of the estimate (the update follows the touches it did not precompute).
+    env = gym.make(DOOR, continuous=True)
+    resolved = 0
+    for ep in range(8):
+        env.reset(seed=ep)
+        for a in _actions(ep, 10):
+            _, _, terminated, truncated, info = env.step(a)
+            if terminated or truncated:
+                break
+        resolved += terminated
+        assert info["error_mm"] < 10.0, (ep, info["error_mm"])
+    assert resolved >= 6
+
+
+def test_same_seed_same_episode_and_a_pickle_steps_on_as_the_original():
+    acts = _actions(7, 4)
+    runs = []
+    for _ in range(2):
+        env = gym.make(MUG, continuous=True)
+        env.reset(seed=11)
+        runs.append([env.step(a) for a in acts[:3]])
+    for (o1, r1, t1, u1, i1), (o2, r2, t2, u2, i2) in zip(*runs, strict=True):
+        assert (r1, t1, u1, i1["entropy_bits"]) == (r2, t2, u2, i2["entropy_bits"])
+        for k in o1:
+            np.testing.assert_array_equal(o1[k], o2[k])
+    env = gym.make(MUG, continuous=True).unwrapped
+    env.reset(seed=11)
+    env.step(acts[0])
+    twin = pickle.loads(pickle.dumps(env))
+    assert twin.continuous
+    a, b = env.step(acts[1]), twin.step(acts[1])
+    assert a[1] == b[1] and a[4]["entropy_bits"] == b[4]["entropy_bits"]
+
+
+@pytest.mark.parametrize("action", [np.zeros(4), np.full(5, 1.5), [0, 0, np.nan, 0, 0],
+                                    "poke", 3, None])
+def test_a_bad_continuous_action_is_named_and_changes_nothing(action):
+    env = gym.make(DOOR, continuous=True).unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be 5 finite numbers in \\[-1, 1\\]"):
+        env.step(action)
+    assert env.steps == 0 and env.touches == 0
+
+
+def test_bad_continuous_keywords_are_named():
+    with pytest.raises(ValueError, match="continuous must be True or False"):
+        gym.make(DOOR, continuous="yes")
+    with pytest.raises(ValueError, match="touch_surface must be one of palm, tips"):
+        gym.make(DOOR, continuous=True, touch_surface="knuckles")
+    with pytest.raises(ValueError, match="touch_surface is for continuous=True"):
+        gym.make(DOOR, touch_surface="palm")
+
+
+def test_the_palm_touches_too_and_the_dm_interface_takes_the_box():
+    pytest.importorskip("dm_control")
+    from dm_env import specs
+
+    from nbt_envs import suite
+    env = suite.load("door_handle", seed=0, continuous=True, touch_surface="palm")
+    spec = env.action_spec()
+    assert isinstance(spec, specs.BoundedArray) and spec.shape == (5,)
+    env.reset()
+    step = env.step(np.zeros(5, dtype=np.float32))
+    assert step.reward is not None
