@@ -304,6 +304,10 @@ def _run_into(args, out: Path) -> None:
     kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
     if args.no_reaim:
         kwargs["reaim"] = False
+    if args.continuous:
+        if args.agent not in ("nbt", "random"):
+            raise ValueError(f"--continuous runs nbt or random, not {args.agent!r}")
+        kwargs["continuous"] = True
     if args.video:
         try:
             import moviepy  # noqa: F401
@@ -328,8 +332,15 @@ def _run_into(args, out: Path) -> None:
     if reading != "task" and args.agent != "nbt":
         raise ValueError(f"--reading / --whole-reading are for the nbt agent, not "
                          f"{args.agent!r}")
-    agent = make_agent(args.agent, env, args.seed, model, trusted=args.trust_model,
-                       reading=reading)
+    if args.continuous:
+        from baselines.nbt import ContinuousNBTAgent
+        from baselines.simple import ContinuousRandomAgent
+        tactile = None if reading == "task" else reading == "whole"
+        agent = ContinuousNBTAgent(env, args.seed, tactile=tactile) if args.agent == "nbt" \
+            else ContinuousRandomAgent(env, args.seed)
+    else:
+        agent = make_agent(args.agent, env, args.seed, model, trusted=args.trust_model,
+                           reading=reading)
     episodes = []
     for i in tqdm(range(args.episodes), desc=f"{args.agent} on {args.env}", unit="episode",
                   leave=False):
@@ -343,6 +354,7 @@ def _run_into(args, out: Path) -> None:
     (out / "summary.json").write_text(json.dumps({
         "env": args.env, "agent": args.agent, "episodes": args.episodes, "seed": args.seed,
         "action_set": args.action_set, "reaim": not args.no_reaim,
+        "continuous": args.continuous,
         "ig": ("whole reading" if getattr(agent, "tactile", False) else "contact")
         if args.agent == "nbt" else None, "machine": _machine(),
         "summary": summary,
@@ -671,6 +683,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the candidates: generated from the model's normals, or the paper's 3")
     r.add_argument("--max-touches", type=_positive_int, default=None,
                    help="touch budget per episode (default: the task's)")
+    r.add_argument("--continuous", action="store_true",
+                   help="touch anywhere: the env's continuous=True, with NBT over it "
+                        "(the cross-entropy method) or uniform random pokes")
     r.add_argument("--no-reaim", action="store_true",
                    help="keep the candidates aimed at the prior's mean (reaim=False): the "
                         "fixed set, to measure what re-aiming at the belief does")

@@ -60,3 +60,72 @@ class NBTAgent:
         if not mask.any():
             return 0          # nothing is feasible: any step is a flagged no-op
         return int(np.argmax(value))
+
+
+class ContinuousNBTAgent:
+    """NBT over the continuous touches of an env made with ``continuous=True``: the touch
+    of the highest expected information gain less ``gamma`` x its path length, found by
+    the cross-entropy method over the ``Box(-1, 1, (5,))`` action.
+
+    Each iteration draws ``samples`` actions from a Gaussian (its mean at the last best,
+    the first at a straight approach aimed at the belief's mean), truncated to the box,
+    scores each by the exact IG of its on-demand model (:class:`InformationGain` of
+    :mod:`nbt_envs.ondemand`'s model, the stop alone or the whole reading as
+    :class:`NBTAgent`'s ``tactile``), and refits the Gaussian to the ``elite`` best;
+    after ``iterations`` the best action seen is taken. Every score computes a touch's
+    table on demand, so a decision costs about ``samples`` x ``iterations`` tables.
+    Randomness from ``seed`` (its own generator, continued over episodes)."""
+
+    def __init__(self, env, seed: int | None = None, samples: int = 12, iterations: int = 2,
+                 elite: int = 3, gamma: float | None = None, tactile: bool | None = None):
+        from nbt_envs._checks import check_int
+
+        base = as_touch_env(env)
+        if not getattr(base, "continuous", False):
+            raise ValueError("ContinuousNBTAgent needs an env made with continuous=True")
+        self.samples = check_int("samples", samples, 2, 10_000)
+        self.iterations = check_int("iterations", iterations, 1, 100)
+        self.elite = check_int("elite", elite, 1, self.samples)
+        if gamma is not None and not (isinstance(gamma, (int, float))
+                                      and not isinstance(gamma, bool) and gamma >= 0
+                                      and np.isfinite(gamma)):
+            raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
+        if tactile is None:
+            tactile = base.spec_task.nbt_reading == "whole"
+        elif not isinstance(tactile, (bool, np.bool_)):
+            raise ValueError(f"tactile must be True, False or None, got {tactile!r}")
+        self.env, self.tactile = base, bool(tactile)
+        self.gamma = base.gamma if gamma is None else float(gamma)
+        self.rng = np.random.default_rng(seed)
+        self._igs: dict = {}
+        self.last_score = float("nan")
+
+    def reset(self) -> None:
+        """Start of an episode."""
+
+    def score(self, action) -> float:
+        """IG (bits) less ``gamma`` x path length of the touch ``action`` at the env's
+        belief."""
+        env = self.env
+        cand, model = env._continuous.touch(action, env.belief)
+        ig = self._igs.get(id(model))
+        if ig is None or ig[0] is not model:
+            ig = (model, InformationGain(model, tactile=self.tactile))
+            self._igs[id(model)] = ig
+            if len(self._igs) > 4 * self.samples:
+                self._igs.pop(next(iter(self._igs)))
+        return float(ig[1].scores(env.belief)[0]) - self.gamma * cand.path_length
+
+    def act(self, obs=None, info=None) -> np.ndarray:
+        mu = np.array([0.0, 1.0, 0.0, 0.0, 0.0])          # straight at the belief's mean
+        sigma = np.array([1.0, 0.5, 0.5, 0.5, 1.0])
+        best, best_score = mu.copy(), self.score(mu.astype(np.float32))
+        for _ in range(self.iterations):
+            X = np.clip(mu + sigma * self.rng.standard_normal((self.samples, 5)), -1, 1)
+            s = np.array([self.score(x.astype(np.float32)) for x in X])
+            top = X[np.argsort(-s, kind="stable")[:self.elite]]
+            if s.max() > best_score:
+                best, best_score = X[int(np.argmax(s))], float(s.max())
+            mu, sigma = top.mean(axis=0), np.maximum(top.std(axis=0), 0.05)
+        self.last_score = best_score
+        return best.astype(np.float32)

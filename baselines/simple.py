@@ -50,3 +50,21 @@ class ScriptedAgent:
             return 0
         score = np.where(mask, self.directions @ want, -np.inf)
         return int(np.argmax(score))
+
+
+class ContinuousRandomAgent:
+    """Uniform over the ``Box`` action of an env made with ``continuous=True``: a copy of
+    the action space seeded with ``seed`` (its own generator)."""
+
+    def __init__(self, env, seed: int | None = None):
+        base = as_touch_env(env)
+        if not getattr(base, "continuous", False):
+            raise ValueError("ContinuousRandomAgent needs an env made with continuous=True")
+        self.space = spaces.Box(base.action_space.low, base.action_space.high,
+                                dtype=base.action_space.dtype, seed=seed)
+
+    def reset(self) -> None:
+        """Start of an episode."""
+
+    def act(self, obs=None, info=None) -> np.ndarray:
+        return self.space.sample()

@@ -115,3 +115,51 @@ def test_the_palm_touches_too_and_the_dm_interface_takes_the_box():
     env.reset()
     step = env.step(np.zeros(5, dtype=np.float32))
     assert step.reward is not None
+
+
+@pytest.mark.parametrize("tactile", [False, True])
+def test_continuous_nbt_scores_a_touch_by_its_information_gain_by_definition(tactile):
+    from baselines.nbt import ContinuousNBTAgent
+    from nbt_envs.information import reference_information_gain
+    env = gym.make(DOOR, continuous=True, grid_spacing=0.005)
+    base = env.unwrapped
+    env.reset(seed=2)
+    env.step(_actions(3, 1)[0])                   # a belief that is not the prior
+    agent = ContinuousNBTAgent(env, seed=0, tactile=tactile, gamma=0.0)
+    for a in _actions(4, 3):
+        _, model = base._continuous.touch(a, base.belief)
+        want = reference_information_gain(model, base.belief, 0, tactile=tactile)
+        assert agent.score(a) == pytest.approx(want, rel=1e-9, abs=1e-12)
+
+
+def test_continuous_nbt_is_deterministic_and_picks_its_best_scored_touch():
+    from baselines.nbt import ContinuousNBTAgent
+    picks = []
+    for _ in range(2):
+        env = gym.make(DOOR, continuous=True)
+        agent = ContinuousNBTAgent(env, seed=5, samples=6, iterations=1, elite=2)
+        obs, info = env.reset(seed=1)
+        a = agent.act(obs, info)
+        assert env.action_space.contains(a)
+        assert agent.score(a) == pytest.approx(agent.last_score)
+        assert agent.last_score >= agent.score(np.array([0, 1, 0, 0, 0], np.float32))
+        picks.append(a)
+    np.testing.assert_array_equal(*picks)
+    with pytest.raises(ValueError, match="continuous=True"):
+        ContinuousNBTAgent(gym.make(DOOR))
+    with pytest.raises(ValueError, match="elite"):
+        ContinuousNBTAgent(gym.make(DOOR, continuous=True), samples=4, elite=5)
+
+
+def test_run_takes_continuous_nbt_and_random_from_the_command_line(tmp_path):
+    import json
+
+    from baselines.cli import main
+    for agent in ("nbt", "random"):
+        out = tmp_path / agent
+        assert main(["run", "--env", "DoorHandle-v0", "--agent", agent, "--continuous",
+                     "--episodes", "1", "--max-touches", "2", "--out", str(out)]) == 0
+        data = json.loads((out / "summary.json").read_text())
+        assert data["continuous"] is True and len(data["per_episode"]) == 1
+    assert main(["run", "--env", "DoorHandle-v0", "--agent", "planner", "--continuous",
+                 "--out", str(tmp_path / "x")]) == 2
