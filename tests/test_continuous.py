@@ -121,7 +121,7 @@ def test_the_palm_touches_too_and_the_dm_interface_takes_the_box():
 def test_continuous_nbt_scores_a_touch_by_its_information_gain_by_definition(tactile):
     from baselines.nbt import ContinuousNBTAgent
     from nbt_envs.information import reference_information_gain
-    env = gym.make(DOOR, continuous=True, grid_spacing=0.005)
+    env = gym.make(DOOR, continuous=True, grid_spacing=0.01)
     base = env.unwrapped
     env.reset(seed=2)
     env.step(_actions(3, 1)[0])                   # a belief that is not the prior
