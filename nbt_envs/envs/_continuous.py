@@ -7,10 +7,12 @@ The action is a ``Box(-1, 1, (5,))`` that parameterises one poke relative to the
   complete it to an orthonormal frame; the azimuth is ``phi = pi a[0]``, the elevation
   ``theta = (a[1] + 1) pi / 4`` (0: along the table or the door, pi / 2: straight at it),
   and the hand moves along ``-(cos theta (cos phi e1 + sin phi e2) + sin theta h)``.
-* ``a[2]``, ``a[3]``: where the touch passes, across its direction: the belief's mean plus
-  ``a[2] s_u u + a[3] s_v v`` (``u``, ``v`` orthonormal, across the motion), ``s`` twice
-  the belief's position std along each (at least one grid cell): the same action means the
-  same place relative to what the belief holds.
+* ``a[2]``, ``a[3]``: where the touch passes, across its direction: the belief's mean (the
+  object's reference point) plus ``a[2] s_u u + a[3] s_v v`` (``u``, ``v`` orthonormal,
+  across the motion), ``s`` the object's half-extent along each (the widest model's, about
+  its reference point) plus twice the belief's position std along it: the whole object,
+  wherever the belief holds it, is in reach, and the same action means the same place
+  relative to the object the belief holds.
 * ``a[4]``: the hand's roll about the motion, ``pi a[4]``.
 
 The touching surface is the env's ``surface`` ("tips" or "palm"). The move sweeps the
@@ -27,9 +29,13 @@ from gymnasium import spaces
 
 from nbt_envs.actions import POKE_SURFACES, TouchAction, poke
 from nbt_envs.candidates import backed_off
+from nbt_envs.geometry import projected_extent
 from nbt_envs.ondemand import TouchModels
 
 ACTION_DIM = 5
+PART_LIMIT = 0.25
+"""A primitive bounded by a sphere at least this wide (m) is the scene the object stands in
+(the table, the door's slab), not a part of the object the aim spans."""
 SUPPORT_MASS = 1e-9
 """Cells below this probability are outside the belief's support (the back-off's box)."""
 
@@ -75,6 +81,7 @@ class ContinuousTouches:
         self.e1, self.e2 = _frame(self.h)
         t = inference.tables
         self.clear = [p for model in t.prims for p in model]
+        self.body = [p for p in self.clear if p.bound < PART_LIMIT]     # no table, no door
         self.models = TouchModels(t, inference.measurement, inference.n_models, hand)
 
     def direction(self, a: np.ndarray) -> np.ndarray:
@@ -90,13 +97,20 @@ class ContinuousTouches:
         d = self.direction(a)
         u, v = _frame(d)
         mean, cov = belief.mean(), belief.covariance()
-        floor = self.inference.tables.spacing
-        s = [max(2.0 * float(np.sqrt(max(w @ cov @ w, 0.0))), floor) for w in (u, v)]
+        s = [self.extent(w) + 2.0 * float(np.sqrt(max(w @ cov @ w, 0.0))) for w in (u, v)]
         target = self.inference.origin + mean + a[2] * s[0] * u + a[3] * s[1] * v
         cand = poke("continuous", self.surface, target, d, self.spec.half_width,
                     float(np.pi * a[4]), hand=self.hand)
         cand = backed_off(cand, self.clear, self.hand, self._support_box(belief))
         return cand, self.models.model(cand)
+
+    def extent(self, w: np.ndarray) -> float:
+        """The object's half-extent (m) along unit ``w`` about its reference point (every
+        model's primitives below :data:`PART_LIMIT`), at least one grid cell."""
+        o = self.inference.origin
+        far = max(abs(float((p.pos - o) @ w)) + float(projected_extent(p, w[None])[0])
+                  for p in self.body)
+        return max(far, self.inference.tables.spacing)
 
     def _support_box(self, belief) -> np.ndarray:
         pts = self.inference.points[belief.position_marginal().ravel() > SUPPORT_MASS]

@@ -103,7 +103,7 @@ class DoorHandleEnv(TouchEnv):
       contact; "dynamic" steps MuJoCo all the way, the reference the fast touch is
       tested against (same stop step, contact and object motion).
     * ``continuous`` (False): True makes the action a ``Box(-1, 1, (5,))`` poke relative
-      to the belief (approach direction, aim across it scaled to the belief's spread,
+      to the belief (approach direction, aim across it over the object and the belief's spread,
       roll; :mod:`nbt_envs.envs._continuous`), its model computed on demand, never
       masked; ``touch_surface`` ("tips" or "palm") the surface it pokes with.
       ``info["action_mask"]`` is then the templates' (for agents that use them as
