@@ -8,6 +8,20 @@ from nbt_envs.envs.base import as_touch_env
 from nbt_envs.information import InformationGain
 
 
+def _gamma_and_reading(base, gamma, tactile) -> tuple[float, bool]:
+    """The cost weight (default: the env's ``gamma``) and whether the whole reading is
+    scored (default: the task's :attr:`~nbt_envs.task.TaskSpec.nbt_reading`), checked."""
+    if gamma is not None and not (isinstance(gamma, (int, float))
+                                  and not isinstance(gamma, bool) and gamma >= 0
+                                  and np.isfinite(gamma)):
+        raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
+    if tactile is None:
+        tactile = base.spec_task.nbt_reading == "whole"
+    elif not isinstance(tactile, (bool, np.bool_)):
+        raise ValueError(f"tactile must be True, False or None, got {tactile!r}")
+    return (base.gamma if gamma is None else float(gamma)), bool(tactile)
+
+
 class NBTAgent:
     """Greedy information-gain agent over the env's candidates and belief.
 
@@ -31,17 +45,8 @@ class NBTAgent:
     def __init__(self, env, seed: int | None = None, gamma: float | None = None,
                  tactile: bool | None = None):
         base = as_touch_env(env)
-        if gamma is not None and not (isinstance(gamma, (int, float))
-                                      and not isinstance(gamma, bool) and gamma >= 0
-                                      and np.isfinite(gamma)):
-            raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
-        if tactile is None:
-            tactile = base.spec_task.nbt_reading == "whole"
-        elif not isinstance(tactile, (bool, np.bool_)):
-            raise ValueError(f"tactile must be True, False or None, got {tactile!r}")
-        self.tactile = bool(tactile)
         self.env = base
-        self.gamma = base.gamma if gamma is None else float(gamma)
+        self.gamma, self.tactile = _gamma_and_reading(base, gamma, tactile)
         self.seed = seed
         self._ig = InformationGain(base.inference, tactile=self.tactile)   # once per env
         self._scores = np.zeros(len(base.candidates))
@@ -86,16 +91,8 @@ class ContinuousNBTAgent:
         self.samples = check_int("samples", samples, 2, 10_000)
         self.iterations = check_int("iterations", iterations, 1, 100)
         self.elite = check_int("elite", elite, 1, self.samples)
-        if gamma is not None and not (isinstance(gamma, (int, float))
-                                      and not isinstance(gamma, bool) and gamma >= 0
-                                      and np.isfinite(gamma)):
-            raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
-        if tactile is None:
-            tactile = base.spec_task.nbt_reading == "whole"
-        elif not isinstance(tactile, (bool, np.bool_)):
-            raise ValueError(f"tactile must be True, False or None, got {tactile!r}")
-        self.env, self.tactile = base, bool(tactile)
-        self.gamma = base.gamma if gamma is None else float(gamma)
+        self.env = base
+        self.gamma, self.tactile = _gamma_and_reading(base, gamma, tactile)
         self.rng = np.random.default_rng(seed)
         self._igs: dict = {}
         self.last_score = float("nan")
