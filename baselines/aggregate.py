@@ -115,6 +115,18 @@ def iqm(scores: np.ndarray) -> float:
     return np.mean(np.partition(a, (low, high - 1))[low:high])
 
 
+def score_distribution(scores: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+    """The fraction of runs (over runs and tasks) scoring above each threshold: rliable's
+    ``score_distributions`` (``np.mean(scores > tau)`` per ``tau``) in one pass. The counts
+    are integers, exact in float64, so the fractions are the same bits (tested); rliable's
+    ``np.vectorize`` made it most of a profile bootstrap's time."""
+    a = np.asarray(scores, dtype=float).ravel()
+    t = np.asarray(thresholds, dtype=float)
+    if a.size == 0:
+        return np.full(t.shape, np.nan)
+    return np.count_nonzero(a[:, None] > t.ravel()[None, :], axis=0).reshape(t.shape) / a.size
+
+
 def aggregates(matrices: dict, reps: int = REPS, seed: int = SEED) -> list[dict]:
     """The rows of ``aggregate.csv``: per agent, every :data:`ESTIMATES` pair with its 95%
     stratified-bootstrap interval (rliable's ``get_interval_estimates``, percentile)."""
@@ -148,15 +160,13 @@ def profiles(matrices: dict, max_touches: int, reps: int = REPS, seed: int = SEE
     """Per agent, the fraction of runs that succeed within tau touches for tau = 0 ..
     ``max_touches``, with its 95% interval: ``{agent: (taus, profile, low, high)}``."""
     _require()
-    from rliable import library as rly
-
     taus = np.arange(max_touches + 1)
     thresholds = -taus - 0.5
     data = {a: np.where(m["success"] > 0, -m["touches"], -np.inf) for a, m in matrices.items()}
     if not data:
         return {}
     point, ci = interval_estimates(
-        data, lambda x: rly.score_distributions(x, thresholds), reps, seed)
+        data, lambda x: score_distribution(x, thresholds), reps, seed)
     return {a: (taus, point[a], ci[a][0], ci[a][1]) for a in data}
 
 

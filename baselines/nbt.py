@@ -73,7 +73,7 @@ class ContinuousNBTAgent:
     the cross-entropy method over the ``Box(-1, 1, (5,))`` action.
 
     Each iteration draws ``samples`` actions from a Gaussian (its mean at the last best,
-    the first at a straight approach aimed at the belief's mean), truncated to the box,
+    the first at a straight approach aimed at the belief's mean), clipped to the box,
     scores each by the exact IG of its on-demand model (:class:`InformationGain` of
     :mod:`nbt_envs.ondemand`'s model, the stop alone or the whole reading as
     :class:`NBTAgent`'s ``tactile``), and refits the Gaussian to the ``elite`` best;
@@ -104,7 +104,7 @@ class ContinuousNBTAgent:
         """IG (bits) less ``gamma`` x path length of the touch ``action`` at the env's
         belief."""
         env = self.env
-        cand, model = env._continuous.touch(action, env.belief)
+        cand, model = env.continuous_touch(action)
         ig = self._igs.get(id(model))
         if ig is None or ig[0] is not model:
             ig = (model, InformationGain(model, tactile=self.tactile))

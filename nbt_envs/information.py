@@ -480,7 +480,7 @@ def reference_information_gain(model, belief, a: int, tactile: bool = False) -> 
     """IG (bits) of candidate ``a`` of ``model`` for ``belief``, by the definition: loops
     over outcomes (stop steps; with ``tactile``, stop steps x reading classes), the
     posterior of each by Bayes' rule (:func:`reading_likelihood`), the expected KL from the
-    prior."""
+    prior (a plain sum over the cells)."""
     T = model.candidates[a].T
     b = np.array(_probabilities(belief))
     classes = [None] if not tactile else list(range(int(model.tables.n_readings[a])))
@@ -492,9 +492,7 @@ def reference_information_gain(model, belief, a: int, tactile: bool = False) -> 
             if p_o <= 0:
                 continue
             post = b * lik / p_o
-            kl = 0.0
-            for pc, bc in zip(post, b, strict=True):
-                if pc > 0:
-                    kl += pc * math.log(pc / bc)
+            on = post > 0                           # 0 log 0 = 0
+            kl = float(np.sum(post[on] * np.log(post[on] / b[on])))
             expected += p_o * kl
     return expected / _LN2

@@ -65,6 +65,21 @@ def test_the_iqm_is_rliables_bit_for_bit():
     assert agg.iqm(x) == pytest.approx(np.sort(x.ravel())[30:90].mean(), rel=1e-14)
 
 
+def test_the_score_distribution_is_rliables_bit_for_bit():
+    from rliable import library as rly
+    rng = np.random.default_rng(5)
+    thresholds = -np.arange(11) - 0.5
+    for shape in [(1, 1), (3, 1), (7, 4), (30, 4), (50, 3)]:
+        touches = rng.integers(0, 11, shape).astype(float)
+        for x in (-touches, np.where(rng.random(shape) < 0.7, -touches, -np.inf),
+                  rng.normal(size=shape) * 4):
+            got = agg.score_distribution(x, thresholds)
+            assert got.tobytes() == np.asarray(rly.score_distributions(x, thresholds)).tobytes()
+    # And by the definition: a count per threshold.
+    x = -rng.integers(0, 11, (20, 4)).astype(float)
+    assert agg.score_distribution(x, np.array([-2.5]))[0] == (x > -2.5).sum() / 80
+
+
 def test_profile_counts_successes_within_tau_touches():
     rng = np.random.default_rng(2)
     eps = _episodes(rng, {"x": (0.7, 3.0)}, TASKS, 25)

@@ -85,6 +85,29 @@ def test_same_seed_same_episode_and_a_pickle_steps_on_as_the_original():
     assert a[1] == b[1] and a[4]["entropy_bits"] == b[4]["entropy_bits"]
 
 
+def test_continuous_touch_is_what_a_step_executes_and_changes_nothing():
+    env = gym.make(DOOR, continuous=True).unwrapped
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.continuous_touch(np.zeros(5))
+    env.reset(seed=4)
+    a = _actions(9, 1)[0]
+    log = env.belief.log.copy()
+    cand, model = env.continuous_touch(a)
+    np.testing.assert_array_equal(env.belief.log, log)
+    assert env.touches == 0 and env.steps == 0
+    again, same = env.continuous_touch(a)
+    assert same is model and again.name == cand.name        # the model is kept, not rebuilt
+    np.testing.assert_array_equal(again.positions, cand.positions)
+    prior = Belief(env.inference.axes, env.n_models)
+    prior.assign(log, np.array(env.belief.probs))
+    env.step(a)                                   # the step's update is that model's
+    model.update(prior, 0, env.last_reading.measurement())
+    np.testing.assert_array_equal(prior.log, env.belief.log)
+    with pytest.raises(ValueError, match="continuous_touch is for an env made with "
+                                         "continuous=True"):
+        gym.make(DOOR).unwrapped.continuous_touch(np.zeros(5))
+
+
 @pytest.mark.parametrize("action", [np.zeros(4), np.full(5, 1.5), [0, 0, np.nan, 0, 0],
                                     "poke", 3, None])
 def test_a_bad_continuous_action_is_named_and_changes_nothing(action):
@@ -127,7 +150,7 @@ def test_continuous_nbt_scores_a_touch_by_its_information_gain_by_definition(tac
     env.step(_actions(3, 1)[0])                   # a belief that is not the prior
     agent = ContinuousNBTAgent(env, seed=0, tactile=tactile, gamma=0.0)
     for a in _actions(4, 3):
-        _, model = base._continuous.touch(a, base.belief)
+        _, model = base.continuous_touch(a)
         want = reference_information_gain(model, base.belief, 0, tactile=tactile)
         assert agent.score(a) == pytest.approx(want, rel=1e-9, abs=1e-12)
 

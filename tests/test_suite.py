@@ -37,6 +37,27 @@ class TestMugCup(_Conformance, unittest.TestCase):
     TASK = "mug_cup"
 
 
+class _ContinuousConformance(test_utils.EnvironmentTestMixin):
+    TASK = ""
+
+    def make_object_under_test(self):
+        return suite.load(self.TASK, seed=0, continuous=True, max_touches=3)
+
+    def make_action_sequence(self):
+        # Random pokes in the Box, long enough to end several episodes of 3 touches.
+        rng = np.random.default_rng(0)
+        for _ in range(10):
+            yield rng.uniform(-1, 1, 5).astype(np.float32)
+
+
+class TestDoorHandleContinuous(_ContinuousConformance, unittest.TestCase):
+    TASK = "door_handle"
+
+
+class TestMugCupContinuous(_ContinuousConformance, unittest.TestCase):
+    TASK = "mug_cup"
+
+
 def test_physics_is_dm_controls_live_view_of_the_scene():
     env = suite.load("mug_cup", seed=1, action_set="paper")
     ts = env.reset()
