@@ -4,21 +4,27 @@ An agent is ``Agent(env, seed=..., **options)`` with ``act(obs, info) -> int`` a
 ``reset()``. ``nbt`` (:class:`baselines.nbt.NBTAgent`), ``planner``
 (:class:`baselines.planning.PlannerAgent`), ``random`` and ``scripted``
 (:mod:`baselines.simple`) need nothing else; the learned comparators
-(:data:`baselines.rl.ALGOS`) load a trained model.
+(:data:`baselines.rl.ALGOS`) load a trained model, as do the continuous learners
+(:data:`baselines.rl.CONTINUOUS_ALGOS`, on an env made with ``continuous=True``).
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 
-from baselines.rl import ALGOS
+from baselines.rl import ALGOS, CONTINUOUS_ALGOS
 from nbt_envs.metrics import run_episode
 
 SIMPLE: tuple[str, ...] = ("nbt", "planner", "random", "scripted")
 """Agents that need no model."""
 LEARNED: tuple[str, ...] = ALGOS
 """The learned comparators (one per Stable-Baselines3 algorithm)."""
-AGENTS: tuple[str, ...] = (*SIMPLE, *LEARNED)
+CONTINUOUS_LEARNED: tuple[str, ...] = CONTINUOUS_ALGOS
+"""The learners of the continuous touches (SAC, TQC, CrossQ): a model zip from
+``nbt-bench train``, no shipped one."""
+COMPARED: tuple[str, ...] = (*SIMPLE, *LEARNED)
+"""The agents ``nbt-bench compare`` runs on the discrete touches (the shipped ones)."""
+AGENTS: tuple[str, ...] = (*COMPARED, *CONTINUOUS_LEARNED)
 
 
 READINGS = ("task", "contact", "whole")
@@ -33,13 +39,14 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
     :data:`READINGS`; the other agents ignore it)."""
     if reading not in READINGS:
         raise ValueError(f"reading must be one of {READINGS}, got {reading!r}")
-    if name in LEARNED:
+    if name in LEARNED or name in CONTINUOUS_LEARNED:
         from baselines.rl import RLAgent
         if model is None:
             raise ValueError(f"agent {name!r} needs --model PATH (a zip from nbt-bench train)")
         return RLAgent(env, name, model, seed=seed, trusted=trusted)
     if model is not None:
-        raise ValueError(f"agent {name!r} takes no model (only {', '.join(LEARNED)} do), "
+        raise ValueError(f"agent {name!r} takes no model (only "
+                         f"{', '.join((*LEARNED, *CONTINUOUS_LEARNED))} do), "
                          f"got {model!r}")
     if name == "nbt":
         from baselines.nbt import NBTAgent

@@ -21,9 +21,9 @@ import gymnasium as gym
 import numpy as np
 
 import nbt_envs
-from baselines.agents import AGENTS, LEARNED, make_agent
+from baselines.agents import AGENTS, COMPARED, CONTINUOUS_LEARNED, LEARNED, make_agent
 from baselines.io import StagedOutput, check_writable_file, write_file_atomically
-from baselines.rl import LOADABLE
+from baselines.rl import LOADABLE, TRAINABLE
 
 
 class _Help(argparse.HelpFormatter):
@@ -305,9 +305,13 @@ def _run_into(args, out: Path) -> None:
     if args.no_reaim:
         kwargs["reaim"] = False
     if args.continuous:
-        if args.agent not in ("nbt", "random"):
-            raise ValueError(f"--continuous runs nbt or random, not {args.agent!r}")
+        if args.agent not in ("nbt", "random", *CONTINUOUS_LEARNED):
+            raise ValueError(f"--continuous runs nbt, random or "
+                             f"{', '.join(CONTINUOUS_LEARNED)}, not {args.agent!r}")
         kwargs["continuous"] = True
+    elif args.agent in CONTINUOUS_LEARNED:
+        raise ValueError(f"agent {args.agent!r} acts on the continuous touches: add "
+                         "--continuous")
     if args.video:
         try:
             import moviepy  # noqa: F401
@@ -326,13 +330,18 @@ def _run_into(args, out: Path) -> None:
                              "are for the generated action set")
         model = str(model_path(args.agent, args.env))
         print(f"using the shipped model {model}")
-    if args.trust_model and args.agent not in LEARNED:
+    if args.trust_model and args.agent not in (*LEARNED, *CONTINUOUS_LEARNED):
         raise ValueError(f"--trust-model is for the learned agents, not {args.agent!r}")
     reading = _reading(args)
     if reading != "task" and args.agent != "nbt":
         raise ValueError(f"--reading / --whole-reading are for the nbt agent, not "
                          f"{args.agent!r}")
-    if args.continuous:
+    if args.agent in CONTINUOUS_LEARNED:
+        if model is None:
+            raise ValueError(f"agent {args.agent!r} needs --model PATH (a zip from nbt-bench "
+                             "train): no continuous learner is shipped")
+        agent = make_agent(args.agent, env, args.seed, model, trusted=args.trust_model)
+    elif args.continuous:
         from baselines.nbt import ContinuousNBTAgent
         from baselines.simple import ContinuousRandomAgent
         tactile = None if reading == "task" else reading == "whole"
@@ -394,7 +403,7 @@ def cmd_compare(args) -> int:
     episodes = args.episodes if args.episodes is not None else (3 if args.quick else 30)
     max_touches = args.max_touches if args.max_touches is not None else \
         (5 if args.quick else None)
-    agents = args.agents or list(AGENTS)
+    agents = args.agents or list(COMPARED)
     tasks = args.tasks or list(cmp.task_ids())
     total = episodes * len(tasks) * len(agents)
     _check_reference(args, episodes, max_touches)
@@ -701,8 +710,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record the first episode as an MP4 into <out>/video (needs moviepy)")
     r.set_defaults(func=cmd_run)
     t = sub.add_parser("train", help="train an SB3 comparator")
-    t.add_argument("--algo", choices=LEARNED, required=True,
-                   help="the algorithm (hyperparameters from baselines/zoo/<algo>.yml)")
+    t.add_argument("--algo", choices=TRAINABLE, required=True,
+                   help="the algorithm (hyperparameters from baselines/zoo/<algo>.yml; "
+                        f"{', '.join(CONTINUOUS_LEARNED)} train on the continuous touches)")
     t.add_argument("--env", type=_env_id, required=True, help=f"a registered task: {ids}")
     t.add_argument("--steps", type=_positive_int, default=None,
                    help="training steps (default: the shipped budget, n_timesteps in the "
@@ -738,7 +748,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(e.g. ray://head:10001 or auto), or on a local Ray of --workers "
                         "CPUs when no address is given; the same results (needs the ray "
                         "extra)")
-    c.add_argument("--agents", nargs="+", choices=AGENTS, default=None,
+    c.add_argument("--agents", nargs="+", choices=COMPARED, default=None,
                    help="agents to run (default: all)")
     c.add_argument("--tasks", nargs="+", type=_env_id, default=None,
                    help="tasks to run (default: every benchmark task)")
@@ -766,7 +776,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="instead of --agent: a model zip trained as the comparators are "
                         "(nbt-bench train, or RL Zoo with baselines/zoo's files), loaded "
                         "as weights only; needs --algo")
-    e.add_argument("--algo", choices=LOADABLE, default=None,
+    e.add_argument("--algo", choices=[a for a in LOADABLE if a not in CONTINUOUS_LEARNED],
+                   default=None,
                    help="the algorithm of --model (the comparators', or A2C, TRPO, QR-DQN "
                         "on BeliefFeatures)")
     e.add_argument("--name", default="yours", help="the agent's label in the tables")

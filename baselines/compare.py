@@ -99,14 +99,14 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     for ``train_steps`` steps each (default: :func:`shipped_steps`, the shipped budgets:
     hours of CPU), and compare those.
 
-    ``agents`` / ``tasks``: a subset of :data:`baselines.agents.AGENTS` / of the benchmark's
+    ``agents`` / ``tasks``: a subset of :data:`baselines.agents.COMPARED` / of the benchmark's
     tasks (default all); ``action_set``: the candidates (the learned comparators exist for
     the generated ones only); ``reading``: what NBT scores
     (:data:`baselines.agents.READINGS`); ``reaim=False``: the candidates stay aimed at the
     prior's mean (the env's ``reaim``; the learned comparators are trained with
     re-aiming)."""
-    from baselines.agents import AGENTS
-    agents = list(AGENTS) if agents is None else _subset("agents", agents, AGENTS)
+    from baselines.agents import COMPARED
+    agents = list(COMPARED) if agents is None else _subset("agents", agents, COMPARED)
     tasks = list(task_ids()) if tasks is None else _subset(
         "tasks", [task.get(t).id for t in tasks], task_ids())
     if action_set not in ("generated", "paper"):

@@ -84,9 +84,14 @@ def model_factory(algo: str, model: str | Path) -> Callable:
     algorithm (``algo`` one of :data:`baselines.rl.LOADABLE`) trained on the comparators'
     observation wrappers: an :class:`baselines.rl.RLAgent` per task, its weights read
     without unpickling. The file is checked here, before any episode."""
-    from baselines.rl import LOADABLE, RLAgent
-    if algo not in LOADABLE:
-        raise ValueError(f"algo must be one of {', '.join(LOADABLE)}, got {algo!r}")
+    from baselines.rl import LOADABLE, RLAgent, is_continuous
+    discrete = [a for a in LOADABLE if not is_continuous(a)]
+    if is_continuous(algo):
+        raise ValueError(f"algo {algo!r} acts on the continuous touches, and the protocol is "
+                         "the discrete one: nbt-bench run --continuous --agent "
+                         f"{algo} --model PATH scores it")
+    if algo not in discrete:
+        raise ValueError(f"algo must be one of {', '.join(discrete)}, got {algo!r}")
     path = Path(model)
     if not path.is_file():
         raise ValueError(f"model file {str(path)!r} does not exist")

@@ -4,7 +4,11 @@
   uses, summarised);
 * ``maskable_ppo``: the same, with ``action_masks()`` (sb3-contrib's MaskablePPO);
 * ``recurrent_ppo``: on the raw readings (the latest reading and the action that took
-  it, :class:`~nbt_envs.wrappers.ReadingAndAction`), an LSTM policy keeping the history.
+  it, :class:`~nbt_envs.wrappers.ReadingAndAction`), an LSTM policy keeping the history;
+* ``sac``, ``tqc``, ``crossq`` (:data:`CONTINUOUS_ALGOS`): the off-policy continuous-control
+  learners (SAC from Stable-Baselines3, TQC and CrossQ from sb3-contrib) on the envs'
+  continuous touches (``continuous=True``: a ``Box(5)`` poke relative to the belief), on
+  :class:`~nbt_envs.wrappers.BeliefFeatures`.
 
 They train on :class:`~nbt_envs.wrappers.EntropyReward` (entropy reduction minus 0.5 bit
 per touch, which telescopes). Their hyperparameters, wrappers and budgets are RL Zoo
@@ -33,8 +37,13 @@ from nbt_envs.task import ENV_REVISION
 from nbt_envs.wrappers import BeliefFeatures, ReadingAndAction
 
 ALGOS: tuple[str, ...] = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
-"""The learned comparators, by algorithm (the one list: the command line and
-``nbt-bench compare`` read it)."""
+"""The learned comparators on the discrete touches, by algorithm (the one list: the
+command line and ``nbt-bench compare`` read it)."""
+CONTINUOUS_ALGOS: tuple[str, ...] = ("sac", "tqc", "crossq")
+"""The learners of the continuous touches: they train and act on an env made with
+``continuous=True`` (:func:`make_env` makes it so)."""
+TRAINABLE: tuple[str, ...] = (*ALGOS, *CONTINUOUS_ALGOS)
+"""Every algorithm :func:`train` trains from a file of :mod:`baselines.zoo`."""
 
 
 def _require():
@@ -46,20 +55,27 @@ def _require():
                          'pip install ".[rl]"') from None
 
 
-LOADABLE: tuple[str, ...] = (*ALGOS, "a2c", "trpo", "qrdqn")
+LOADABLE: tuple[str, ...] = (*ALGOS, "a2c", "trpo", "qrdqn", *CONTINUOUS_ALGOS)
 """The algorithms whose model zips :class:`RLAgent` loads (weights only): the comparators'
-and the other discrete-action ones of Stable-Baselines3 and sb3-contrib, each trained on
-:class:`~nbt_envs.wrappers.BeliefFeatures` (RecurrentPPO on
-:class:`~nbt_envs.wrappers.ReadingAndAction`), as :func:`features` says."""
+and the other discrete-action ones of Stable-Baselines3 and sb3-contrib, and the
+continuous learners, each trained on :class:`~nbt_envs.wrappers.BeliefFeatures`
+(RecurrentPPO on :class:`~nbt_envs.wrappers.ReadingAndAction`), as :func:`features`
+says."""
 
 
-def _algo_class(algo: str, allowed: tuple[str, ...] = ALGOS):
+def is_continuous(algo: str) -> bool:
+    """Whether ``algo`` acts on the continuous touches (:data:`CONTINUOUS_ALGOS`)."""
+    return algo in CONTINUOUS_ALGOS
+
+
+def _algo_class(algo: str, allowed: tuple[str, ...] = TRAINABLE):
     _require()
     import sb3_contrib
     import stable_baselines3 as sb3
     classes = {"ppo": sb3.PPO, "dqn": sb3.DQN, "maskable_ppo": sb3_contrib.MaskablePPO,
                "recurrent_ppo": sb3_contrib.RecurrentPPO, "a2c": sb3.A2C,
-               "trpo": sb3_contrib.TRPO, "qrdqn": sb3_contrib.QRDQN}
+               "trpo": sb3_contrib.TRPO, "qrdqn": sb3_contrib.QRDQN, "sac": sb3.SAC,
+               "tqc": sb3_contrib.TQC, "crossq": sb3_contrib.CrossQ}
     if algo not in allowed:
         raise ValueError(f"unknown algo {algo!r}: choose from {', '.join(allowed)}")
     return classes[algo]
@@ -105,13 +121,25 @@ def make_env(algo: str, env_id: str, **env_kwargs) -> gym.Env:
     """The training env of ``algo``: the task, the wrappers of its hyperparameter file
     (the training reward, :class:`~nbt_envs.wrappers.EntropyReward`, and the features),
     then SB3's Monitor. MaskablePPO reads the masks through the wrappers
-    (``env.get_wrapper_attr("action_masks")``), as RL Zoo's env would give them."""
+    (``env.get_wrapper_attr("action_masks")``), as RL Zoo's env would give them. The
+    continuous learners get the continuous touches (``continuous=True``), the others the
+    discrete ones."""
     _require()
     from stable_baselines3.common.monitor import Monitor
 
     from baselines.zoo import wrap
-    return Monitor(wrap(gym.make(task_id(env_id), **env_kwargs),
+    return Monitor(wrap(gym.make(task_id(env_id), **env_keywords(algo, env_kwargs)),
                         config(algo, env_id).get("env_wrapper")))
+
+
+def env_keywords(algo: str, env_kwargs: dict) -> dict:
+    """``env_kwargs`` with the action space ``algo`` acts on (``continuous``), or a
+    ``ValueError`` where they ask for the other one."""
+    want = is_continuous(algo)
+    if "continuous" in env_kwargs and env_kwargs["continuous"] is not want:
+        raise ValueError(f"{algo} acts on the {'continuous' if want else 'discrete'} "
+                         f"touches, got continuous={env_kwargs['continuous']!r}")
+    return {**env_kwargs, "continuous": True} if want else dict(env_kwargs)
 
 
 def plateau(curve: list[dict], window: float = 0.2, tolerance: float | None = None,
@@ -219,6 +247,7 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
     cls = _algo_class(algo)
     env_id = task_id(env_id)
     cfg = config(algo, env_id)
+    env_kwargs = env_keywords(algo, env_kwargs)
     steps = int(cfg["n_timesteps"]) if steps is None else steps
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
@@ -402,9 +431,12 @@ _POLICY_MODULES = {"ppo": "stable_baselines3.common.policies",
                    "recurrent_ppo": "sb3_contrib.common.recurrent.policies",
                    "a2c": "stable_baselines3.common.policies",
                    "trpo": "stable_baselines3.common.policies",
-                   "qrdqn": "sb3_contrib.qrdqn.policies"}
+                   "qrdqn": "sb3_contrib.qrdqn.policies",
+                   "sac": "stable_baselines3.sac.policies",
+                   "tqc": "sb3_contrib.tqc.policies",
+                   "crossq": "sb3_contrib.crossq.policies"}
 _POLICY_KWARGS = ("lstm_hidden_size", "n_lstm_layers", "net_arch", "shared_lstm",
-                  "enable_critic_lstm", "n_quantiles")
+                  "enable_critic_lstm", "n_quantiles", "n_critics", "use_sde")
 """The policy keywords a model file may set (plain JSON values only)."""
 _TRAINING_KWARGS = ("optimizer_class", "optimizer_kwargs")
 """Policy keywords of training alone (A2C's RMSprop), left out unread: acting needs no
@@ -431,7 +463,8 @@ def _check_member_sizes(path: Path, z) -> None:
                              "of this benchmark may have")
 
 
-def _check_policy_kwargs(path: Path, kwargs: dict, n_in: int, n_out: int) -> None:
+def _check_policy_kwargs(path: Path, kwargs: dict, n_in: int, n_out: int,
+                         continuous: bool = False) -> None:
     """Each keyword of ``kwargs`` (already limited to :data:`_POLICY_KWARGS`) a plain value
     in range, and the network they describe within :data:`MODEL_LIMITS`."""
     width, layers = MODEL_LIMITS["width"], MODEL_LIMITS["layers"]
@@ -465,8 +498,13 @@ def _check_policy_kwargs(path: Path, kwargs: dict, n_in: int, n_out: int) -> Non
                                     or not 1 <= nq <= 1000):
         raise ValueError(f"model {str(path)!r}: policy keyword n_quantiles must be an "
                          f"integer in [1, 1000], got {nq!r}")
+    nc = kwargs.get("n_critics", 1)
+    if "n_critics" in kwargs and (not isinstance(nc, int) or isinstance(nc, bool)
+                                  or not 1 <= nc <= 10):
+        raise ValueError(f"model {str(path)!r}: policy keyword n_critics must be an "
+                         f"integer in [1, 10], got {nc!r}")
     n_out = n_out * nq
-    for key in ("shared_lstm", "enable_critic_lstm"):
+    for key in ("shared_lstm", "enable_critic_lstm", "use_sde"):
         if key in kwargs and not isinstance(kwargs[key], bool):
             raise ValueError(f"model {str(path)!r}: policy keyword {key} must be true or "
                              f"false, got {kwargs[key]!r}")
@@ -474,10 +512,14 @@ def _check_policy_kwargs(path: Path, kwargs: dict, n_in: int, n_out: int) -> Non
     # LSTM's four gates per layer (actor and critic), the heads.
     first = lstm or n_in
     total = 2 * 4 * lstm * (n_in + lstm + 2) * nl if lstm else 0
+    # An off-policy learner's actor, critics and their targets: each critic also reads the
+    # action (counted at every branch: an upper estimate).
+    copies, extra = (1 + 2 * (nc if "n_critics" in kwargs else 2), n_out) if continuous \
+        else (1, 0)
     for widths in branches or [[64, 64]]:
-        dims = [first, *widths]
-        total += sum((a + 1) * b for a, b in itertools.pairwise(dims))
-        total += (dims[-1] + 1) * (n_out + 1)
+        dims = [first + extra, *widths]
+        total += copies * sum((a + 1) * b for a, b in itertools.pairwise(dims))
+        total += copies * (dims[-1] + 1) * (n_out + 1)
     if total > MODEL_LIMITS["parameters"]:
         raise ValueError(f"model {str(path)!r}: its policy keywords describe about {total:,} "
                          f"parameters, more than the {MODEL_LIMITS['parameters']:,} a model of "
@@ -488,15 +530,19 @@ def _policy_class(algo: str):
     _require()
     import sb3_contrib.common.maskable.policies as maskable
     import sb3_contrib.common.recurrent.policies as recurrent
+    from sb3_contrib.crossq.policies import CrossQPolicy
     from sb3_contrib.qrdqn.policies import QRDQNPolicy
+    from sb3_contrib.tqc.policies import TQCPolicy
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.dqn.policies import DQNPolicy
+    from stable_baselines3.sac.policies import SACPolicy
     if algo not in LOADABLE:
         raise ValueError(f"unknown algo {algo!r}: choose from {', '.join(LOADABLE)}")
     return {"ppo": ActorCriticPolicy, "dqn": DQNPolicy,
             "maskable_ppo": maskable.MaskableActorCriticPolicy,
             "recurrent_ppo": recurrent.RecurrentActorCriticPolicy,
-            "a2c": ActorCriticPolicy, "trpo": ActorCriticPolicy, "qrdqn": QRDQNPolicy}[algo]
+            "a2c": ActorCriticPolicy, "trpo": ActorCriticPolicy, "qrdqn": QRDQNPolicy,
+            "sac": SACPolicy, "tqc": TQCPolicy, "crossq": CrossQPolicy}[algo]
 
 
 def load_policy(algo: str, path: str | Path, observation_space, action_space):
@@ -536,7 +582,8 @@ def load_policy(algo: str, path: str | Path, observation_space, action_space):
                                  f"take ({sorted(kwargs) if isinstance(kwargs, dict) else kwargs!r}"
                                  "); load it with --trust-model only if you trust the file")
             n_in = int(np.prod(observation_space.shape))
-            _check_policy_kwargs(path, kwargs, n_in, int(action_space.n))
+            _check_policy_kwargs(path, kwargs, n_in, _action_outputs(action_space),
+                                 is_continuous(algo))
             weights = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu",
                                  weights_only=True)
     except (zipfile.BadZipFile, OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
@@ -570,8 +617,23 @@ def load_policy(algo: str, path: str | Path, observation_space, action_space):
     return policy
 
 
+def _action_outputs(space) -> int:
+    # The policy's outputs per action: one per discrete action, a mean and a log std per
+    # dimension of a Box.
+    return int(space.n) if isinstance(space, gym.spaces.Discrete) \
+        else 2 * int(np.prod(space.shape))
+
+
+def _same_space(a, b) -> bool:
+    if isinstance(a, gym.spaces.Discrete) or isinstance(b, gym.spaces.Discrete):
+        return isinstance(a, gym.spaces.Discrete) and isinstance(b, gym.spaces.Discrete) \
+            and int(a.n) == int(b.n)
+    return a.shape == b.shape
+
+
 class RLAgent:
-    """A trained comparator of the shared agent interface: ``act(obs, info) -> int``.
+    """A trained comparator of the shared agent interface: ``act(obs, info) -> int`` (a
+    continuous learner's: the ``Box`` action, float32).
 
     ``model`` is a path to a zip saved by :func:`train`, loaded by :func:`load_policy`
     (weights and plain data: a crafted file cannot run code). ``trusted=True`` loads it
@@ -587,16 +649,20 @@ class RLAgent:
             raise ValueError(f"model file {str(path)!r} is a folder, not a model zip")
         if not path.is_file():
             raise ValueError(f"model file {str(path)!r} does not exist")
+        if is_continuous(algo) != bool(getattr(base, "continuous", False)):
+            raise ValueError(f"{algo} acts on an env made with continuous="
+                             f"{is_continuous(algo)}, got one with continuous="
+                             f"{bool(getattr(base, 'continuous', False))}")
         self.algo = algo
         self.env = base
         self.wrapper = features(algo, base)
         if trusted:
             loaded = cls.load(path, device="cpu")
             if loaded.observation_space.shape != self.wrapper.observation_space.shape \
-                    or loaded.action_space.n != base.action_space.n:
+                    or not _same_space(loaded.action_space, base.action_space):
                 raise ValueError(f"model {str(path)!r} was trained on another task or action "
                                  f"set (observation {loaded.observation_space.shape}, "
-                                 f"{loaded.action_space.n} actions)")
+                                 f"actions {loaded.action_space})")
             self.policy = loaded.policy
         else:
             self.policy = load_policy(algo, path, self.wrapper.observation_space,
@@ -622,5 +688,7 @@ class RLAgent:
             self._start = np.zeros((1,), dtype=bool)
         else:
             action, _ = self.policy.predict(feats, **kwargs)
+        if is_continuous(self.algo):
+            return np.asarray(action, dtype=np.float32).reshape(-1)
         self._last = int(action)
         return self._last

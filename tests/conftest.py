@@ -95,6 +95,9 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "tried(table, what): a reliability case, counted in "
                                        "the record of --reliability-record")
     config.stash[_ROWS] = {}
+    if config.getoption("--reliability-record") and config.option.markexpr == "not slow":
+        # The record counts every case, the slow ones too (the default run leaves them out).
+        config.option.markexpr = ""
 
 
 @pytest.fixture

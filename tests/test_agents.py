@@ -106,6 +106,38 @@ def test_a_short_training_saves_a_model_that_loads_and_evaluates(algo, tmp_path)
                 tmp_path / "model.zip")
 
 
+@pytest.mark.parametrize("algo", ["sac", pytest.param("tqc", marks=pytest.mark.slow),
+                                  pytest.param("crossq", marks=pytest.mark.slow)])
+def test_a_continuous_learner_trains_on_the_box_and_loads_weights_only(algo, tmp_path):
+    # SAC, TQC and CrossQ learn on the continuous touches (make_env makes the env so); the
+    # weights-only loader acts as Stable-Baselines3's own loader does.
+    pytest.importorskip("sb3_contrib")
+    from baselines.rl import RLAgent, make_env, train
+    res = train(algo, "nbt_envs/DoorHandle-v0", 120, 0, tmp_path, progress=False,
+                max_touches=3, validation_episodes=2, evaluations=2)
+    assert res["record"]["env_kwargs"] == {"max_touches": 3, "continuous": True}
+    assert res["curve"] and all(c["touches"] <= 3 for c in res["curve"])
+    assert make_env(algo, "DoorHandle-v0").action_space.shape == (5,)
+    env = gym.make("nbt_envs/DoorHandle-v0", continuous=True, max_touches=3)
+    mine, theirs = (RLAgent(env, algo, tmp_path / "model.zip", trusted=t) for t in (0, 1))
+    obs, info = env.reset(seed=1)
+    for _ in range(3):
+        a = mine.act(obs, info)
+        assert a.dtype == np.float32 and a.shape == (5,) and env.action_space.contains(a)
+        np.testing.assert_array_equal(a, theirs.act(obs, info))
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            break
+    m = run_episode(env, mine, seed=0)
+    assert 1 <= m.steps <= 3
+    with pytest.raises(ValueError, match="continuous=True, got one with continuous=False"):
+        RLAgent(gym.make("nbt_envs/DoorHandle-v0"), algo, tmp_path / "model.zip")
+    with pytest.raises(ValueError, match="acts on the continuous touches, got continuous=False"):
+        make_env(algo, "DoorHandle-v0", continuous=False)
+    with pytest.raises(ValueError, match="acts on the discrete touches, got continuous=True"):
+        make_env("ppo", "DoorHandle-v0", continuous=True)
+
+
 def test_training_record_and_plateau_verdicts(tmp_path):
     pytest.importorskip("sb3_contrib")
     import json

@@ -35,6 +35,12 @@ def test_bench_touch_prints_a_table_and_writes_json(tmp_path, capsys):
     (["run", "--env", "DoorHandle-v0", "--agent", "ppo", "--action-set", "paper"],
      "needs --model"),
     (["train", "--algo", "a2c", "--env", "DoorHandle-v0"], "invalid choice: 'a2c'"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "sac"], "continuous touches: add --continuous"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "sac", "--continuous"],
+     "no continuous learner is shipped"),
+    (["run", "--env", "DoorHandle-v0", "--agent", "ppo", "--continuous"],
+     "--continuous runs nbt, random or sac, tqc, crossq, not 'ppo'"),
+    (["evaluate", "--model", "x.zip", "--algo", "sac"], "invalid choice: 'sac'"),
 ])
 def test_bad_arguments_exit_nonzero_with_one_line(argv, needle):
     proc = subprocess.run([sys.executable, "-m", "baselines.cli", *argv], capture_output=True,

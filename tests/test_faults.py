@@ -89,6 +89,7 @@ def _one_whole_run(out):
     return seed
 
 
+@pytest.mark.slow                  # 20 processes started and killed: about a minute
 @pytest.mark.tried("faults", "SIGKILL while `nbt-bench run` writes its results")
 def test_killed_commands_leave_their_results_whole_or_absent(tmp_path, tally):
     # Real processes (a forked child would share tqdm's lock and could die holding it).

@@ -427,6 +427,7 @@ def test_bad_command_lines_fail_fast_with_one_line(argv, needle, tmp_path):
 
 # --- 7. results whole or absent -----------------------------------------------------------
 
+@pytest.mark.slow                  # a compare run per interrupt point: half a minute
 @pytest.mark.tried("faults", "KeyboardInterrupt while `compare` writes its files")
 def test_an_interrupted_compare_leaves_the_previous_results_whole(tmp_path, monkeypatch):
     from baselines import compare as cmp

@@ -22,7 +22,7 @@ from nbt_envs.wrappers import EntropyReward
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("algo", rl.ALGOS)
+@pytest.mark.parametrize("algo", rl.TRAINABLE)
 def test_every_task_has_hyperparameters_that_match_the_evaluation_features(algo):
     base = gym.make("nbt_envs/DoorHandle-v0").unwrapped
     for t in task.benchmark_tasks():
@@ -85,13 +85,16 @@ def test_the_kept_checkpoint_is_the_best_on_the_validation_episodes(tmp_path):
     ("baselines.zoo", "ppo_mask"),
     pytest.param("rl_zoo3.train", "ppo_lstm", marks=pytest.mark.slow),
     pytest.param("rl_zoo3.train", "ppo", marks=pytest.mark.slow),
-    pytest.param("rl_zoo3.train", "dqn", marks=pytest.mark.slow)])
+    pytest.param("rl_zoo3.train", "dqn", marks=pytest.mark.slow),
+    pytest.param("rl_zoo3.train", "sac", marks=pytest.mark.slow)])
 def test_rl_zoo_trains_from_the_files(tmp_path, module, algo):
     pytest.importorskip("rl_zoo3")
     cmd = [sys.executable, "-m", module, "--algo", algo, "--env", "nbt_envs/DoorHandle-v0",
            "--gym-packages", "nbt_envs", "-conf", str(ROOT / "baselines" / "zoo" / f"{algo}.yml"),
            "-n", "128", "--seed", "0", "--eval-freq", "64", "--eval-episodes", "2",
            "-f", str(tmp_path)]
+    if rl.is_continuous(algo):                 # the file's header: the env's keyword
+        cmd += ["--env-kwargs", "continuous:True"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-2000:]
     assert list(tmp_path.glob(f"{algo}/*/best_model.zip"))

@@ -1,0 +1,22 @@
+# RL Zoo hyperparameters of TQC on the nbt-envs tasks' continuous touches (the env's
+# continuous=True: a Box(5) poke relative to the belief): the one source of them.
+# `nbt-bench train --algo tqc` reads this file (and makes the env continuous); so does
+# RL Zoo, given the keyword:
+#   python -m rl_zoo3.train --algo tqc --env nbt_envs/DoorHandle-v0 --gym-packages nbt_envs \
+#       --env-kwargs continuous:True -conf baselines/zoo/tqc.yml --seed 0
+# Where the values come from: sb3-contrib's defaults, with RL Zoo's tqc.yml entry for Pendulum-v1 (learning_rate 1e-3);
+# buffer_size 50,000 as the DQN file's (an episode is at most a few dozen touches).
+# n_timesteps is the default budget, as the discrete learners' files. The wrappers are
+# the discrete learners': the training reward and the belief's features.
+nbt_envs/DoorHandle-v0: &tqc
+  n_timesteps: 10000
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 50000
+  env_wrapper:
+    - nbt_envs.wrappers.EntropyReward:
+        touch_cost: 0.5
+    - nbt_envs.wrappers.BeliefFeatures
+nbt_envs/Screwdriver-v0: *tqc
+nbt_envs/MugCup-v0: *tqc
+nbt_envs/MugCupYaw-v0: *tqc
