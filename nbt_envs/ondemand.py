@@ -16,6 +16,7 @@ within the resolution of it, is not computed twice. Never reads a simulation.
 from __future__ import annotations
 
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from nbt_envs.geometry import PartMotion, first_contact_reading
 from nbt_envs.hand import HandModel
 from nbt_envs.inference import InferenceModel, Tables
 from nbt_envs.sensing import MeasurementModel, quantize_travel
-from nbt_envs.tables import reading_classes
+from nbt_envs.tables import precompute_threads, reading_classes
 
 POSE_RESOLUTION = 1e-4
 """Two touches whose start and end positions (m), orientation quaternion and openings (m)
@@ -36,10 +37,21 @@ CACHE_SIZE = 64
 def touch_tables(tables: Tables, hand: HandModel, action: TouchAction) -> Tables:
     """The one-touch :class:`~nbt_envs.inference.Tables` of ``action`` over the grid of
     ``tables`` (its axes, models' primitives and origin): its first-contact travel and
-    reading classes for every cell and model, extent 0 (the touch is aimed as it is)."""
+    reading classes for every cell and model, extent 0 (the touch is aimed as it is). The
+    models are independent: a thread each, up to :func:`nbt_envs.tables.precompute_threads`
+    (the compiled kernels release the GIL; the models keep their order)."""
     if not isinstance(action, TouchAction):
         raise ValueError(f"action must be a TouchAction, got {type(action).__name__}")
-    got = [first_contact_reading(p, hand, action, tables.points) for p in tables.prims]
+
+    def one(prims):
+        return first_contact_reading(prims, hand, action, tables.points)
+
+    workers = min(precompute_threads(), len(tables.prims))
+    if workers > 1:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            got = list(pool.map(one, tables.prims))
+    else:
+        got = [one(p) for p in tables.prims]
     travel = np.concatenate([quantize_travel(u, action.T) for u, _ in got])
     reading = reading_classes(np.concatenate([c for _, c in got]))
     step = float(PartMotion.of(hand, action).lengths.max()) / (action.T - 1)

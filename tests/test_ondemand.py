@@ -108,3 +108,18 @@ def test_the_cache_keeps_the_recent_touches_and_computes_each_once():
         TouchModels(t, mm, spec.n_models, hand, size=0)
     with pytest.raises(ValueError, match="TouchAction"):
         touch_tables(t, hand, "poke")
+
+
+def test_the_models_threads_give_the_one_threads_tables(monkeypatch):
+    # The models of a touch are computed a thread each: the tables do not depend on it.
+    spec, t, hand, _ = _setup("screwdriver")
+    touch = poke("any", "tips", np.array(t.origin), np.array([0.3, -0.2, -1.0]),
+                 spec.half_width, 0.4, hand=hand)
+    got = []
+    for threads in ("1", "3"):
+        monkeypatch.setenv("NBT_ENVS_THREADS", threads)
+        one = touch_tables(t, hand, touch)
+        got.append((one.travel.copy(), one.reading.copy()))
+    np.testing.assert_array_equal(got[0][0], got[1][0])
+    np.testing.assert_array_equal(got[0][1], got[1][1])
+    assert len(got[0][0]) == spec.n_models * len(t.points) and spec.n_models > 3
