@@ -235,9 +235,13 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
     process, one numpy pass (sum) over a float64 array of cells x K, the memory-bound
     limit, with the ratio of the contact IG's time to it. Beside them the planner's whole
     decision (:class:`baselines.planning.PlannerAgent`, two touches ahead) on the same
-    belief, the broadest it sees in an episode (median of ``min(repeats, 5)``)."""
+    belief, the broadest it sees in an episode (median of ``min(repeats, 5)``); and
+    continuous NBT's (:class:`baselines.nbt.ContinuousNBTAgent`, on the env made with
+    ``continuous=True``) at the prior and after its first two touches (median of
+    ``min(repeats, 3)`` each)."""
     import gymnasium as gym
 
+    from baselines.nbt import ContinuousNBTAgent
     from baselines.planning import PlannerAgent
     from nbt_envs.information import InformationGain
 
@@ -257,10 +261,19 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
         block = np.random.default_rng(seed).random((len(env.candidates), env.belief.n_cells))
         block.sum()
         sum_ms = 1e3 * _median_time(block.sum, repeats)
+        cont = gym.make(env_id, continuous=True).unwrapped
+        cont.reset(seed=seed)
+        agent = ContinuousNBTAgent(cont, seed=seed)
+        prior_ms = 1e3 * _median_time(agent.act, min(repeats, 3))
+        for _ in range(2):                  # (a door may resolve in two: its last belief)
+            if any(cont.step(agent.act())[2:4]):
+                break
+        later_ms = 1e3 * _median_time(agent.act, min(repeats, 3))
         rows.append({"env": env_id, "cells": int(env.belief.n_cells),
                      "candidates": len(env.candidates), "score_ms": score_ms,
                      "whole_reading_ms": whole_ms, "planner_ms": plan_ms,
-                     "sum_pass_ms": sum_ms, "ratio": score_ms / sum_ms})
+                     "sum_pass_ms": sum_ms, "ratio": score_ms / sum_ms,
+                     "continuous_prior_ms": prior_ms, "continuous_later_ms": later_ms})
         if progress is not None:
             progress(1)
     return rows

@@ -194,7 +194,9 @@ def cmd_bench(args) -> int:
                 ("whole_reading_ms", "whole reading (ms)", ".2f"),
                 ("planner_ms", "planner decision (ms)", ".1f"),
                 ("sum_pass_ms", "numpy sum over cells x K (ms)", ".2f"),
-                ("ratio", "ratio", ".2f")]
+                ("ratio", "ratio", ".2f"),
+                ("continuous_prior_ms", "continuous NBT at the prior (ms)", ".0f"),
+                ("continuous_later_ms", "after 2 touches (ms)", ".0f")]
     else:
         rows = bench.bench_scenes()
         cols = [("composer", "composition", ""), ("ms_per_variant", "ms", ".1f")]

@@ -79,10 +79,20 @@ class ContinuousNBTAgent:
     :class:`NBTAgent`'s ``tactile``), and refits the Gaussian to the ``elite`` best;
     after ``iterations`` the best action seen is taken. Every score computes a touch's
     table on demand, so a decision costs about ``samples`` x ``iterations`` tables.
-    Randomness from ``seed`` (its own generator, continued over episodes)."""
+    Randomness from ``seed`` (its own generator, continued over episodes).
+
+    ``support_mass``: the IG is scored on the belief without its least likely cells that
+    hold this much mass together (renormalised), and each table is computed on the cells
+    that remain only (:meth:`nbt_envs.envs.base.TouchEnv.continuous_touch`'s ``cells``):
+    the IG of that belief exactly: for the stop alone within H2(d) + 2 d log2(T + 1) bits of
+    the whole belief's (d the mass left out; 3e-5 bits at 1e-6; tested); for the whole
+    reading a false positive reads one of the kept cells' classes, not of all cells'. At a
+    fraction of the cost once a touch or two have narrowed the belief. 0 scores the whole
+    belief."""
 
     def __init__(self, env, seed: int | None = None, samples: int = 12, iterations: int = 2,
-                 elite: int = 3, gamma: float | None = None, tactile: bool | None = None):
+                 elite: int = 3, gamma: float | None = None, tactile: bool | None = None,
+                 support_mass: float = 1e-6):
         from nbt_envs._checks import check_int
 
         base = as_touch_env(env)
@@ -91,7 +101,12 @@ class ContinuousNBTAgent:
         self.samples = check_int("samples", samples, 2, 10_000)
         self.iterations = check_int("iterations", iterations, 1, 100)
         self.elite = check_int("elite", elite, 1, self.samples)
+        if isinstance(support_mass, bool) or not isinstance(support_mass, (int, float)) \
+                or not 0 <= support_mass < 0.01:
+            raise ValueError(f"support_mass must be a number in [0, 0.01), got "
+                             f"{support_mass!r}")
         self.env = base
+        self.support_mass = float(support_mass)
         self.gamma, self.tactile = _gamma_and_reading(base, gamma, tactile)
         self.rng = np.random.default_rng(seed)
         self._igs: dict = {}
@@ -100,26 +115,42 @@ class ContinuousNBTAgent:
     def reset(self) -> None:
         """Start of an episode."""
 
-    def score(self, action) -> float:
+    def support(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """``(cells, probs)``: the cells scored (bool, ``(models, points)``; None: all) and
+        the belief's probabilities on them, renormalised (``support_mass``)."""
+        p = np.asarray(self.env.belief.probs, dtype=float)
+        if self.support_mass == 0:
+            return None, p
+        flat = p.ravel()
+        order = np.argsort(flat, kind="stable")
+        dropped = int(np.searchsorted(np.cumsum(flat[order]), self.support_mass, "right"))
+        keep = np.ones(flat.size, dtype=bool)
+        keep[order[:dropped]] = False
+        q = np.where(keep, flat, 0.0)
+        return keep.reshape(p.shape[0], -1), (q / q.sum()).reshape(p.shape)
+
+    def score(self, action, support=None) -> float:
         """IG (bits) less ``gamma`` x path length of the touch ``action`` at the env's
-        belief."""
+        belief (on ``support``, default :meth:`support`)."""
         env = self.env
-        cand, model = env.continuous_touch(action)
+        cells, probs = self.support() if support is None else support
+        cand, model = env.continuous_touch(action, cells)
         ig = self._igs.get(id(model))
         if ig is None or ig[0] is not model:
             ig = (model, InformationGain(model, tactile=self.tactile))
             self._igs[id(model)] = ig
             if len(self._igs) > 4 * self.samples:
                 self._igs.pop(next(iter(self._igs)))
-        return float(ig[1].scores(env.belief)[0]) - self.gamma * cand.path_length
+        return float(ig[1].scores(probs)[0]) - self.gamma * cand.path_length
 
     def act(self, obs=None, info=None) -> np.ndarray:
         mu = np.array([0.0, 1.0, 0.0, 0.0, 0.0])          # straight at the belief's mean
         sigma = np.array([1.0, 0.5, 0.5, 0.5, 1.0])
-        best, best_score = mu.copy(), self.score(mu.astype(np.float32))
+        support = self.support()
+        best, best_score = mu.copy(), self.score(mu.astype(np.float32), support)
         for _ in range(self.iterations):
             X = np.clip(mu + sigma * self.rng.standard_normal((self.samples, 5)), -1, 1)
-            s = np.array([self.score(x.astype(np.float32)) for x in X])
+            s = np.array([self.score(x.astype(np.float32), support) for x in X])
             top = X[np.argsort(-s, kind="stable")[:self.elite]]
             if s.max() > best_score:
                 best, best_score = X[int(np.argmax(s))], float(s.max())

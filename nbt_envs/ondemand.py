@@ -24,7 +24,7 @@ from nbt_envs.actions import TouchAction
 from nbt_envs.geometry import PartMotion, first_contact_reading
 from nbt_envs.hand import HandModel
 from nbt_envs.inference import InferenceModel, Tables
-from nbt_envs.sensing import MeasurementModel, quantize_travel
+from nbt_envs.sensing import MeasurementModel, quantize_travel, travel_range
 from nbt_envs.tables import precompute_threads, reading_classes
 
 POSE_RESOLUTION = 1e-4
@@ -34,25 +34,45 @@ CACHE_SIZE = 64
 """Touch models kept (the least recently used go first)."""
 
 
-def touch_tables(tables: Tables, hand: HandModel, action: TouchAction) -> Tables:
+def touch_tables(tables: Tables, hand: HandModel, action: TouchAction,
+                 cells: np.ndarray | None = None) -> Tables:
     """The one-touch :class:`~nbt_envs.inference.Tables` of ``action`` over the grid of
     ``tables`` (its axes, models' primitives and origin): its first-contact travel and
     reading classes for every cell and model, extent 0 (the touch is aimed as it is). The
     models are independent: a thread each, up to :func:`nbt_envs.tables.precompute_threads`
-    (the compiled kernels release the GIL; the models keep their order)."""
+    (the compiled kernels release the GIL; the models keep their order).
+
+    ``cells`` (bool, ``(models, points)``): compute only those; every other cell reads as
+    never touched (the largest travel, class 0). Exact for whatever gives those cells no
+    mass: an information gain scored on a belief without mass outside ``cells``."""
     if not isinstance(action, TouchAction):
         raise ValueError(f"action must be a TouchAction, got {type(action).__name__}")
+    n_points = len(tables.points)
+    if cells is not None:
+        cells = np.asarray(cells)
+        if cells.dtype != bool or cells.shape != (len(tables.prims), n_points):
+            raise ValueError(f"cells must be a bool array of shape ({len(tables.prims)}, "
+                             f"{n_points}), got {cells.dtype} {cells.shape}")
 
-    def one(prims):
-        return first_contact_reading(prims, hand, action, tables.points)
+    def one(m):
+        pts = tables.points if cells is None else tables.points[cells[m]]
+        u, code = first_contact_reading(tables.prims[m], hand, action, pts)
+        if cells is None:
+            return quantize_travel(u, action.T), code
+        travel = np.full(n_points, travel_range(action.T)[1], dtype=np.int16)
+        codes = np.full(n_points, -1, dtype=np.int64)
+        travel[cells[m]] = quantize_travel(u, action.T)
+        codes[cells[m]] = code
+        return travel, codes
 
+    models = range(len(tables.prims))
     workers = min(precompute_threads(), len(tables.prims))
     if workers > 1:
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            got = list(pool.map(one, tables.prims))
+            got = list(pool.map(one, models))
     else:
-        got = [one(p) for p in tables.prims]
-    travel = np.concatenate([quantize_travel(u, action.T) for u, _ in got])
+        got = [one(m) for m in models]
+    travel = np.concatenate([u for u, _ in got])
     reading = reading_classes(np.concatenate([c for _, c in got]))
     step = float(PartMotion.of(hand, action).lengths.max()) / (action.T - 1)
     return Tables(tables.axes, tables.spacing, tables.points, tables.prims, tables.origin,
@@ -84,8 +104,12 @@ class TouchModels:
         self._models: OrderedDict = OrderedDict()
         self.built = 0                               # models computed (not found)
 
-    def model(self, action: TouchAction) -> InferenceModel:
-        """The belief's model of ``action`` (candidate 0 of it, never re-aimed)."""
+    def model(self, action: TouchAction, cells: np.ndarray | None = None) -> InferenceModel:
+        """The belief's model of ``action`` (candidate 0 of it, never re-aimed); with
+        ``cells``, its tables at those cells only (:func:`touch_tables`; not kept)."""
+        if cells is not None:
+            return InferenceModel(touch_tables(self.tables, self.hand, action, cells),
+                                  self.measurement, self.n_models, reaim=False)
         key = pose_key(action)
         if key in self._models:
             self._models.move_to_end(key)

@@ -134,3 +134,15 @@ def test_run_with_the_whole_reading_scores_it(tmp_path, capsys):
               "--whole-reading", "--out", str(tmp_path / "w")])
     assert stop.value.code == 2
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bench_decide_times_every_decision_on_every_task(tmp_path):
+    from baselines import bench
+    rows = bench.bench_decide(repeats=1)
+    assert [r["env"].split("/")[1] for r in rows] == ["DoorHandle-v0", "Screwdriver-v0",
+                                                      "MugCup-v0", "MugCupYaw-v0"]
+    for r in rows:
+        for key in ("score_ms", "whole_reading_ms", "planner_ms", "sum_pass_ms",
+                    "continuous_prior_ms", "continuous_later_ms"):
+            assert r[key] > 0, (r["env"], key)

@@ -148,11 +148,28 @@ def test_continuous_nbt_scores_a_touch_by_its_information_gain_by_definition(tac
     base = env.unwrapped
     env.reset(seed=2)
     env.step(_actions(3, 1)[0])                   # a belief that is not the prior
-    agent = ContinuousNBTAgent(env, seed=0, tactile=tactile, gamma=0.0)
+    agent = ContinuousNBTAgent(env, seed=0, tactile=tactile, gamma=0.0, support_mass=0)
+    near = ContinuousNBTAgent(env, seed=0, tactile=tactile, gamma=0.0, support_mass=1e-6)
+    cells, probs = near.support()
+    assert 0 < cells.sum() < cells.size                  # the touch left cells without mass
+    assert 1 - base.belief.probs.ravel()[cells.ravel()].sum() <= 1e-6
+    bits = np.log2(base.continuous_touch(_actions(4, 1)[0])[1].candidates[0].T + 1)
     for a in _actions(4, 3):
         _, model = base.continuous_touch(a)
         want = reference_information_gain(model, base.belief, 0, tactile=tactile)
         assert agent.score(a) == pytest.approx(want, rel=1e-9, abs=1e-12)
+        # On the support: the IG of the renormalised belief there, by definition ...
+        _, part = base.continuous_touch(a, cells)
+        there = reference_information_gain(part, probs, 0, tactile=tactile)
+        assert near.score(a) == pytest.approx(there, rel=1e-9, abs=1e-12)
+        if tactile:
+            continue        # a false positive reads any of the kept cells' classes: F moves
+        # ... and the stop's within H2(d) + 2 d log2|outcomes| of the whole belief's: with
+        # Z = whether the cell is left out (d = its mass), I(X; O) = I(Z; O) + (1 - d)
+        # I_kept + d I_out.
+        d = 1 - base.belief.probs.ravel()[cells.ravel()].sum()
+        h2 = 0.0 if d <= 0 else -(d * np.log2(d) + (1 - d) * np.log2(1 - d))
+        assert abs(there - want) <= h2 + 2 * d * bits + 1e-12
 
 
 def test_continuous_nbt_is_deterministic_and_picks_its_best_scored_touch():

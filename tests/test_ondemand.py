@@ -15,7 +15,7 @@ from nbt_envs.hand import HandModel
 from nbt_envs.inference import InferenceModel
 from nbt_envs.ondemand import TouchModels, pose_key, touch_tables
 from nbt_envs.scenes import Scene
-from nbt_envs.sensing import TRAVEL_QUANTUM, MeasurementModel, SensorNoise
+from nbt_envs.sensing import TRAVEL_QUANTUM, MeasurementModel, SensorNoise, travel_range
 from nbt_envs.tables import tables_for
 from nbt_envs.touch import Toucher
 
@@ -123,3 +123,20 @@ def test_the_models_threads_give_the_one_threads_tables(monkeypatch):
     np.testing.assert_array_equal(got[0][0], got[1][0])
     np.testing.assert_array_equal(got[0][1], got[1][1])
     assert len(got[0][0]) == spec.n_models * len(t.points) and spec.n_models > 3
+
+
+def test_tables_at_some_cells_are_the_full_tables_there_and_untouched_elsewhere():
+    spec, t, hand, _ = _setup("mug_cup")
+    touch = poke("any", "palm", np.array(t.origin), np.array([-0.5, 0.4, -1.0]),
+                 spec.half_width, -0.7, hand=hand)
+    full = touch_tables(t, hand, touch)
+    cells = np.random.default_rng(3).random((spec.n_models, len(t.points))) < 0.3
+    part = touch_tables(t, hand, touch, cells)
+    keep = cells.ravel()
+    np.testing.assert_array_equal(part.travel[keep], full.travel[keep])
+    assert (~keep).any() and (part.travel[~keep] == travel_range(touch.T)[1]).all()
+    # The kept cells' reading classes: the same partition as the full table's.
+    pairs = set(zip(part.reading[keep].tolist(), full.reading[keep].tolist(), strict=True))
+    assert len(pairs) == len({p[0] for p in pairs}) == len({p[1] for p in pairs})
+    with pytest.raises(ValueError, match="cells must be a bool array of shape"):
+        touch_tables(t, hand, touch, cells[:, :10])

@@ -90,9 +90,10 @@ class ContinuousTouches:
               + np.sin(theta) * self.h)
         return d / np.linalg.norm(d)
 
-    def touch(self, action, belief) -> tuple[TouchAction, object]:
+    def touch(self, action, belief, cells=None) -> tuple[TouchAction, object]:
         """The poke of ``action`` at ``belief`` (module docstring), backed off clear of the
-        belief's support, and its on-demand model (candidate 0 of it)."""
+        belief's support, and its on-demand model (candidate 0 of it; with ``cells``, its
+        tables at those cells only, :func:`nbt_envs.ondemand.touch_tables`)."""
         a = check_continuous_action(action)
         d = self.direction(a)
         u, v = _frame(d)
@@ -102,7 +103,7 @@ class ContinuousTouches:
         cand = poke("continuous", self.surface, target, d, self.spec.half_width,
                     float(np.pi * a[4]), hand=self.hand)
         cand = backed_off(cand, self.clear, self.hand, self._support_box(belief))
-        return cand, self.models.model(cand)
+        return cand, self.models.model(cand, cells)
 
     def extent(self, w: np.ndarray) -> float:
         """The object's half-extent (m) along unit ``w`` about its reference point (every

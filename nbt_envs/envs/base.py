@@ -229,16 +229,18 @@ class TouchEnv(Pickling, gym.Env):
                 self._info(ig=ig, valid=True, cost=cand.path_length,
                            ended=terminated or truncated, terminated=terminated))
 
-    def continuous_touch(self, action):
+    def continuous_touch(self, action, cells=None):
         """``(touch, model)`` of a continuous action at the current belief, as :meth:`step`
         would execute it (the :class:`~nbt_envs.actions.TouchAction`, and the belief's
         :class:`~nbt_envs.inference.InferenceModel` of it, its candidate 0); nothing
-        changes. ``continuous=True`` only."""
+        changes. ``cells`` (bool, ``(models, points)``): the model's tables at those cells
+        only, the rest read as never touched (for scoring a belief without mass there).
+        ``continuous=True`` only."""
         if not self.continuous:
             raise ValueError("continuous_touch is for an env made with continuous=True")
         if self.belief is None:
             raise RuntimeError("continuous_touch() called before reset(): call reset() first")
-        return self._continuous.touch(action, self.belief)
+        return self._continuous.touch(action, self.belief, cells)
 
     def action_masks(self) -> np.ndarray:
         """Bool (K,): candidates whose start pose is in contact for at most 1% of the belief,
