@@ -55,14 +55,16 @@ def touch_tables(tables: Tables, hand: HandModel, action: TouchAction,
                              f"{n_points}), got {cells.dtype} {cells.shape}")
 
     def one(m):
-        pts = tables.points if cells is None else tables.points[cells[m]]
-        u, code = first_contact_reading(tables.prims[m], hand, action, pts)
         if cells is None:
+            u, code = first_contact_reading(tables.prims[m], hand, action, tables.points)
             return quantize_travel(u, action.T), code
         travel = np.full(n_points, travel_range(action.T)[1], dtype=np.int16)
         codes = np.full(n_points, -1, dtype=np.int64)
-        travel[cells[m]] = quantize_travel(u, action.T)
-        codes[cells[m]] = code
+        if cells[m].any():                      # a model may keep no cell at all
+            u, code = first_contact_reading(tables.prims[m], hand, action,
+                                            tables.points[cells[m]])
+            travel[cells[m]] = quantize_travel(u, action.T)
+            codes[cells[m]] = code
         return travel, codes
 
     models = range(len(tables.prims))

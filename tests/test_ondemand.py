@@ -138,5 +138,10 @@ def test_tables_at_some_cells_are_the_full_tables_there_and_untouched_elsewhere(
     # The kept cells' reading classes: the same partition as the full table's.
     pairs = set(zip(part.reading[keep].tolist(), full.reading[keep].tolist(), strict=True))
     assert len(pairs) == len({p[0] for p in pairs}) == len({p[1] for p in pairs})
+    cells[0] = False                              # a model without a cell: never touched
+    none = touch_tables(t, hand, touch, cells)
+    n = len(t.points)
+    assert (none.travel[:n] == travel_range(touch.T)[1]).all()
+    np.testing.assert_array_equal(none.travel[n:], part.travel[n:])
     with pytest.raises(ValueError, match="cells must be a bool array of shape"):
         touch_tables(t, hand, touch, cells[:, :10])
