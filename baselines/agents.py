@@ -24,7 +24,12 @@ CONTINUOUS_LEARNED: tuple[str, ...] = CONTINUOUS_ALGOS
 ``nbt-bench train``, no shipped one."""
 COMPARED: tuple[str, ...] = (*SIMPLE, *LEARNED)
 """The agents ``nbt-bench compare`` runs on the discrete touches (the shipped ones)."""
-AGENTS: tuple[str, ...] = (*COMPARED, *CONTINUOUS_LEARNED)
+CONTINUOUS_SIMPLE: tuple[str, ...] = ("nbt-continuous", "random-continuous")
+"""NBT over the continuous touches (:class:`baselines.nbt.ContinuousNBTAgent`) and uniform
+pokes (:class:`baselines.simple.ContinuousRandomAgent`)."""
+CONTINUOUS: tuple[str, ...] = (*CONTINUOUS_SIMPLE, *CONTINUOUS_LEARNED)
+"""The agents of an env made with ``continuous=True`` (``nbt-bench compare --continuous``)."""
+AGENTS: tuple[str, ...] = (*COMPARED, *CONTINUOUS)
 
 
 READINGS = ("task", "contact", "whole")
@@ -44,6 +49,15 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
         if model is None:
             raise ValueError(f"agent {name!r} needs --model PATH (a zip from nbt-bench train)")
         return RLAgent(env, name, model, seed=seed, trusted=trusted)
+    if name in CONTINUOUS_SIMPLE:
+        from baselines.nbt import ContinuousNBTAgent
+        from baselines.simple import ContinuousRandomAgent
+        if model is not None:
+            raise ValueError(f"agent {name!r} takes no model, got {model!r}")
+        if name == "random-continuous":
+            return ContinuousRandomAgent(env, seed)
+        return ContinuousNBTAgent(env, seed,
+                                  tactile=None if reading == "task" else reading == "whole")
     if model is not None:
         raise ValueError(f"agent {name!r} takes no model (only "
                          f"{', '.join((*LEARNED, *CONTINUOUS_LEARNED))} do), "

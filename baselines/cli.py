@@ -21,7 +21,14 @@ import gymnasium as gym
 import numpy as np
 
 import nbt_envs
-from baselines.agents import AGENTS, COMPARED, CONTINUOUS_LEARNED, LEARNED, make_agent
+from baselines.agents import (
+    AGENTS,
+    COMPARED,
+    CONTINUOUS,
+    CONTINUOUS_LEARNED,
+    LEARNED,
+    make_agent,
+)
 from baselines.io import StagedOutput, check_writable_file, write_file_atomically
 from baselines.rl import LOADABLE, TRAINABLE
 
@@ -306,12 +313,14 @@ def _run_into(args, out: Path) -> None:
     kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
     if args.no_reaim:
         kwargs["reaim"] = False
+    name = args.agent
     if args.continuous:
-        if args.agent not in ("nbt", "random", *CONTINUOUS_LEARNED):
+        name = {"nbt": "nbt-continuous", "random": "random-continuous"}.get(name, name)
+        if name not in CONTINUOUS:
             raise ValueError(f"--continuous runs nbt, random or "
                              f"{', '.join(CONTINUOUS_LEARNED)}, not {args.agent!r}")
         kwargs["continuous"] = True
-    elif args.agent in CONTINUOUS_LEARNED:
+    elif name in CONTINUOUS:
         raise ValueError(f"agent {args.agent!r} acts on the continuous touches: add "
                          "--continuous")
     if args.video:
@@ -324,38 +333,29 @@ def _run_into(args, out: Path) -> None:
     if args.video:
         env = MotionVideo(env, out / "video" / f"{args.agent}-{args.env.split('/')[1]}.mp4")
     model = args.model
-    if model is None and args.agent in LEARNED:
+    if model is None and name in (*LEARNED, *CONTINUOUS_LEARNED):
         # The shipped comparator (trained on the generated candidates, default settings).
         from baselines.compare import model_path
         if args.action_set != "generated":
             raise ValueError(f"agent {args.agent!r} needs --model PATH: the shipped models "
                              "are for the generated action set")
-        model = str(model_path(args.agent, args.env))
+        model = model_path(name, args.env)
+        if not model.is_file():
+            raise ValueError(f"agent {args.agent!r} needs --model PATH (a zip from nbt-bench "
+                             f"train): none is shipped for {args.env}")
+        model = str(model)
         print(f"using the shipped model {model}")
     if args.trust_model and args.agent not in (*LEARNED, *CONTINUOUS_LEARNED):
         raise ValueError(f"--trust-model is for the learned agents, not {args.agent!r}")
     reading = _reading(args)
-    if reading != "task" and args.agent != "nbt":
+    if reading != "task" and name not in ("nbt", "nbt-continuous"):
         raise ValueError(f"--reading / --whole-reading are for the nbt agent, not "
                          f"{args.agent!r}")
-    if args.agent in CONTINUOUS_LEARNED:
-        if model is None:
-            raise ValueError(f"agent {args.agent!r} needs --model PATH (a zip from nbt-bench "
-                             "train): no continuous learner is shipped")
-        agent = make_agent(args.agent, env, args.seed, model, trusted=args.trust_model)
-    elif args.continuous:
-        from baselines.nbt import ContinuousNBTAgent
-        from baselines.simple import ContinuousRandomAgent
-        tactile = None if reading == "task" else reading == "whole"
-        agent = ContinuousNBTAgent(env, args.seed, tactile=tactile) if args.agent == "nbt" \
-            else ContinuousRandomAgent(env, args.seed)
-    else:
-        agent = make_agent(args.agent, env, args.seed, model, trusted=args.trust_model,
-                           reading=reading)
+    agent = make_agent(name, env, args.seed, model, trusted=args.trust_model, reading=reading)
     episodes = []
     for i in tqdm(range(args.episodes), desc=f"{args.agent} on {args.env}", unit="episode",
                   leave=False):
-        episodes.append(run_episode(env, agent, args.seed + i, args.env, args.agent))
+        episodes.append(run_episode(env, agent, args.seed + i, args.env, name))
     summary = summarize(episodes, args.seed)
     print(_table(summary, [("metric", "metric", ""), ("mean", "mean", ".3f"),
                            ("median", "median", ".3f"), ("ci95_low", "95% CI low", ".3f"),
@@ -405,11 +405,18 @@ def cmd_compare(args) -> int:
     episodes = args.episodes if args.episodes is not None else (3 if args.quick else 30)
     max_touches = args.max_touches if args.max_touches is not None else \
         (5 if args.quick else None)
-    agents = args.agents or list(COMPARED)
+    agents = args.agents or list(CONTINUOUS if args.continuous else COMPARED)
+    allowed = CONTINUOUS if args.continuous else COMPARED
+    wrong = [a for a in agents if a not in allowed]
+    if wrong:
+        raise ValueError(f"--agents {' '.join(wrong)}: "
+                         f"{'--continuous compares' if args.continuous else 'choose from'} "
+                         f"{', '.join(allowed)}")
     tasks = args.tasks or list(cmp.task_ids())
     total = episodes * len(tasks) * len(agents)
     _check_reference(args, episodes, max_touches)
-    print(_plan(agents, tasks, episodes, args.workers, args.action_set, args.ray), flush=True)
+    print(_plan(agents, tasks, episodes, args.workers, args.action_set, args.ray,
+                args.continuous), flush=True)
     started = time.perf_counter()
     staged = StagedOutput(args.out)
     with staged as folder, tqdm(total=total, desc="compare", unit="episode", leave=False) as bar:
@@ -418,7 +425,7 @@ def cmd_compare(args) -> int:
                           progress=bar.update, log=lambda m: tqdm.write(m),
                           workers=args.workers, ray=args.ray, agents=agents, tasks=tasks,
                           action_set=args.action_set, reading=_reading(args),
-                          reaim=not args.no_reaim)
+                          reaim=not args.no_reaim, continuous=args.continuous)
     tables = [("", cmp.table(res["summary"]))]
     if res["training"]:
         tables.append(("Learned comparators' training, the shipped seed (learning_curves.png):",
@@ -457,7 +464,8 @@ def _write_reference(args, res) -> None:
     print("wrote the reference " + ", ".join(str(f) for f in files))
 
 
-def _plan(agents, tasks, episodes: int, workers: int, action_set: str, ray) -> str:
+def _plan(agents, tasks, episodes: int, workers: int, action_set: str, ray,
+          continuous: bool = False) -> str:
     """What compare will do, said before it starts: the episodes, the processes, the
     tasks whose precompute comes first, and how long the compare record's run took."""
     import inspect
@@ -483,7 +491,7 @@ def _plan(agents, tasks, episodes: int, workers: int, action_set: str, ray) -> s
         ref = protocol()
     except ValueError:
         ref = {}
-    if ref.get("wall_s"):
+    if ref.get("wall_s") and not continuous:
         text += (f". The compare record's run ({ref['episodes']} episodes of every agent "
                  f"and task, precompute cached) took {ref['wall_s'] / 60:.0f} min on "
                  f"{ref['machine']}, {ref['workers']} processes")
@@ -750,8 +758,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(e.g. ray://head:10001 or auto), or on a local Ray of --workers "
                         "CPUs when no address is given; the same results (needs the ray "
                         "extra)")
-    c.add_argument("--agents", nargs="+", choices=COMPARED, default=None,
-                   help="agents to run (default: all)")
+    c.add_argument("--agents", nargs="+", choices=AGENTS, default=None,
+                   help=f"agents to run (default: all of {', '.join(COMPARED)}; with "
+                        "--continuous, of those of the continuous touches)")
     c.add_argument("--tasks", nargs="+", type=_env_id, default=None,
                    help="tasks to run (default: every benchmark task)")
     c.add_argument("--action-set", choices=["generated", "paper"], default="generated",
@@ -760,6 +769,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--no-reaim", action="store_true",
                    help="keep the candidates aimed at the prior's mean (the env's "
                         "reaim=False; not for the learned comparators)")
+    c.add_argument("--continuous", action="store_true",
+                   help="compare on the continuous touches (continuous=True): "
+                        f"{', '.join(CONTINUOUS)}, the learners where a model is shipped")
     c.add_argument("--record", metavar="PATH.md", default=None,
                    help="also write the tables as a Markdown record (the command, commit, "
                         "machine and versions first) to PATH.md, e.g. docs/results/compare.md")

@@ -87,7 +87,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             train_steps: int | None = None, max_touches: int | None = None,
             models: Path = MODELS, progress=None, log=print, workers: int = 1,
             ray: str | None = None, agents=None, tasks=None, action_set: str = "generated",
-            reading: str = "task", reaim: bool = True) -> dict:
+            reading: str = "task", reaim: bool = True, continuous: bool = False) -> dict:
     """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...), one
     (task, agent) job at a time on each of ``workers`` processes (the results do not
     depend on it, the decision times aside), or as Ray tasks (``ray``: a cluster's address,
@@ -104,9 +104,17 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     the generated ones only); ``reading``: what NBT scores
     (:data:`baselines.agents.READINGS`); ``reaim=False``: the candidates stay aimed at the
     prior's mean (the env's ``reaim``; the learned comparators are trained with
-    re-aiming)."""
-    from baselines.agents import COMPARED
-    agents = list(COMPARED) if agents is None else _subset("agents", agents, COMPARED)
+    re-aiming). ``continuous=True``: the agents of the continuous touches instead
+    (:data:`baselines.agents.CONTINUOUS`; the envs made with ``continuous=True``, the
+    learners' models from ``models`` where there is one)."""
+    from baselines.agents import COMPARED, CONTINUOUS, CONTINUOUS_LEARNED
+    if not isinstance(continuous, bool):
+        raise TypeError(f"continuous must be True or False, got {continuous!r}")
+    allowed = CONTINUOUS if continuous else COMPARED
+    agents = list(allowed) if agents is None else _subset("agents", agents, allowed)
+    if continuous and (train or action_set != "generated" or not reaim):
+        raise ValueError("continuous=True compares the continuous touches: no train, "
+                         "action_set or reaim")
     tasks = list(task_ids()) if tasks is None else _subset(
         "tasks", [task.get(t).id for t in tasks], task_ids())
     if action_set not in ("generated", "paper"):
@@ -125,6 +133,9 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     env_kwargs = {} if action_set == "generated" else {"action_set": action_set}
     if not reaim:
         env_kwargs["reaim"] = False
+    if continuous:
+        env_kwargs["continuous"] = True
+    learners = CONTINUOUS_LEARNED if continuous else LEARNED
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if train:
@@ -136,9 +147,10 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     episodes_all, summary, skipped, stale_models = [], [], [], []
     jobs = []                            # (env_id, agent, model), in the table's order
     for env_id in tasks:
-        for name in [a for a in (*SIMPLE, *LEARNED) if a in agents]:
+        for name in [a for a in (allowed if continuous else (*SIMPLE, *LEARNED))
+                     if a in agents]:
             model = None
-            if name in LEARNED:
+            if name in learners:
                 model = model_path(name, env_id, models)
                 if not model.is_file():
                     skipped.append(f"{name} on {env_id}: no model at {model}")
@@ -161,7 +173,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             summary.append({"task": env_id.split("/")[1], "agent": name, **row,
                             "stale": stale.get((env_id, name), "")})
     for s in skipped:
-        log(f"skipped {s} (train it with nbt-bench train or compare --train)")
+        log(f"skipped {s} (train it with nbt-bench train"
+            f"{')' if continuous else ' or compare --train)'}")
     for s in stale_models:
         log(f"STALE: {s}; its rows are marked stale (retrain with compare --train)")
     write_csv(out / "summary.csv", summary, SUMMARY_COLUMNS)
@@ -169,7 +182,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     (out / "summary.json").write_text(json.dumps({
         "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
         "agents": agents, "tasks": tasks, "action_set": action_set,
-        "reading": reading, "reaim": reaim,
+        "reading": reading, "reaim": reaim, "continuous": continuous,
         "nbt_scores": {t: task.get(t).nbt_reading if reading == "task" else reading
                        for t in tasks},
         "stale": stale_models, "env_revision": task.ENV_REVISION,
@@ -178,13 +191,13 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             for e in episodes_all]}, indent=1))
     files = ["summary.csv", "summary.json", "episodes.csv",
              *episode_plots(episodes_all, summary, out)]
-    learned = [a for a in LEARNED if a in agents]
-    training = [r for r in training_summary(models)
+    learned = [a for a in learners if a in agents]
+    training = [r for r in training_summary(models, learners)
                 if r["agent"] in learned and f"nbt_envs/{r['task']}" in tasks]
     if training:
         write_csv(out / "training.csv", training, TRAINING_COLUMNS)
         files.append("training.csv")
-        files.extend(_curves_plot(models, out))
+        files.extend(_curves_plot(models, out, learners))
     seeds, seed_episodes = seed_records(models, seed, episodes, max_touches, learned, tasks)
     if seeds:
         write_csv(out / "seeds.csv", seeds, SEED_COLUMNS)
@@ -269,14 +282,15 @@ def _curve(path: Path) -> list[dict]:
                  "touches": int(r["touches"])} for r in csv.DictReader(f)]
 
 
-def training_summary(models: Path = MODELS) -> list[dict]:
-    """Per learned comparator in ``models``: its training budget and whether its learning
-    curve had flattened (:func:`baselines.rl.plateau` on ``learning_curve.csv``)."""
+def training_summary(models: Path = MODELS, algos=LEARNED) -> list[dict]:
+    """Per learned comparator (of ``algos``) in ``models``: its training budget and whether
+    its learning curve had flattened (:func:`baselines.rl.plateau` on
+    ``learning_curve.csv``)."""
     from baselines.rl import plateau, verdict
 
     rows = []
     for env_id in task_ids():
-        for algo in LEARNED:
+        for algo in algos:
             folder = model_path(algo, env_id, models).parent
             if not (folder / "learning_curve.csv").is_file():
                 continue
@@ -362,7 +376,7 @@ def _style(i: int, n: int) -> dict:
             "linestyle": STYLES[i % len(STYLES)]}
 
 
-def _curves_plot(models: Path, out: Path) -> list[str]:
+def _curves_plot(models: Path, out: Path, algos=LEARNED) -> list[str]:
     try:
         import matplotlib
     except ImportError:
@@ -373,7 +387,7 @@ def _curves_plot(models: Path, out: Path) -> list[str]:
     ids = task_ids()
     fig, axes = plt.subplots(2, len(ids), figsize=(4.6 * len(ids), 6.4), squeeze=False)
     for j, env_id in enumerate(ids):
-        for i, algo in enumerate(LEARNED):
+        for i, algo in enumerate(algos):
             path = model_path(algo, env_id, models).parent / "learning_curve.csv"
             if not path.is_file():
                 continue
@@ -383,7 +397,7 @@ def _curves_plot(models: Path, out: Path) -> list[str]:
                 v = np.array([c[key] for c in curve], dtype=float)
                 x, y = moving_mean(t, v, 25)                      # over 4% of episodes
                 axes[k][j].plot(x, y, label=algo, markevery=max(len(x) // 8, 1), ms=4,
-                                **_style(i, len(LEARNED)))
+                                **_style(i, len(algos)))
         axes[0][j].set_title(f"{env_id.split('/')[1]}: the shipped seed's training")
         axes[0][j].set_ylabel("training return [bits per episode]\n(moving mean)")
         axes[1][j].set_ylabel("touches per episode (moving mean)")

@@ -266,3 +266,28 @@ def test_compare_says_what_it_will_do_before_it_starts(tmp_path, capsys, monkeyp
         assert "first the precompute" not in capsys.readouterr().out.split("\n")[0]  # cached
     finally:
         tables.clear_tables()
+
+
+def test_compare_on_the_continuous_touches_runs_their_agents_and_learners(tmp_path):
+    # NBT over the Box, uniform pokes, and a SAC trained here: every one on envs made with
+    # continuous=True (a SAC model refuses any other); learners without a model skipped.
+    pytest.importorskip("sb3_contrib")
+    from baselines.rl import train
+    models = tmp_path / "models"
+    train("sac", "DoorHandle-v0", 60, 0, models / "sac-DoorHandle-v0", progress=False,
+          validation_episodes=1, evaluations=1)
+    logged = []
+    res = cmp.compare(2, 0, tmp_path / "out", max_touches=2, models=models,
+                      agents=["nbt-continuous", "random-continuous", "sac", "tqc"],
+                      tasks=["DoorHandle-v0"], continuous=True, log=logged.append)
+    assert {r["agent"] for r in res["summary"]} == {"nbt-continuous", "random-continuous",
+                                                     "sac"}
+    assert {r["agent"] for r in res["training"]} <= {"sac"}
+    assert any("tqc on nbt_envs/DoorHandle-v0: no model" in m for m in logged)
+    assert all(e.touches <= 2 for e in res["episodes"])
+    data = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert data["continuous"] is True
+    with pytest.raises(ValueError, match="agents"):
+        cmp.compare(1, 0, tmp_path / "x", agents=["ppo"], continuous=True)
+    with pytest.raises(ValueError, match="no train, action_set or reaim"):
+        cmp.compare(1, 0, tmp_path / "x", continuous=True, action_set="paper")
