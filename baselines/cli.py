@@ -834,8 +834,9 @@ def build_parser() -> argparse.ArgumentParser:
     k.set_defaults(func=cmd_cache)
     w = sub.add_parser("sweep", help="learned comparators over seeds x algorithms x tasks: "
                                      "each trained, then evaluated on held-out seeds")
-    w.add_argument("--algos", nargs="+", choices=LEARNED, default=list(LEARNED),
-                   help="algorithms (default: all four)")
+    w.add_argument("--algos", nargs="+", choices=TRAINABLE, default=list(LEARNED),
+                   help="algorithms (default: the four discrete ones; sac, tqc, crossq train "
+                        "on the continuous touches)")
     w.add_argument("--envs", nargs="+", type=_env_id, default=None,
                    help="tasks (default: every benchmark task)")
     w.add_argument("--seeds", nargs="+", type=_seed, default=[0, 1, 2],

@@ -53,21 +53,24 @@ class QueueTick:
 
 
 def map_jobs(fn, jobs, workers: int = 1, ray: str | None = None, progress=None,
-             step: int = 1, ticks: bool = False) -> list:
+             step: int = 1, ticks: bool = False, on_result=None) -> list:
     """``[fn(*job) for job in jobs]``, in the jobs' order: in this process (``workers`` 1,
     or a single job), over a pool of ``workers`` fresh processes (spawned, so no state is
     shared), or as Ray tasks of one CPU each (``ray``: a cluster's address, or ``"local"``
     for a Ray of ``workers`` CPUs: :func:`ray_session`). ``progress(step)`` as each job
     finishes; with ``ticks`` (not on Ray), ``fn`` takes a keyword ``tick`` and reports its
     own ``step`` units with ``tick(n)`` as it goes (a bar that moves within a job), passed
-    on to ``progress`` from the workers. ``fn`` must be importable by name (a
-    module-level function)."""
+    on to ``progress`` from the workers. ``on_result(k, value)``, here, as job ``k``
+    finishes (what it returned is kept even if a later job fails). ``fn`` must be
+    importable by name (a module-level function)."""
     jobs = list(jobs)
     out = [None] * len(jobs)
     ticks = ticks and ray is None and progress is not None
 
     def done(k, value):
         out[k] = value
+        if on_result is not None:
+            on_result(k, value)
         if progress is not None and not ticks:
             progress(step)
 

@@ -41,12 +41,13 @@ best_timesteps its step; curve: the learning curve's plateau verdict)."""
 def _job(algo: str, env_id: str, seed: int, steps, episodes: int, eval_seed: int,
          validation_episodes: int) -> tuple:
     from baselines.agents import run_job
-    from baselines.rl import train, verdict
+    from baselines.rl import is_continuous, train, verdict
 
     with tempfile.TemporaryDirectory() as tmp:
         res = train(algo, env_id, steps, seed, tmp, progress=False,
                     validation_episodes=validation_episodes)
-        eps = run_job(env_id, algo, str(Path(tmp) / "model.zip"), episodes, eval_seed, None)
+        eps = run_job(env_id, algo, str(Path(tmp) / "model.zip"), episodes, eval_seed, None,
+                      env_kwargs={"continuous": True} if is_continuous(algo) else None)
         files = {Path(f).name: Path(f).read_bytes() for f in res["files"]}
     rec = res["record"]
     row = {"algo": algo, "task": env_id.split("/")[1], "seed": seed, "steps": rec["steps"],
@@ -84,14 +85,20 @@ def sweep(algos, env_ids, seeds, steps: int | None, episodes: int, out: str | Pa
     ``out/sweep.csv`` and ``sweep.json``. ``validation_episodes``: per evaluation of the
     checkpoints (default :data:`baselines.rl.VALIDATION_EPISODES`).
     ``workers`` local processes side by side (spawned), or Ray tasks (``ray``: a cluster's
-    address, or ``"local"`` for a Ray of ``workers`` CPUs). Returns the rows."""
-    from baselines.rl import ALGOS, VALIDATION_EPISODES
+    address, or ``"local"`` for a Ray of ``workers`` CPUs). Returns the rows.
+
+    Resumable: each job's folder is written as the job finishes, its ``job.json`` (the
+    job's arguments, its row and episodes) last; a job whose folder holds a ``job.json``
+    of the same arguments is not run again, so an interrupted sweep goes on where it
+    stopped. The continuous learners (:data:`baselines.rl.CONTINUOUS_ALGOS`) train and
+    are evaluated on the continuous touches."""
+    from baselines.rl import TRAINABLE, VALIDATION_EPISODES
     from nbt_envs import task
 
     if validation_episodes is None:
         validation_episodes = VALIDATION_EPISODES
 
-    algos = _check("algos", algos, ALGOS)
+    algos = _check("algos", algos, TRAINABLE)
     env_ids = [task.get(e).id for e in _check("envs", env_ids)]
     seeds = _check("seeds", seeds)
     for s in seeds:
@@ -106,21 +113,48 @@ def sweep(algos, env_ids, seeds, steps: int | None, episodes: int, out: str | Pa
     jobs = [(a, e, int(s), None if steps is None else int(steps), int(episodes),
              int(eval_seed), int(validation_episodes)) for e in env_ids for a in algos
             for s in seeds]
-    results = map_jobs(_job, jobs, workers, ray, progress)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for (algo, env_id, seed, *_), (files, row, eps) in zip(jobs, results, strict=True):
-        folder = out / f"{algo}-{env_id.split('/')[1]}-seed{seed}"
-        folder.mkdir(parents=True, exist_ok=True)
+
+    def folder(job) -> Path:
+        return out / f"{job[0]}-{job[1].split('/')[1]}-seed{job[2]}"
+
+    results: list = [_finished(folder(job), job) for job in jobs]
+    todo = [k for k, r in enumerate(results) if r is None]
+    if progress is not None and len(todo) < len(jobs):
+        progress(len(jobs) - len(todo))
+
+    def keep(i, value):
+        job = jobs[todo[i]]
+        files, row, eps = value
+        where = folder(job)
+        where.mkdir(parents=True, exist_ok=True)
         for name, data in files.items():
-            (folder / name).write_bytes(data)
-        write_csv(folder / "episodes.csv", eps, list(eps[0]) if eps else [])
-        rows.append(row)
+            (where / name).write_bytes(data)
+        write_csv(where / "episodes.csv", eps, list(eps[0]) if eps else [])
+        tmp = where / "job.json.tmp"                 # last, whole: the job is done
+        tmp.write_text(json.dumps({"job": list(job), "row": row, "episodes": eps}))
+        tmp.replace(where / "job.json")
+        results[todo[i]] = (row, eps)
+
+    map_jobs(_job, [jobs[k] for k in todo], workers, ray, progress, on_result=keep)
+    rows = [r[0] for r in results]
     write_csv(out / "sweep.csv", rows, COLUMNS)
     (out / "sweep.json").write_text(json.dumps({"rows": rows, "eval_seed": int(eval_seed)},
                                                indent=1))
     return rows
+
+
+def _finished(folder: Path, job: tuple):
+    """``(row, episodes)`` of a job an earlier sweep finished with the same arguments, else
+    None."""
+    try:
+        done = json.loads((folder / "job.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(done, dict) or done.get("job") != list(job):
+        return None
+    return done["row"], done["episodes"]
 
 
 SEED_FILES = ("training.json", "learning_curve.csv", "evaluations.csv", "episodes.csv")

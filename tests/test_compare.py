@@ -177,11 +177,41 @@ def test_a_sweep_trains_and_evaluates_each_run(tmp_path):
         eps = list(csv.DictReader(open(folder / "episodes.csv")))
         assert [int(e["seed"]) for e in eps] == [sweep.EVAL_SEED, sweep.EVAL_SEED + 1]
     for bad, match in ((([], ["DoorHandle-v0"], [0]), "algos must not be empty"),
-                       ((["sac"], ["DoorHandle-v0"], [0]), "'sac' is not one of"),
+                       ((["a2c"], ["DoorHandle-v0"], [0]), "'a2c' is not one of"),
                        ((["ppo"], ["DoorHandle-v0"], [0, 0]), "must not repeat"),
                        ((["ppo"], ["DoorHandle-v0"], [-1]), "seeds must be integers")):
         with pytest.raises(ValueError, match=match):
             sweep.sweep(*bad, 64, 1, tmp_path / "bad", validation_episodes=1)
+
+
+def test_an_interrupted_sweep_goes_on_where_it_stopped(tmp_path, monkeypatch):
+    # Each job's folder is written as it finishes; a rerun runs only the jobs whose
+    # job.json is missing or of other arguments, and writes the same sweep.csv.
+    pytest.importorskip("sb3_contrib")
+    from baselines import sweep
+
+    out = tmp_path / "s"
+    sweep.sweep(*SWEEP_ARGS, out, workers=1, validation_episodes=1)
+    first = _sweep_rows(out / "sweep.csv")
+    (out / "ppo-DoorHandle-v0-seed1" / "job.json").unlink()       # as if killed there
+    ran = []
+    real = sweep._job
+    monkeypatch.setattr(sweep, "_job", lambda *job: ran.append(job) or real(*job))
+    sweep.sweep(*SWEEP_ARGS, out, workers=1, validation_episodes=1)
+    assert [j[2] for j in ran] == [1]
+    assert _sweep_rows(out / "sweep.csv") == first          # the wall-clock columns aside
+    ran.clear()
+    sweep.sweep(*SWEEP_ARGS, out, workers=1, validation_episodes=2)   # other arguments
+    assert [j[2] for j in ran] == [0, 1]
+
+
+def test_a_sweep_of_a_continuous_learner_evaluates_it_on_the_continuous_touches(tmp_path):
+    pytest.importorskip("sb3_contrib")
+    from baselines import sweep
+    rows = sweep.sweep(["sac"], ["DoorHandle-v0"], [0], 40, 2, tmp_path, validation_episodes=1)
+    assert rows[0]["algo"] == "sac" and rows[0]["episodes"] == 2
+    rec = json.loads((tmp_path / "sac-DoorHandle-v0-seed0" / "training.json").read_text())
+    assert rec["env_kwargs"] == {"continuous": True}
 
 
 @pytest.mark.slow
