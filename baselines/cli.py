@@ -574,11 +574,19 @@ def cmd_sweep(args) -> int:
         return 0
     n = len(args.algos) * len(envs) * len(args.seeds)
     bar, tick = _progress(n, "sweep", unit="run")
-    staged = StagedOutput(args.out)
-    with staged as folder:
-        rows = sweep.sweep(args.algos, envs, args.seeds, args.steps, args.episodes, folder,
-                           workers=args.workers, ray=args.ray, progress=tick,
-                           eval_seed=args.eval_seed)
+    # Not staged: the folder keeps every finished run (its job.json last), so the same
+    # command run again after an interruption goes on where it stopped.
+    folder = Path(args.out)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"--out {str(folder)!r} exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"--out {str(folder)!r} cannot be written: {err.strerror or err}") \
+            from None
+    rows = sweep.sweep(args.algos, envs, args.seeds, args.steps, args.episodes, folder,
+                       workers=args.workers, ray=args.ray, progress=tick,
+                       eval_seed=args.eval_seed)
     bar.close()
     if args.ship:
         shipped = sweep.ship(args.out, args.ship)
@@ -860,8 +868,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                    help="run as Ray tasks on the cluster at ADDRESS, or on a local Ray of "
                         "--workers CPUs when no address is given (needs the ray extra)")
-    w.add_argument("--out", default="results/sweep", help="output folder (default "
-                                                          "results/sweep)")
+    w.add_argument("--out", default="results/sweep",
+                   help="output folder (default results/sweep): a folder per run, kept as "
+                        "each finishes, so the same command run again after an "
+                        "interruption runs only what is left")
     w.set_defaults(func=cmd_sweep)
     f = sub.add_parser("figures", help="reproduce the papers' results (PNGs + figures.json)")
     f.add_argument("--out", default="results/figures", help="output folder")

@@ -139,9 +139,11 @@ def sweep(algos, env_ids, seeds, steps: int | None, episodes: int, out: str | Pa
 
     map_jobs(_job, [jobs[k] for k in todo], workers, ray, progress, on_result=keep)
     rows = [r[0] for r in results]
-    write_csv(out / "sweep.csv", rows, COLUMNS)
-    (out / "sweep.json").write_text(json.dumps({"rows": rows, "eval_seed": int(eval_seed)},
-                                               indent=1))
+    write_csv(out / "sweep.csv.tmp", rows, COLUMNS)         # each whole, or the old one
+    (out / "sweep.csv.tmp").replace(out / "sweep.csv")
+    (out / "sweep.json.tmp").write_text(json.dumps({"rows": rows, "eval_seed": int(eval_seed)},
+                                                   indent=1))
+    (out / "sweep.json.tmp").replace(out / "sweep.json")
     return rows
 
 
