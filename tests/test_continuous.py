@@ -11,8 +11,8 @@ import pytest
 import nbt_envs  # noqa: F401
 from nbt_envs.belief import Belief
 
-DOOR, SCREWDRIVER, MUG = ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
-                          "nbt_envs/MugCup-v0")
+DOOR, SCREWDRIVER, MUG, YAW = ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
+                               "nbt_envs/MugCup-v0", "nbt_envs/MugCupYaw-v0")
 
 
 def _actions(seed, n):
@@ -22,13 +22,33 @@ def _actions(seed, n):
     return a
 
 
-def test_the_continuous_env_passes_gymnasiums_and_sb3s_checkers():
+@pytest.mark.parametrize("env_id", [DOOR, MUG, pytest.param(SCREWDRIVER, marks=pytest.mark.slow),
+                                    pytest.param(YAW, marks=pytest.mark.slow)])
+def test_the_continuous_env_passes_gymnasiums_and_sb3s_checkers(env_id):
     from gymnasium.utils.env_checker import check_env
-    env = gym.make(DOOR, continuous=True)
+    env = gym.make(env_id, continuous=True)
     assert env.action_space == gym.spaces.Box(-1, 1, (5,), np.float32)
     check_env(env.unwrapped, skip_render_check=True)
     sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
-    sb3.check_env(gym.make(DOOR, continuous=True), warn=False)
+    sb3.check_env(gym.make(env_id, continuous=True), warn=False)
+
+
+def test_a_continuous_render_shows_the_poke_that_was_chosen():
+    # The frames of a step follow the executed poke: two actions, two different motions.
+    env = gym.make(DOOR, continuous=True, render_mode="rgb_array_list", width=160,
+                   height=120, touch_frames=4)
+    motions = []
+    for a in _actions(12, 2):
+        env.reset(seed=0)
+        env.render()
+        env.step(a)
+        frames = env.render()
+        assert 2 <= len(frames) <= 4 + 2 and frames[0].shape == (120, 160, 3)
+        moved = [np.abs(frames[i].astype(int) - frames[i + 1]).sum()
+                 for i in range(len(frames) - 1)]
+        assert max(moved) > 0                     # the hand moves in them
+        motions.append(np.stack(frames[:2]))
+    assert np.abs(motions[0].astype(int) - motions[1]).sum() > 0
 
 
 @pytest.mark.parametrize("env_id", [DOOR, SCREWDRIVER, MUG])

@@ -58,6 +58,16 @@ class TestMugCupContinuous(_ContinuousConformance, unittest.TestCase):
     TASK = "mug_cup"
 
 
+@pytest.mark.slow
+class TestScrewdriverContinuous(_ContinuousConformance, unittest.TestCase):
+    TASK = "screwdriver"
+
+
+@pytest.mark.slow
+class TestMugCupYawContinuous(_ContinuousConformance, unittest.TestCase):
+    TASK = "mug_cup_yaw"
+
+
 def test_physics_is_dm_controls_live_view_of_the_scene():
     env = suite.load("mug_cup", seed=1, action_set="paper")
     ts = env.reset()
