@@ -513,18 +513,23 @@ def reevaluate_shipped(models: str | Path, env_ids=None, algos=None, progress=No
     moved (a MuJoCo release, the fast touch) but not what the policies depend on: the
     other seeds' rows stay those of their training runs (their models are not shipped).
     Returns the updated rows."""
+    from baselines.rl import CONTINUOUS_ALGOS
     models = Path(models)
     out = []
     for env_id in env_ids or task_ids():
         for algo in algos or LEARNED:
             zip_path = model_path(algo, env_id, models)
+            if algo in CONTINUOUS_ALGOS and not zip_path.is_file():
+                continue                       # the continuous learners: where shipped
             folder = zip_path.parent
             rec = json.loads((folder / "training.json").read_text())
             record = folder / "seeds" / f"seed{rec['seed']}" / "episodes.csv"
             with open(record, newline="") as f:
                 old = list(csv.DictReader(f))
             first = min(int(e["seed"]) for e in old)
-            eps = run_job(env_id, algo, str(zip_path), len(old), first, None)
+            eps = run_job(env_id, algo, str(zip_path), len(old), first, None,
+                          env_kwargs={"continuous": True} if algo in CONTINUOUS_ALGOS
+                          else None)
             write_csv(record, [e.row() for e in eps], list(old[0]))
             with open(folder / "seeds.csv", newline="") as f:
                 rows = list(csv.DictReader(f))

@@ -298,6 +298,41 @@ def test_compare_says_what_it_will_do_before_it_starts(tmp_path, capsys, monkeyp
         tables.clear_tables()
 
 
+def test_shipped_continuous_learners_match_their_documented_training():
+    """The continuous learners shipped (SAC, TQC, CrossQ on the door): the median of three
+    training seeds by validation return, on the continuous touches, at this env revision,
+    the budget of their RL Zoo files, every seed's record beside it; and the shipped
+    seed's recorded evaluation is what the shipped model does now."""
+    pytest.importorskip("sb3_contrib")
+    import gymnasium as gym
+
+    from baselines import sweep
+    from baselines.rl import CONTINUOUS_ALGOS, RLAgent
+    from nbt_envs.metrics import run_episode
+    from nbt_envs.task import ENV_REVISION
+    env_id = "nbt_envs/DoorHandle-v0"
+    env = gym.make(env_id, continuous=True)
+    for algo in CONTINUOUS_ALGOS:
+        folder = cmp.model_path(algo, env_id).parent
+        rec = json.loads((folder / "training.json").read_text())
+        assert (rec["algo"], rec["env"], rec["env_kwargs"]) == (algo, env_id,
+                                                                {"continuous": True})
+        assert rec["steps"] == cmp.shipped_steps(algo, env_id)
+        assert rec["env_revision"] == ENV_REVISION
+        seeds = list(csv.DictReader(open(folder / "seeds.csv")))
+        assert sorted(int(r["seed"]) for r in seeds) == list(cmp.TRAINING_SEEDS)
+        pick = sweep.median_seed(seeds)
+        assert [r["seed"] for r in seeds if r["shipped"] == "1"] == [pick["seed"]]
+        assert rec["seed"] == int(pick["seed"])
+        eps = list(csv.DictReader(open(folder / "seeds" / f"seed{pick['seed']}" /
+                                       "episodes.csv")))
+        agent = RLAgent(env, algo, folder / "model.zip")
+        for e in eps[:5]:
+            m = run_episode(env, agent, int(e["seed"]), env_id, algo)
+            assert (m.touches, round(m.error_mm, 6)) == \
+                (int(e["touches"]), round(float(e["error_mm"]), 6)), (algo, e["seed"])
+
+
 def test_compare_on_the_continuous_touches_runs_their_agents_and_learners(tmp_path):
     # NBT over the Box, uniform pokes, and a SAC trained here: every one on envs made with
     # continuous=True (a SAC model refuses any other); learners without a model skipped.
