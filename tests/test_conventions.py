@@ -88,7 +88,9 @@ def test_the_wheel_with_the_shipped_models_is_under_15_mb(tmp_path):
     assert wheel.stat().st_size < 15 * 2 ** 20, wheel.stat().st_size
     import zipfile
     names = zipfile.ZipFile(wheel).namelist()
-    assert sum(n.endswith("/model.zip") for n in names) == 16
+    # 4 discrete comparators x 4 tasks, and the 3 continuous learners on the door.
+    assert sum(n.endswith("/model.zip") for n in names) == 16 + 3
+    assert any(n.endswith("baselines/models/sac-DoorHandle-v0/model.zip") for n in names)
     assert any(n.endswith("baselines/zoo/ppo_mask.yml") for n in names)
     assert "nbt_envs/py.typed" in names
 

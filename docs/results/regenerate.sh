@@ -13,6 +13,7 @@ nbt-bench bench touch --record $r/bench-touch.md
 nbt-bench bench scenes --record $r/bench-scenes.md
 nbt-bench compare --record $r/compare.md --reference baselines/reference
 nbt-bench compare --quick --record $r/compare-quick.md --out results/quick
+nbt-bench compare --continuous --record $r/compare-continuous.md --out results/continuous
 nbt-bench compare --agents nbt planner random scripted --episodes 50 --record $r/agents-50.md --out results/agents-50
 nbt-bench compare --agents nbt --whole-reading --episodes 50 --record $r/whole-reading-50.md --out results/whole-reading-50
 nbt-bench compare --agents nbt --reading contact --episodes 50 --record $r/contact-50.md --out results/contact-50
