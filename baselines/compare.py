@@ -20,7 +20,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from baselines.agents import LEARNED, SIMPLE, run_job
+from baselines.agents import LEARNED, run_job
 from baselines.io import moving_mean, save_figure, write_csv
 from nbt_envs import task
 from nbt_envs.metrics import summarize
@@ -147,8 +147,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     episodes_all, summary, skipped, stale_models = [], [], [], []
     jobs = []                            # (env_id, agent, model), in the table's order
     for env_id in tasks:
-        for name in [a for a in (allowed if continuous else (*SIMPLE, *LEARNED))
-                     if a in agents]:
+        for name in [a for a in allowed if a in agents]:
             model = None
             if name in learners:
                 model = model_path(name, env_id, models)
@@ -513,7 +512,7 @@ def reevaluate_shipped(models: str | Path, env_ids=None, algos=None, progress=No
     moved (a MuJoCo release, the fast touch) but not what the policies depend on: the
     other seeds' rows stay those of their training runs (their models are not shipped).
     Returns the updated rows."""
-    from baselines.rl import CONTINUOUS_ALGOS
+    from baselines.rl import CONTINUOUS_ALGOS, env_keywords
     models = Path(models)
     out = []
     for env_id in env_ids or task_ids():
@@ -528,8 +527,7 @@ def reevaluate_shipped(models: str | Path, env_ids=None, algos=None, progress=No
                 old = list(csv.DictReader(f))
             first = min(int(e["seed"]) for e in old)
             eps = run_job(env_id, algo, str(zip_path), len(old), first, None,
-                          env_kwargs={"continuous": True} if algo in CONTINUOUS_ALGOS
-                          else None)
+                          env_kwargs=env_keywords(algo, {}))
             write_csv(record, [e.row() for e in eps], list(old[0]))
             with open(folder / "seeds.csv", newline="") as f:
                 rows = list(csv.DictReader(f))

@@ -109,7 +109,6 @@ class ContinuousNBTAgent:
         self.support_mass = float(support_mass)
         self.gamma, self.tactile = _gamma_and_reading(base, gamma, tactile)
         self.rng = np.random.default_rng(seed)
-        self._igs: dict = {}
         self.last_score = float("nan")
 
     def reset(self) -> None:
@@ -135,13 +134,8 @@ class ContinuousNBTAgent:
         env = self.env
         cells, probs = self.support() if support is None else support
         cand, model = env.continuous_touch(action, cells)
-        ig = self._igs.get(id(model))
-        if ig is None or ig[0] is not model:
-            ig = (model, InformationGain(model, tactile=self.tactile))
-            self._igs[id(model)] = ig
-            if len(self._igs) > 4 * self.samples:
-                self._igs.pop(next(iter(self._igs)))
-        return float(ig[1].scores(probs)[0]) - self.gamma * cand.path_length
+        ig = InformationGain(model, tactile=self.tactile).scores(probs)[0]
+        return float(ig) - self.gamma * cand.path_length
 
     def act(self, obs=None, info=None) -> np.ndarray:
         mu = np.array([0.0, 1.0, 0.0, 0.0, 0.0])          # straight at the belief's mean

@@ -41,13 +41,13 @@ best_timesteps its step; curve: the learning curve's plateau verdict)."""
 def _job(algo: str, env_id: str, seed: int, steps, episodes: int, eval_seed: int,
          validation_episodes: int) -> tuple:
     from baselines.agents import run_job
-    from baselines.rl import is_continuous, train, verdict
+    from baselines.rl import env_keywords, train, verdict
 
     with tempfile.TemporaryDirectory() as tmp:
         res = train(algo, env_id, steps, seed, tmp, progress=False,
                     validation_episodes=validation_episodes)
         eps = run_job(env_id, algo, str(Path(tmp) / "model.zip"), episodes, eval_seed, None,
-                      env_kwargs={"continuous": True} if is_continuous(algo) else None)
+                      env_kwargs=env_keywords(algo, {}))
         files = {Path(f).name: Path(f).read_bytes() for f in res["files"]}
     rec = res["record"]
     row = {"algo": algo, "task": env_id.split("/")[1], "seed": seed, "steps": rec["steps"],

@@ -44,7 +44,9 @@ def touch_tables(tables: Tables, hand: HandModel, action: TouchAction,
 
     ``cells`` (bool, ``(models, points)``): compute only those; every other cell reads as
     never touched (the largest travel, class 0). Exact for whatever gives those cells no
-    mass: an information gain scored on a belief without mass outside ``cells``."""
+    mass (the contact IG of a belief without mass outside ``cells``); the reading classes
+    are numbered over the kept cells, so their count (a false positive's readings in the
+    whole-reading IG) is the kept cells'."""
     if not isinstance(action, TouchAction):
         raise ValueError(f"action must be a TouchAction, got {type(action).__name__}")
     n_points = len(tables.points)

@@ -6,6 +6,7 @@ import json
 import pytest
 
 from baselines import compare as cmp
+from baselines.agents import SIMPLE
 
 
 def test_compare_writes_the_summary_files_and_plots(tmp_path):
@@ -26,7 +27,7 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     assert list(rows[0]) == list(cmp.SUMMARY_COLUMNS)
     agents = {(r["task"], r["agent"]) for r in rows}
     for task in ("DoorHandle-v0", "Screwdriver-v0", "MugCup-v0", "MugCupYaw-v0"):
-        for agent in cmp.SIMPLE:
+        for agent in SIMPLE:
             assert (task, agent) in agents
     assert ("DoorHandle-v0", "ppo") in agents
     assert any("dqn on nbt_envs/DoorHandle-v0" in s for s in res["skipped"])
@@ -48,7 +49,7 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     assert "| DoorHandle-v0 | ppo | 200 |" in cmp.training_table(res["training"])
     # rliable's aggregates: the agents that ran every task (not the door-only ppo).
     agg = list(csv.DictReader(open(out / "aggregate.csv")))
-    assert {r["agent"] for r in agg} == set(cmp.SIMPLE)
+    assert {r["agent"] for r in agg} == set(SIMPLE)
     assert {r["tasks"] for r in agg} == {str(len(cmp.task_ids()))}
     for name in ("aggregate_intervals.png", "aggregate_intervals.pdf", "performance_profile.png"):
         assert (out / name).is_file(), name
@@ -122,7 +123,7 @@ def test_compare_over_two_processes_gives_the_in_process_results(tmp_path):
     assert got[1] == got[2]
     shipped = sum(cmp.model_path(a, e).is_file() for e in cmp.task_ids() for a in cmp.LEARNED)
     assert shipped == len(cmp.task_ids()) * len(cmp.LEARNED)
-    assert len(got[1][0]) == len(tasks) * (len(cmp.SIMPLE) + len(cmp.LEARNED))
+    assert len(got[1][0]) == len(tasks) * (len(SIMPLE) + len(cmp.LEARNED))
 
 
 @pytest.mark.slow     # 54 s: a local Ray cluster starts and stops
