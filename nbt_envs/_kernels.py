@@ -407,15 +407,73 @@ def tactile_factor(best, nterm, cutoff, sp, sn, norm, floor, out):
     """out *= exp(Eqs. 10-11 log density) per cell, floored (the floor beyond the cutoff),
     for the surface distance ``best`` and the normal term ``nterm`` (|n_model - n|^2 of
     the best-aligned model normal) of each cell."""
-    flat_b = best.ravel()
-    flat_n = nterm.ravel()
+    flat_b = best.reshape(-1)
+    flat_n = nterm.reshape(-1)
     ef = math.exp(floor)
+    # Two passes: the cells within the cutoff are listed first and scored after. In one
+    # pass the compiler evaluates the exponential of every cell, taken or not (a select
+    # in place of the branch), ten times the cost of the floor's pass.
+    near = np.empty(flat_b.shape[0], dtype=np.int64)
+    n_near = 0
     for c in range(flat_b.shape[0]):
-        d = flat_b[c]
-        if abs(d) > cutoff:
+        if abs(flat_b[c]) > cutoff:
             out[c] *= ef
-            continue
-        out[c] *= math.exp(max(_density(d, flat_n[c], sp, sn, norm), floor))
+        else:
+            near[n_near] = c
+            n_near += 1
+    for t in range(n_near):
+        c = near[t]
+        out[c] *= math.exp(max(_density(flat_b[c], flat_n[c], sp, sn, norm), floor))
+
+
+@njit(nogil=True, error_model="numpy")
+def _distance_pass(kind, pos, R, size, z, ax0, ax1, ax2, lo, hi, best):
+    """:func:`tactile_factor_all`'s first pass for one primitive: ``best`` (nx, ny, nz,
+    one model's) lowered to the primitive's signed distance from ``z - x`` on its block."""
+    for i in range(lo[0], hi[0]):
+        for j in range(lo[1], hi[1]):
+            for k in range(lo[2], hi[2]):
+                wx = z[0] - ax0[i] - pos[0]
+                wy = z[1] - ax1[j] - pos[1]
+                wz = z[2] - ax2[k] - pos[2]
+                px = wx * R[0, 0] + wy * R[1, 0] + wz * R[2, 0]
+                py = wx * R[0, 1] + wy * R[1, 1] + wz * R[2, 1]
+                pz = wx * R[0, 2] + wy * R[1, 2] + wz * R[2, 2]
+                d = _sdf(kind, px, py, pz, size[0], size[1], size[2])[0]
+                if d < best[i, j, k]:
+                    best[i, j, k] = d
+
+
+@njit(nogil=True, error_model="numpy")
+def _normal_pass(kind, pos, R, size, z, n, ax0, ax1, ax2, lo, hi, cutoff, reach, window,
+                 best, nterm):
+    """:func:`tactile_factor_all`'s second pass for one primitive: ``nterm`` lowered to
+    ``2 - 2 cos`` of the measured normal ``n`` with the primitive's best-aligned normal
+    (:func:`_alignment`), on the cells of its block within ``cutoff`` whose union surface
+    (``best``) is within ``reach`` of the primitive's."""
+    # The measured normal in the primitive's frame.
+    lnx = n[0] * R[0, 0] + n[1] * R[1, 0] + n[2] * R[2, 0]
+    lny = n[0] * R[0, 1] + n[1] * R[1, 1] + n[2] * R[2, 1]
+    lnz = n[0] * R[0, 2] + n[1] * R[1, 2] + n[2] * R[2, 2]
+    theta = _arc(kind, size[0], window)
+    for i in range(lo[0], hi[0]):
+        for j in range(lo[1], hi[1]):
+            for k in range(lo[2], hi[2]):
+                if abs(best[i, j, k]) > cutoff:
+                    continue          # at the floor whatever the normal
+                wx = z[0] - ax0[i] - pos[0]
+                wy = z[1] - ax1[j] - pos[1]
+                wz = z[2] - ax2[k] - pos[2]
+                px = wx * R[0, 0] + wy * R[1, 0] + wz * R[2, 0]
+                py = wx * R[0, 1] + wy * R[1, 1] + wz * R[2, 1]
+                pz = wx * R[0, 2] + wy * R[1, 2] + wz * R[2, 2]
+                d, gx, gy, gz = _sdf(kind, px, py, pz, size[0], size[1], size[2])
+                if d <= best[i, j, k] + reach:
+                    c = _alignment(kind, px, py, pz, size[0], size[1], size[2], gx, gy, gz,
+                                   lnx, lny, lnz, d, reach, theta)
+                    t = max(2.0 - 2.0 * c, 0.0)
+                    if t < nterm[i, j, k]:
+                        nterm[i, j, k] = t
 
 
 @njit(nogil=True, error_model="numpy")
@@ -433,39 +491,16 @@ def tactile_factor_all(kinds, pos, rot, size, ext, plane_axis, owner, z, n, ax0,
     axes = (ax0, ax1, ax2)
     lo = np.empty(3, np.int64)
     hi = np.empty(3, np.int64)
-    for sweep in range(2):
-        for p in range(kinds.shape[0]):
-            _block_bounds(kinds[p], plane_axis[p], pos[p], ext[p], z, axes, cutoff, lo, hi)
-            m = owner[p]
-            R = rot[p]
-            # The measured normal in the primitive's frame.
-            lnx = n[0] * R[0, 0] + n[1] * R[1, 0] + n[2] * R[2, 0]
-            lny = n[0] * R[0, 1] + n[1] * R[1, 1] + n[2] * R[2, 1]
-            lnz = n[0] * R[0, 2] + n[1] * R[1, 2] + n[2] * R[2, 2]
-            theta = _arc(kinds[p], size[p, 0], window)
-            for i in range(lo[0], hi[0]):
-                for j in range(lo[1], hi[1]):
-                    for k in range(lo[2], hi[2]):
-                        if sweep == 1 and abs(best[m, i, j, k]) > cutoff:
-                            continue          # at the floor whatever the normal
-                        wx = z[0] - ax0[i] - pos[p, 0]
-                        wy = z[1] - ax1[j] - pos[p, 1]
-                        wz = z[2] - ax2[k] - pos[p, 2]
-                        px = wx * R[0, 0] + wy * R[1, 0] + wz * R[2, 0]
-                        py = wx * R[0, 1] + wy * R[1, 1] + wz * R[2, 1]
-                        pz = wx * R[0, 2] + wy * R[1, 2] + wz * R[2, 2]
-                        d, gx, gy, gz = _sdf(kinds[p], px, py, pz, size[p, 0], size[p, 1],
-                                             size[p, 2])
-                        if sweep == 0:
-                            if d < best[m, i, j, k]:
-                                best[m, i, j, k] = d
-                        elif d <= best[m, i, j, k] + reach:
-                            c = _alignment(kinds[p], px, py, pz, size[p, 0], size[p, 1],
-                                           size[p, 2], gx, gy, gz, lnx, lny, lnz, d, reach,
-                                           theta)
-                            t = max(2.0 - 2.0 * c, 0.0)
-                            if t < nterm[m, i, j, k]:
-                                nterm[m, i, j, k] = t
+    # The two passes are separate loops, so that the first computes the distance alone
+    # (the compiler drops the gradient it does not use); the same arithmetic either way.
+    for p in range(kinds.shape[0]):
+        _block_bounds(kinds[p], plane_axis[p], pos[p], ext[p], z, axes, cutoff, lo, hi)
+        _distance_pass(kinds[p], pos[p], rot[p], size[p], z, ax0, ax1, ax2, lo, hi,
+                       best[owner[p]])
+    for p in range(kinds.shape[0]):
+        _block_bounds(kinds[p], plane_axis[p], pos[p], ext[p], z, axes, cutoff, lo, hi)
+        _normal_pass(kinds[p], pos[p], rot[p], size[p], z, n, ax0, ax1, ax2, lo, hi, cutoff,
+                     reach, window, best[owner[p]], nterm[owner[p]])
     tactile_factor(best, nterm, cutoff, sp, sn, norm, floor, out)
 
 
