@@ -22,7 +22,8 @@ Each kernel has a plain numpy reference in the module that owns the concept, and
 * :func:`gain_terms`: the masked numpy expression of ``tests/test_kernels.py``;
 * :func:`smooth_axis`: ``scipy.ndimage.convolve1d`` (the diffusion of Eq. 1);
 * :func:`shifted_run_sums`: :func:`nbt_envs.inference.blocked_mass_reference` over the
-  re-aimed tables.
+  re-aimed tables, and :func:`run_sums_below` its decision against a limit;
+* :func:`summed_volume`: cumulative sums along the three axes (numpy's ``cumsum``).
 
 One pass over the cells each, instead of a few dozen numpy passes.
 """
@@ -601,15 +602,10 @@ def entropy_nats(p, log):
 
 
 @njit(nogil=True, error_model="numpy")
-def shifted_run_sums(p, dims, lo, row_base, row_ptr, z0s, z1s, out):
-    """out[a] = the mass of ``p`` (models, nx, ny, nz) on the cells where template a,
-    re-aimed, starts in contact. Its blocked cells are runs along z of its extended table
-    (z-row r = row_base[a] + (m X + X') Y + Y' of the (models, X, Y, Z) = dims[a] table
-    has the runs row_ptr[r]:row_ptr[r + 1] over [z0s, z1s)); the grid reads the table
-    from offset ``lo[a]`` = extent - shift. Through one prefix sum of p along z: one
-    subtraction per run inside the window, and none for the z-rows of the belief that
-    together hold less than SKIPPED_MASS (the cost follows the belief's support).
-    Differs from a direct sum by at most SKIPPED_MASS plus about nz * eps * sum(p)."""
+def _z_prefix(p):
+    """The z-prefix sums of ``p`` (models, nx, ny, nz) per z-row, (rows, nz + 1), and the
+    rows that together hold more than SKIPPED_MASS (their (m, i, j), in order, and their
+    number): what :func:`shifted_run_sums` reads."""
     M, nx, ny, nz = p.shape
     c = np.empty((M * nx * ny, nz + 1))
     live = np.empty((M * nx * ny, 3), dtype=np.int64)
@@ -629,19 +625,129 @@ def shifted_run_sums(p, dims, lo, row_base, row_ptr, z0s, z1s, out):
                     live[t, 1] = i
                     live[t, 2] = j
                     n_live += 1
+    return c, live, n_live
+
+
+@njit(nogil=True, error_model="numpy")
+def _run_sum(c, live, n_live, nz, X, Y, l0, l1, l2, base, row_ptr, z0s, z1s):
+    """One template's term of :func:`shifted_run_sums`."""
+    s = 0.0
+    for t in range(n_live):
+        r = base + (live[t, 0] * X + live[t, 1] + l0) * Y + live[t, 2] + l1
+        for q in range(row_ptr[r], row_ptr[r + 1]):
+            z0 = max(z0s[q] - l2, 0)
+            z1 = min(z1s[q] - l2, nz)
+            if z0 < z1:
+                s += c[t, z1] - c[t, z0]
+    return s
+
+
+@njit(nogil=True, error_model="numpy")
+def shifted_run_sums(p, dims, lo, row_base, row_ptr, z0s, z1s, out):
+    """out[a] = the mass of ``p`` (models, nx, ny, nz) on the cells where template a,
+    re-aimed, starts in contact. Its blocked cells are runs along z of its extended table
+    (z-row r = row_base[a] + (m X + X') Y + Y' of the (models, X, Y, Z) = dims[a] table
+    has the runs row_ptr[r]:row_ptr[r + 1] over [z0s, z1s)); the grid reads the table
+    from offset ``lo[a]`` = extent - shift. Through one prefix sum of p along z: one
+    subtraction per run inside the window, and none for the z-rows of the belief that
+    together hold less than SKIPPED_MASS (the cost follows the belief's support).
+    Differs from a direct sum by at most SKIPPED_MASS plus about nz * eps * sum(p)."""
+    nz = p.shape[3]
+    c, live, n_live = _z_prefix(p)
     for a in range(out.size):
+        out[a] = _run_sum(c, live, n_live, nz, dims[a, 0], dims[a, 1], lo[a, 0], lo[a, 1],
+                          lo[a, 2], row_base[a], row_ptr, z0s, z1s)
+
+
+BOUND_MARGIN = 1e-12
+""":func:`run_sums_below` decides a template by its box bound only when the bound is this
+far below the limit: far more than the rounding of either sum (about nz * eps)."""
+
+
+@njit(nogil=True, error_model="numpy")
+def blocked_boxes(dims, n_models, row_base, row_ptr, z0s, z1s, boxes):
+    """boxes[a, m] = (x0, x1, y0, y1, z0, z1): the bounding box (half-open, in the
+    coordinates of template a's extended table) of its blocked runs for model m, from
+    the z-runs of :func:`shifted_run_sums`; x0 >= x1 where the model has none."""
+    for a in range(dims.shape[0]):
         X, Y = dims[a, 0], dims[a, 1]
-        l0, l1, l2 = lo[a, 0], lo[a, 1], lo[a, 2]
-        base = row_base[a]
-        s = 0.0
-        for t in range(n_live):
-            r = base + (live[t, 0] * X + live[t, 1] + l0) * Y + live[t, 2] + l1
-            for q in range(row_ptr[r], row_ptr[r + 1]):
-                z0 = max(z0s[q] - l2, 0)
-                z1 = min(z1s[q] - l2, nz)
-                if z0 < z1:
-                    s += c[t, z1] - c[t, z0]
-        out[a] = s
+        for m in range(n_models):
+            boxes[a, m, 0] = X
+            boxes[a, m, 1] = 0
+            boxes[a, m, 2] = Y
+            boxes[a, m, 3] = 0
+            boxes[a, m, 4] = dims[a, 2]
+            boxes[a, m, 5] = 0
+            for x in range(X):
+                for y in range(Y):
+                    r = row_base[a] + (m * X + x) * Y + y
+                    for q in range(row_ptr[r], row_ptr[r + 1]):
+                        boxes[a, m, 0] = min(boxes[a, m, 0], x)
+                        boxes[a, m, 1] = max(boxes[a, m, 1], x + 1)
+                        boxes[a, m, 2] = min(boxes[a, m, 2], y)
+                        boxes[a, m, 3] = max(boxes[a, m, 3], y + 1)
+                        boxes[a, m, 4] = min(boxes[a, m, 4], z0s[q])
+                        boxes[a, m, 5] = max(boxes[a, m, 5], z1s[q])
+
+
+@njit(nogil=True, error_model="numpy")
+def summed_volume(p, S):
+    """S[m, i, j, k] = the sum of p[m, :i, :j, :k] (S: (models, nx + 1, ny + 1, nz + 1))."""
+    M, nx, ny, nz = p.shape
+    for m in range(M):
+        for i in range(nx + 1):
+            for j in range(ny + 1):
+                S[m, i, j, 0] = 0.0
+        for j in range(ny + 1):
+            for k in range(nz + 1):
+                S[m, 0, j, k] = 0.0
+        for i in range(nx + 1):
+            for k in range(nz + 1):
+                S[m, i, 0, k] = 0.0
+        for i in range(nx):
+            for j in range(ny):
+                acc = 0.0
+                for k in range(nz):
+                    acc += p[m, i, j, k]
+                    S[m, i + 1, j + 1, k + 1] = (acc + S[m, i, j + 1, k + 1]
+                                                 + S[m, i + 1, j, k + 1] - S[m, i, j, k + 1])
+
+
+@njit(nogil=True, error_model="numpy")
+def run_sums_below(p, dims, lo, row_base, row_ptr, z0s, z1s, boxes, limit, S, out):
+    """out[a] = (:func:`shifted_run_sums`' mass of template a) <= ``limit``, the same
+    decision for every template. A template whose blocked boxes (:func:`blocked_boxes`,
+    re-aimed and clipped to the grid) hold at most ``limit - BOUND_MARGIN`` of ``p``
+    (from its summed volume, ``S`` scratch) is below without its runs being summed; the
+    others are summed exactly as there."""
+    M, nx, ny, nz = p.shape
+    summed_volume(p, S)
+    need = np.zeros(out.size, dtype=np.bool_)
+    for a in range(out.size):
+        bound = 0.0
+        for m in range(M):
+            x0 = max(boxes[a, m, 0] - lo[a, 0], 0)
+            x1 = min(boxes[a, m, 1] - lo[a, 0], nx)
+            y0 = max(boxes[a, m, 2] - lo[a, 1], 0)
+            y1 = min(boxes[a, m, 3] - lo[a, 1], ny)
+            z0 = max(boxes[a, m, 4] - lo[a, 2], 0)
+            z1 = min(boxes[a, m, 5] - lo[a, 2], nz)
+            if x0 < x1 and y0 < y1 and z0 < z1:
+                bound += (S[m, x1, y1, z1] - S[m, x0, y1, z1] - S[m, x1, y0, z1]
+                          - S[m, x1, y1, z0] + S[m, x0, y0, z1] + S[m, x0, y1, z0]
+                          + S[m, x1, y0, z0] - S[m, x0, y0, z0])
+        if bound <= limit - BOUND_MARGIN:
+            out[a] = True
+        else:
+            need[a] = True
+    if not need.any():
+        return
+    c, live, n_live = _z_prefix(p)
+    for a in range(out.size):
+        if need[a]:
+            s = _run_sum(c, live, n_live, nz, dims[a, 0], dims[a, 1], lo[a, 0], lo[a, 1],
+                         lo[a, 2], row_base[a], row_ptr, z0s, z1s)
+            out[a] = s <= limit
 
 
 _WAYS = 8

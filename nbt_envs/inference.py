@@ -21,7 +21,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nbt_envs._kernels import shifted_run_sums, tactile_factor_all, touch_update_q
+from nbt_envs._kernels import (
+    blocked_boxes,
+    run_sums_below,
+    shifted_run_sums,
+    tactile_factor_all,
+    touch_update_q,
+)
 from nbt_envs.actions import TouchAction
 from nbt_envs.belief import Belief
 from nbt_envs.candidates import LIFT_QUANTILE, reaim_projection, reaim_shift
@@ -75,6 +81,7 @@ class Tables:
     dims: np.ndarray = field(init=False)
     n_readings: np.ndarray = field(init=False)
     _z_runs: tuple | None = field(init=False, default=None)
+    _boxes: np.ndarray | None = field(init=False, default=None)
 
     def __post_init__(self):
         n = np.array([len(a) for a in self.axes])
@@ -119,6 +126,17 @@ class Tables:
                             np.concatenate(z0s).astype(np.int64),
                             np.concatenate(z1s).astype(np.int64))
         return self._z_runs
+
+    def blocked_boxes(self) -> np.ndarray:
+        """(K, models, 6) int: per template and model, the bounding box (x0, x1, y0, y1, z0,
+        z1, half-open, in its extended table's cells) of its blocked cells; x0 >= x1 where
+        there are none (:func:`nbt_envs._kernels.blocked_boxes`, once, on first use)."""
+        if self._boxes is None:
+            base, ptr, z0s, z1s = self.z_runs()
+            boxes = np.empty((len(self.candidates), len(self.prims), 6), dtype=np.int64)
+            blocked_boxes(self.dims, len(self.prims), base, ptr, z0s, z1s, boxes)
+            self._boxes = boxes
+        return self._boxes
 
     def table(self, a: int, shift=(0, 0, 0), reading: bool = False) -> np.ndarray:
         """(models, nx, ny, nz) int16: the first-contact travel of template ``a``
@@ -193,6 +211,7 @@ class InferenceModel:
         self.shape = (self.n_models, *(len(a) for a in tables.axes))
         self.reaims = bool(reaim)
         self._scratch = None
+        self._volume = None           # the masks' summed volume (scratch)
         K = len(tables.candidates)
         self._proj = np.stack([reaim_projection(c) for c in tables.candidates])
         self._lifted = np.array([c.kind == "pinch" for c in tables.candidates])
@@ -338,8 +357,16 @@ class InferenceModel:
 
     def masks(self, belief: Belief) -> np.ndarray:
         """Bool (K,): candidates whose start pose is in contact for at most
-        :data:`MAX_BLOCKED` of the belief."""
-        return self.blocked_mass(belief) <= MAX_BLOCKED
+        :data:`MAX_BLOCKED` of the belief: ``blocked_mass(belief) <= MAX_BLOCKED``, the
+        runs summed only for the candidates whose blocked cells' bounding boxes hold more
+        (:func:`nbt_envs._kernels.run_sums_below`)."""
+        t = self.tables
+        if self._volume is None:
+            self._volume = np.empty((self.shape[0], *(n + 1 for n in self.shape[1:])))
+        out = np.zeros(len(self.candidates), dtype=bool)
+        run_sums_below(belief.probs, t.dims, self.offsets, *t.z_runs(), t.blocked_boxes(),
+                       MAX_BLOCKED, self._volume, out)
+        return out
 
     # --- the contact model ------------------------------------------------------------------
     def spread(self, a: int) -> float:

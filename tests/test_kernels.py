@@ -325,3 +325,66 @@ def test_entropy_and_run_sum_kernels_equal_the_direct_sums():
     want = blocked_mass_reference(env.inference.travel, p)
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-15)
     assert want.max() > 0.01 > want.min()        # some candidates masked, some not
+
+
+def test_summed_volume_and_blocked_boxes_equal_numpy():
+    rng = np.random.default_rng(5)
+    p = rng.random((2, 4, 5, 6))
+    S = np.empty((2, 5, 6, 7))
+    K.summed_volume(p, S)
+    want = np.zeros_like(S)
+    want[:, 1:, 1:, 1:] = p.cumsum(axis=1).cumsum(axis=2).cumsum(axis=3)
+    np.testing.assert_allclose(S, want, rtol=1e-13, atol=1e-13)
+    env = gym.make("nbt_envs/MugCup-v0").unwrapped
+    t = env.inference.tables
+    boxes = t.blocked_boxes()
+    M = len(t.prims)
+    for a in rng.choice(len(t.candidates), 12, replace=False):
+        b = t.travel[t.starts[a]:t.starts[a + 1]].reshape(M, *t.dims[a]) <= 0
+        for m in range(M):
+            idx = np.nonzero(b[m])
+            if len(idx[0]) == 0:
+                assert boxes[a, m, 0] >= boxes[a, m, 1]
+                continue
+            want = [v for i in idx for v in (i.min(), i.max() + 1)]
+            np.testing.assert_array_equal(boxes[a, m], want)
+
+
+@pytest.mark.parametrize("env_id", ["nbt_envs/MugCup-v0", "nbt_envs/Screwdriver-v0"])
+def test_the_bounded_masks_decide_as_the_run_sums(env_id):
+    # Oracle: the run sums of every candidate against the limit. Beliefs from broad to
+    # concentrated, some of them on a candidate's blocked cells, so that both the bound
+    # and the sums decide and some candidates are masked.
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=0)
+    inf = env.inference
+    rng = np.random.default_rng(7)
+    shape = env.belief.shape
+    decided_both = [0, 0]
+    by_bound = {True: 0, False: 0}
+    for trial in range(12):
+        p = rng.gamma(0.3, 1.0, shape) * np.exp(-trial * rng.random(shape))
+        if trial % 3 == 2:      # most of the mass on one candidate's blocked cells
+            a = int(rng.integers(len(env.candidates)))
+            blocked = (inf.travel[a] <= 0).reshape(shape)
+            if blocked.any():
+                p = p + 50.0 * p.sum() / blocked.sum() * blocked * rng.random(shape)
+        p /= p.sum()
+        with np.errstate(divide="ignore"):
+            env.belief.assign(np.log(p), p.copy())
+        want = inf.blocked_mass(env.belief) <= 0.01
+        np.testing.assert_array_equal(inf.masks(env.belief), want)
+        decided_both[0] += int(want.sum())
+        decided_both[1] += int((~want).sum())
+        # Which path decided: the boxes' mass, re-aimed and clipped, in numpy.
+        boxes, lo = inf.tables.blocked_boxes(), inf.offsets
+        for a in range(len(env.candidates)):
+            mass = 0.0
+            for m in range(shape[0]):
+                sl = tuple(slice(max(boxes[a, m, 2 * i] - lo[a, i], 0),
+                                 max(min(boxes[a, m, 2 * i + 1] - lo[a, i], shape[i + 1]), 0))
+                           for i in range(3))
+                mass += p[m][sl].sum()
+            by_bound[mass <= 0.01 - K.BOUND_MARGIN] += 1
+    assert min(decided_both) > 0
+    assert by_bound[True] > 0 and by_bound[False] > 0
