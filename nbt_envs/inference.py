@@ -289,7 +289,7 @@ class InferenceModel:
         built with ``reaim=False`` keeps the nominal aim."""
         if not self.reaims:
             return np.zeros(0, dtype=np.int64)
-        shifts = self.aim(belief.probs, belief.mean())
+        shifts = self.aim(belief, belief.mean())
         moved = np.flatnonzero(np.any(shifts != self.shifts, axis=1))
         if len(moved):
             self.shifts = shifts
@@ -300,9 +300,9 @@ class InferenceModel:
 
     def aim(self, probs: np.ndarray, mean) -> np.ndarray:
         """(K, 3) int: the shifts :meth:`reaim` would give for a belief with probabilities
-        ``probs`` (shape :attr:`shape`) and mean offset ``mean`` (m), without moving
-        anything (a planner's hypothetical posteriors; the nominal aim for a model built
-        with ``reaim=False``)."""
+        ``probs`` (shape :attr:`shape`, or the :class:`Belief`) and mean offset ``mean``
+        (m), without moving anything (a planner's hypothetical posteriors; the nominal aim
+        for a model built with ``reaim=False``)."""
         if not self.reaims:
             return np.zeros_like(self.shifts)
         return reaim_shift(self._proj, self.tables.extent, mean, self.tables.spacing,
@@ -331,9 +331,10 @@ class InferenceModel:
         belief (a :class:`Belief` or its probabilities) lies (the pinches close above it)."""
         if not self._lifted.any():
             return 0.0
-        if isinstance(probs, Belief):
-            probs = probs.probs
-        pz = np.asarray(probs).reshape(self.shape).sum(axis=0).sum(axis=(0, 1))
+        if isinstance(probs, Belief):       # its marginal is kept (the mean reads it too)
+            pz = probs.position_marginal().sum(axis=(0, 1))
+        else:
+            pz = np.asarray(probs).reshape(self.shape).sum(axis=0).sum(axis=(0, 1))
         i = int(np.searchsorted(np.cumsum(pz), LIFT_QUANTILE * pz.sum()))
         return float(self.axes[2][min(i, len(pz) - 1)])
 
