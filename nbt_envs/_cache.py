@@ -13,13 +13,13 @@ missed), and the versions of numpy and MuJoCo.
 
 from __future__ import annotations
 
-import ast
 import contextlib
 import functools
 import hashlib
 import inspect
 import math
 import os
+import re
 import stat
 import sys
 import tempfile
@@ -54,18 +54,29 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
+_FROM = re.compile(r"^[ \t]*from[ \t]+(nbt_envs(?:\.\w+)*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)",
+                   re.MULTILINE)
+_IMPORT = re.compile(r"^[ \t]*import[ \t]+([^\n]*)", re.MULTILINE)
+
+
 def package_imports(path: Path) -> set[str]:
-    """The ``nbt_envs`` modules a source file imports (absolute imports, any depth)."""
-    tree = ast.parse(path.read_text(), filename=str(path))
+    """The ``nbt_envs`` modules a source file imports (absolute imports, any depth),
+    read from its text line by line (a regular expression, not a parse: a first env
+    pays for this once per process). An import statement inside a string counts too,
+    which can only add a file to the fingerprint."""
+    text = path.read_text()
     out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names if a.name.split(".")[0] == "nbt_envs")
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0 \
-                and node.module.split(".")[0] == "nbt_envs":
-            out.add(node.module)
-            out.update(f"{node.module}.{a.name}" for a in node.names
-                       if _module_file(f"{node.module}.{a.name}") is not None)
+    for module, names in _FROM.findall(text):
+        out.add(module)
+        for item in names.strip("()").replace("\\", " ").split(","):
+            name = item.split("#")[0].split()
+            if name and _module_file(f"{module}.{name[0]}") is not None:
+                out.add(f"{module}.{name[0]}")
+    for names in _IMPORT.findall(text):
+        for item in names.split("#")[0].split(","):
+            name = item.split()
+            if name and name[0].split(".")[0] == "nbt_envs":
+                out.add(name[0])
     return out
 
 

@@ -120,3 +120,20 @@ def test_the_cache_fingerprint_covers_every_module_the_precompute_imports():
             for m in _closure("nbt_envs.tables") | {"nbt_envs.tables"}}
     assert want <= files, want - files
     assert {"_kernels.py", "geometry.py", "sensing.py", "candidates.py"} <= files
+
+
+def test_the_cache_reads_each_modules_package_imports_as_a_parse_does():
+    # Oracle: the syntax tree (the cache reads the text with a regular expression, for a
+    # first env's speed). Every module of both packages, nbt_envs imports only.
+    from nbt_envs import _cache
+    for name, f in MODULES.items():
+        want = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Import):
+                want.update(a.name for a in node.names if a.name.split(".")[0] == "nbt_envs")
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0 \
+                    and node.module.split(".")[0] == "nbt_envs":
+                want.add(node.module)
+                want.update(f"{node.module}.{a.name}" for a in node.names
+                            if f"{node.module}.{a.name}" in MODULES)
+        assert _cache.package_imports(f) == want, name
