@@ -23,7 +23,8 @@ Each kernel has a plain numpy reference in the module that owns the concept, and
 * :func:`smooth_axis`: ``scipy.ndimage.convolve1d`` (the diffusion of Eq. 1);
 * :func:`shifted_run_sums`: :func:`nbt_envs.inference.blocked_mass_reference` over the
   re-aimed tables, and :func:`run_sums_below` its decision against a limit;
-* :func:`summed_volume`: cumulative sums along the three axes (numpy's ``cumsum``).
+* :func:`summed_volume`: cumulative sums along the three axes (numpy's ``cumsum``);
+* :func:`code_ranks`: the ranks among the sorted distinct codes (``numpy.unique``).
 
 One pass over the cells each, instead of a few dozen numpy passes.
 """
@@ -935,3 +936,29 @@ def window_argmin(entry: np.ndarray, r0: int, r1: int, iu, iv):
     _window_argmin(np.ascontiguousarray(entry, dtype=float), int(r0), int(r1), iu, iv, ia, ja,
                    val)
     return ia, ja, val
+
+
+@njit(nogil=True)
+def code_ranks(codes, most, ids):
+    """The number of distinct non-negative ``codes``, and (when it is at most ``most``)
+    ids[i] = the rank of codes[i] among them (0 where codes[i] < 0): a bitmap over
+    0..max(codes), then one count along it. The ranks are left unwritten past ``most``
+    (the caller codes again)."""
+    top = -1
+    for c in codes:
+        top = max(top, c)
+    present = np.zeros(top + 1, dtype=np.uint8)
+    for c in codes:
+        if c >= 0:
+            present[c] = 1
+    rank = np.empty(top + 1, dtype=np.int32)
+    n = 0
+    for k in range(top + 1):
+        if present[k]:
+            rank[k] = n
+            n += 1
+    if n > most:
+        return n
+    for i in range(codes.shape[0]):
+        ids[i] = rank[codes[i]] if codes[i] >= 0 else 0
+    return n

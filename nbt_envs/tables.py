@@ -21,6 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from nbt_envs import _cache
+from nbt_envs._kernels import code_ranks
 from nbt_envs.candidates import backed_off, generated, reaim_extent
 from nbt_envs.geometry import (
     PackedPrimitives,
@@ -152,23 +153,12 @@ def reading_classes(codes: np.ndarray) -> np.ndarray:
     local class ids 0..F-1 (uint8; cells never touched count as class 0). Where a template
     has more than :data:`MAX_READINGS` classes, the position bins are left out (the
     normal bins alone)."""
-    touched = codes >= 0
-    present = _present(codes[touched])
-    if present.sum() > MAX_READINGS:
-        codes = np.where(touched, strip_position(codes), codes)
-        present = _present(codes[touched])
-    # A touched cell's id is its code's rank among the template's codes; the rest are 0.
-    rank = np.cumsum(present) - 1
-    ids = np.zeros(len(codes), dtype=np.uint8)
-    ids[touched] = rank[codes[touched]]
+    codes = np.ascontiguousarray(codes, dtype=np.int64)
+    ids = np.empty(len(codes), dtype=np.uint8)
+    if code_ranks(codes, MAX_READINGS, ids) > MAX_READINGS:
+        codes = np.where(codes >= 0, strip_position(codes), codes)
+        code_ranks(codes, MAX_READINGS, ids)
     return ids
-
-
-def _present(codes: np.ndarray) -> np.ndarray:
-    """Bool over 0..max(codes): which values occur (the codes are small integers)."""
-    present = np.zeros(int(codes.max()) + 1 if len(codes) else 0, dtype=bool)
-    present[codes] = True
-    return present
 
 
 _TABLES: dict = {}
