@@ -24,6 +24,7 @@ move there), so the readings' distribution is the dynamic touch's.
 
 from __future__ import annotations
 
+import heapq
 import math
 import weakref
 from dataclasses import dataclass
@@ -264,9 +265,12 @@ class Toucher:
         m, d = self.scene.model, self.scene.data
         fromto = self._fromto
         measured = [False] * len(known)
+        # The pairs by bound, least first (ties: the lower index), as a heap: each round
+        # changes the bound at the top only, so the top is replaced in place.
+        heap = [(b, i) for i, b in enumerate(known)]
+        heapq.heapify(heap)
         while True:
-            best = min(known)
-            i = known.index(best)
+            best, i = heap[0]
             best -= now
             if best >= horizon:
                 return horizon
@@ -281,6 +285,7 @@ class Toucher:
                 return 0
             if dist >= clr + horizon * w:
                 known[i] = math.inf
+                heapq.heapreplace(heap, (known[i], i))
                 continue
             if self._gap_convex[i]:
                 f = fromto.tolist()
@@ -292,6 +297,7 @@ class Toucher:
             else:
                 closing = w
             known[i] = now + (dist - clr) / closing if closing > 0 else math.inf
+            heapq.heapreplace(heap, (known[i], i))
 
     def clearance(self, distmax: float = 1.0) -> float:
         """The smallest signed distance (m) between the hand's geoms and the geoms they can
