@@ -42,6 +42,7 @@ the tests hold the compiled :func:`_scores` to.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -252,6 +253,18 @@ def split_outcomes(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(k <= o, M[:, :T], 0.0), np.where(k > o, M[:, :T], 0.0)
 
 
+@functools.lru_cache(maxsize=16)
+def _outcome_matrices(T: int, alpha: float, beta: float) -> tuple:
+    """:func:`outcome_matrix`, :func:`null_matrix` and :func:`split_outcomes` of one
+    measurement model, read-only, computed once per process (an :class:`InformationGain`
+    is made per scored touch by continuous NBT)."""
+    M = outcome_matrix(T, alpha, beta)
+    out = (M, null_matrix(T, alpha, beta), *split_outcomes(M))
+    for x in out:
+        x.setflags(write=False)
+    return out
+
+
 def reading_entropy_rows(P_in: np.ndarray, P_out: np.ndarray, P_end: np.ndarray,
                          F: int) -> np.ndarray:
     """Entropy (nats) of the whole outcome (stop, reading class) given each quantized travel:
@@ -308,7 +321,8 @@ class InformationGain:
         self.q_lo, q_hi = travel_range(T)
         self.n_bins = q_hi - self.q_lo + 1
         alpha, beta = model.measurement.alpha, model.measurement.beta
-        self.M = outcome_matrix(T, alpha, beta)
+        self.M, self._null, self.M_in, self.M_out = _outcome_matrices(T, float(alpha),
+                                                                      float(beta))
         K = len(model.candidates)
         weights = [model.step_weights(a) for a in range(K)]
         nz = [W != 0 for W in weights]
@@ -322,11 +336,9 @@ class InformationGain:
             for j in range(width):
                 cols = np.minimum(fst + j, T)
                 self.kw[a, :, j] = np.where(fst + j <= T, W[rows, cols], 0.0)
-        self._null = null_matrix(T, alpha, beta)
         self._hist = np.zeros((K, self.n_bins))
         self.n_readings = model.tables.n_readings.copy() if self.tactile \
             else np.ones(K, dtype=np.int64)
-        self.M_in, self.M_out = split_outcomes(self.M)
         if self.tactile:
             self.H_rows = np.stack([
                 reading_entropy_rows(W @ self.M_in, W @ self.M_out, W @ self.M[:, T], int(F))

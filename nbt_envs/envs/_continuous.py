@@ -83,6 +83,7 @@ class ContinuousTouches:
         self.clear = [p for model in t.prims for p in model]
         self.body = [p for p in self.clear if p.bound < PART_LIMIT]     # no table, no door
         self.models = TouchModels(t, inference.measurement, inference.n_models, hand)
+        self._box = None
 
     def direction(self, a: np.ndarray) -> np.ndarray:
         phi, theta = np.pi * a[0], (a[1] + 1.0) * np.pi / 4.0
@@ -114,7 +115,13 @@ class ContinuousTouches:
         return max(far, self.inference.tables.spacing)
 
     def _support_box(self, belief) -> np.ndarray:
+        # Kept for the belief's current probabilities (a decision scores many touches).
+        probs = belief.probs
+        if self._box is not None and self._box[0] is probs:
+            return self._box[1]
         pts = self.inference.points[belief.position_marginal().ravel() > SUPPORT_MASS]
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         g = [np.array([lo[i], (lo[i] + hi[i]) / 2, hi[i]]) for i in range(3)]
-        return np.stack(np.meshgrid(*g, indexing="ij"), -1).reshape(-1, 3)
+        box = np.stack(np.meshgrid(*g, indexing="ij"), -1).reshape(-1, 3)
+        self._box = (probs, box)
+        return box
