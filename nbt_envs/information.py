@@ -321,8 +321,9 @@ class InformationGain:
         self.q_lo, q_hi = travel_range(T)
         self.n_bins = q_hi - self.q_lo + 1
         alpha, beta = model.measurement.alpha, model.measurement.beta
-        self.M, self._null, self.M_in, self.M_out = _outcome_matrices(T, float(alpha),
-                                                                      float(beta))
+        # Copies of the process's matrices: writable, as the compiled scores were built for.
+        self.M, self._null, self.M_in, self.M_out = (
+            x.copy() for x in _outcome_matrices(T, float(alpha), float(beta)))
         K = len(model.candidates)
         weights = [model.step_weights(a) for a in range(K)]
         nz = [W != 0 for W in weights]
