@@ -371,8 +371,25 @@ def _block_bounds(kind, plane_ax, pos, ext, z, axes, cutoff, lo, hi):
                 hi_x = c + cutoff
         else:
             lo_x, hi_x = c - ext[i] - cutoff, c + ext[i] + cutoff
-        lo[i] = np.searchsorted(a, lo_x)
-        hi[i] = np.searchsorted(a, hi_x, side="right")
+        lo[i] = _bisect(a, lo_x, False)
+        hi[i] = _bisect(a, hi_x, True)
+
+
+@njit(nogil=True)
+def _bisect(a, x, right):
+    """``numpy.searchsorted(a, x, side="right" if right else "left")`` for a sorted 1-D
+    ``a`` (NaN sorting last), by bisection: numba's own searchsorted takes seconds to
+    compile, paid by a fresh install's first env."""
+    lo, hi = 0, a.shape[0]
+    if x != x:
+        return hi
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < x or (right and a[mid] == x):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
 
 
 @njit(nogil=True, error_model="numpy")

@@ -388,3 +388,14 @@ def test_the_bounded_masks_decide_as_the_run_sums(env_id):
             by_bound[mass <= 0.01 - K.BOUND_MARGIN] += 1
     assert min(decided_both) > 0
     assert by_bound[True] > 0 and by_bound[False] > 0
+
+
+def test_bisection_is_numpys_searchsorted():
+    rng = np.random.default_rng(2)
+    for n in (1, 2, 7, 33):
+        a = np.sort(rng.choice(np.linspace(-1, 1, 9), n))           # ties included
+        xs = np.concatenate([a, rng.uniform(-1.5, 1.5, 40), [-np.inf, np.inf, np.nan]])
+        for x in xs:
+            for right in (False, True):
+                want = np.searchsorted(a, x, side="right" if right else "left")
+                assert K._bisect(a, x, right) == want, (a, x, right)
