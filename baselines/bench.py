@@ -168,7 +168,10 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
     back from the disk cache (both in a temporary cache directory), and the medians of
     ``env.step`` and of the belief update alone (likelihood + Bayes update), over
     ``steps`` random touches; and Gymnasium's ``benchmark_step`` (3 s of uniformly
-    sampled actions, masked ones included)."""
+    sampled actions, masked ones included). The compiled kernels are loaded first (a
+    small configuration, its paper candidates on a 1 cm grid, made, reset and stepped once):
+    the cold column is the tables' precompute, not numba compiling the kernels, which a
+    fresh install pays once (numba keeps them on disk)."""
     import os
     import tempfile
 
@@ -177,8 +180,14 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
     from nbt_envs.tables import clear_tables
 
     rows = []
+    saved_env = os.environ.get("NBT_ENVS_CACHE")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["NBT_ENVS_CACHE"] = tmp
+        warm = gym.make(task.benchmark_tasks()[0].id, action_set="paper", grid_spacing=0.01)
+        warm.reset(seed=seed)
+        warm.step(0)
+        clear_tables()
     for env_id in (t.id for t in task.benchmark_tasks()):
-        saved_env = os.environ.get("NBT_ENVS_CACHE")
         with tempfile.TemporaryDirectory() as tmp:
             os.environ["NBT_ENVS_CACHE"] = tmp       # cold: nothing cached yet
             clear_tables()
