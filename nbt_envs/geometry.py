@@ -565,30 +565,41 @@ def _first_contact(prims, hand, action, offsets, resolution, readings):
     lengths = mo.lengths
     rays = _ray_primitives(prims)
     u = np.full(len(x), np.inf)
-    code = np.full(len(x), -1, dtype=np.int64) if readings else None
+    # Which part's contact each hypothesis reads (an index into ``readers``, -1: none);
+    # the codes are computed once the winners are known, for them only.
+    win = np.full(len(x), -1, dtype=np.int64) if readings else None
+    readers: list = []
     for (i, sign), parts in mo.sweeps.items():
-        s, c = _leading_displacement(prims, rays, hand, mo.R, i, sign, parts, mo.start, x,
-                                     resolution, readings)
+        s, got = _leading_displacement(prims, rays, hand, mo.R, i, sign, parts, mo.start, x,
+                                       resolution, readings)
         for p, j in enumerate(parts):
             uj = s[p] / float(lengths[j]) * (T - 1)
             if readings:
                 # Parts that touch together (both fingertips on a flat face) read as the
                 # first of them, however the rounding of their travel falls.
                 better = uj < u - PART_TIE
-                code = np.where(better, c[p] + j * _PART_CODES, code)
+                win = np.where(better, len(readers), win)
+                readers.append((got[p], j))
             u = np.minimum(u, uj)
     for j in mo.static:
         # A part at rest (the palm during a pinch) touches only if it starts in contact:
         # probe along the palm normal whether the object enters the box's depth.
-        s, c = _leading_displacement(prims, rays, hand, mo.R, 2, -1.0, [j], mo.start, x,
-                                     resolution, readings)
+        s, got = _leading_displacement(prims, rays, hand, mo.R, 2, -1.0, [j], mo.start, x,
+                                       resolution, readings)
         depth = 2.0 * hand.half[j, 2]
         hit = (s[0] <= 0) & (s[0] >= -depth)
         if readings:
-            code = np.where(hit & (0.0 < u), c[0] + j * _PART_CODES, code)
+            win = np.where(hit & (0.0 < u), len(readers), win)
+            readers.append((got[0], j))
         u = np.where(hit, np.minimum(u, 0.0), u)
-    if readings:
-        code = np.where(np.isfinite(u), code, -1)
+    if not readings:
+        return u, None
+    win = np.where(np.isfinite(u), win, -1)
+    code = np.full(len(x), -1, dtype=np.int64)
+    for k, (reader, j) in enumerate(readers):
+        which = np.flatnonzero(win == k)
+        if len(which):
+            code[which] = reader.codes(which) + j * _PART_CODES
     return u, code
 
 
@@ -652,9 +663,8 @@ def _leading_displacement(prims, rays, hand, R, i, sign, parts, start, x, resolu
                   np.ascontiguousarray(a), int(k_lo[0]), int(k_lo[1]), float(resolution),
                   behind, entry, owner)
     out = np.empty((len(parts), len(x)))
-    codes = np.empty((len(parts), len(x)), dtype=np.int64) if readings else None
+    readers = [] if readings else None
     mark = np.full(int(n[0]) * int(n[1]), -1, dtype=np.int64)
-    at = np.empty(len(x), dtype=np.int64)
     first = np.empty(len(x), dtype=np.int64)
     for p in range(len(parts)):
         r = radius[p]
@@ -662,19 +672,47 @@ def _leading_displacement(prims, rays, hand, R, i, sign, parts, start, x, resolu
         iv = np.rint((centre[p, 1] - xp[1]) / resolution).astype(np.int64) - k_lo[1]
         # The hypotheses' footprints often share a lattice point (every cell along the
         # motion, for a grid-aligned one): the footprint's minimum once per point.
+        at = np.empty(len(x), dtype=np.int64)
         d = distinct_points(iu, iv, int(n[1]), mark, at, first)
         qi, qj = iu[first[:d]], iv[first[:d]]
-        # Where the contact is (the first point of the footprint's minimum), its normal
-        # bin and curvature, once per lattice point.
+        # Where the contact is: the first point of the footprint's minimum.
         ia, ja, reach = window_argmin(entry, int(r[0]), int(r[1]), qi, qj)
         out[p] = reach[at] + xa - front[p]
-        if not readings:
-            continue
-        nbin, curved = _entry_reading(rays, owner[ia, ja], u[ia], v[ja], entry[ia, ja], e, a)
-        du = np.rint((ia - qi) * resolution / READING_BIN).astype(np.int64)
-        dv = np.rint((ja - qj) * resolution / READING_BIN).astype(np.int64)
-        codes[p] = reading_code(nbin, du, dv, (curved & 1) > 0, (curved & 2) > 0)[at]
-    return out, codes
+        if readings:
+            readers.append(_Reader(rays, owner, u, v, entry, e, a, resolution, ia, ja, qi,
+                                   qj, at))
+    return out, readers
+
+
+@dataclass(frozen=True)
+class _Reader:
+    """The reading codes of one part's contacts (:func:`_leading_displacement`), computed
+    for the hypotheses asked for only: its normal bin and curvature once per lattice
+    point they touch at (:func:`_entry_reading`)."""
+
+    rays: tuple
+    owner: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    entry: np.ndarray
+    e: np.ndarray
+    a: np.ndarray
+    resolution: float
+    ia: np.ndarray          # per distinct footprint point: where its minimum lies
+    ja: np.ndarray
+    qi: np.ndarray          # the footprint point
+    qj: np.ndarray
+    at: np.ndarray          # per hypothesis: its distinct point
+
+    def codes(self, which: np.ndarray) -> np.ndarray:
+        """The :func:`reading_code` (without the part) of hypotheses ``which``."""
+        points, back = np.unique(self.at[which], return_inverse=True)
+        ia, ja = self.ia[points], self.ja[points]
+        nbin, curved = _entry_reading(self.rays, self.owner[ia, ja], self.u[ia], self.v[ja],
+                                      self.entry[ia, ja], self.e, self.a)
+        du = np.rint((ia - self.qi[points]) * self.resolution / READING_BIN).astype(np.int64)
+        dv = np.rint((ja - self.qj[points]) * self.resolution / READING_BIN).astype(np.int64)
+        return reading_code(nbin, du, dv, (curved & 1) > 0, (curved & 2) > 0)[back]
 
 
 CURVED_COS = 0.7
