@@ -21,7 +21,7 @@ LEARNED: tuple[str, ...] = ALGOS
 """The learned comparators (one per Stable-Baselines3 algorithm)."""
 CONTINUOUS_LEARNED: tuple[str, ...] = CONTINUOUS_ALGOS
 """The learners of the continuous touches (SAC, TQC, CrossQ): a model zip from
-``nbt-bench train`` (shipped for the door)."""
+``nbt-bench train`` (shipped for the door and the mug)."""
 COMPARED: tuple[str, ...] = (*SIMPLE, *LEARNED)
 """The agents ``nbt-bench compare`` runs on the discrete touches (the shipped ones)."""
 CONTINUOUS_SIMPLE: tuple[str, ...] = ("nbt-continuous", "random-continuous")

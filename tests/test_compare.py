@@ -299,11 +299,12 @@ def test_compare_says_what_it_will_do_before_it_starts(tmp_path, capsys, monkeyp
         tables.clear_tables()
 
 
-def test_shipped_continuous_learners_match_their_documented_training():
-    """The continuous learners shipped (SAC, TQC, CrossQ on the door): the median of three
-    training seeds by validation return, on the continuous touches, at this env revision,
-    the budget of their RL Zoo files, every seed's record beside it; and the shipped
-    seed's recorded evaluation is what the shipped model does now."""
+@pytest.mark.parametrize("env_id", ["nbt_envs/DoorHandle-v0", "nbt_envs/MugCup-v0"])
+def test_shipped_continuous_learners_match_their_documented_training(env_id):
+    """The continuous learners shipped (SAC, TQC, CrossQ on the door and the mug): the
+    median of three training seeds by validation return, on the continuous touches, at
+    this env revision, the budget of their RL Zoo files, every seed's record beside it;
+    and the shipped seed's recorded evaluation is what the shipped model does now."""
     pytest.importorskip("sb3_contrib")
     import gymnasium as gym
 
@@ -311,7 +312,6 @@ def test_shipped_continuous_learners_match_their_documented_training():
     from baselines.rl import CONTINUOUS_ALGOS, RLAgent
     from nbt_envs.metrics import run_episode
     from nbt_envs.task import ENV_REVISION
-    env_id = "nbt_envs/DoorHandle-v0"
     env = gym.make(env_id, continuous=True)
     for algo in CONTINUOUS_ALGOS:
         folder = cmp.model_path(algo, env_id).parent
