@@ -51,6 +51,7 @@ __all__ = [
     "PackedPrimitives",
     "PartMotion",
     "Primitive",
+    "first_contact_points",
     "first_contact_reading",
     "first_contact_steps",
     "first_contact_travel",
@@ -550,6 +551,42 @@ part's)."""
 
 
 def _first_contact(prims, hand, action, offsets, resolution, readings):
+    u, win, readers = _winners(prims, hand, action, offsets, resolution, readings)
+    if not readings:
+        return u, None
+    code = np.full(len(u), -1, dtype=np.int64)
+    for k, (reader, j) in enumerate(readers):
+        which = np.flatnonzero(win == k)
+        if len(which):
+            code[which] = reader.codes(which) + j * _PART_CODES
+    return u, code
+
+
+def first_contact_points(prims: list[Primitive], hand: HandModel, action: TouchAction,
+                         offsets: np.ndarray, resolution: float = 5e-4
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`first_contact_travel` and where that first contact is, per offset:
+    ``(travel, points, normals)``, the point (world, m) on the displaced object's surface
+    where the touching part first meets it (the first lattice point of the footprint's
+    minimum, as :func:`first_contact_reading` reads) and the object's outward unit normal
+    there, (N, 3) each, NaN where the hand never touches. The readings a touch of that
+    hypothesis would give before the sensor's noise (Eqs. 10-11)."""
+    x = np.asarray(offsets, dtype=float).reshape(-1, 3)
+    u, win, readers = _winners(prims, hand, action, x, resolution, True)
+    points = np.full((len(u), 3), np.nan)
+    normals = np.full((len(u), 3), np.nan)
+    for k, (reader, _) in enumerate(readers):
+        which = np.flatnonzero(win == k)
+        if len(which):
+            points[which], normals[which] = reader.contacts(prims, which)
+    points += x
+    return u, points, normals
+
+
+def _winners(prims, hand, action, offsets, resolution, readings):
+    """(travel, win, readers) of :func:`_first_contact`: with ``readings``, per offset the
+    index into ``readers`` ((:class:`_Reader`, part) pairs) of the part whose contact it
+    reads (-1: none); else None and []."""
     x = np.asarray(offsets, dtype=float).reshape(-1, 3)
     if not (isinstance(resolution, (int, float)) and 0 < resolution <= 0.005):
         raise ValueError(f"resolution must be in (0, 0.005] m, got {resolution!r}")
@@ -592,15 +629,9 @@ def _first_contact(prims, hand, action, offsets, resolution, readings):
             win = np.where(hit & (0.0 < u), len(readers), win)
             readers.append((got[0], j))
         u = np.where(hit, np.minimum(u, 0.0), u)
-    if not readings:
-        return u, None
-    win = np.where(np.isfinite(u), win, -1)
-    code = np.full(len(x), -1, dtype=np.int64)
-    for k, (reader, j) in enumerate(readers):
-        which = np.flatnonzero(win == k)
-        if len(which):
-            code[which] = reader.codes(which) + j * _PART_CODES
-    return u, code
+    if readings:
+        win = np.where(np.isfinite(u), win, -1)
+    return u, win, readers
 
 
 def leading_clearance(prims: list[Primitive], hand: HandModel, action: TouchAction,
@@ -713,6 +744,26 @@ class _Reader:
         du = np.rint((ia - self.qi[points]) * self.resolution / READING_BIN).astype(np.int64)
         dv = np.rint((ja - self.qj[points]) * self.resolution / READING_BIN).astype(np.int64)
         return reading_code(nbin, du, dv, (curved & 1) > 0, (curved & 2) > 0)[back]
+
+    def contacts(self, prims, which: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Hypotheses ``which``: the contact point on the object at its nominal pose (the
+        lattice point's line where it enters) and the outward unit normal there, (n, 3)
+        each (NaN where the line enters nothing)."""
+        at = self.at[which]
+        ia, ja = self.ia[at], self.ja[at]
+        t = self.entry[ia, ja]
+        points = (self.u[ia, None] * self.e[0] + self.v[ja, None] * self.e[1]
+                  + t[:, None] * self.a)
+        normals = np.full_like(points, np.nan)
+        owner = self.owner[ia, ja]
+        for g in np.unique(owner[(owner >= 0) & np.isfinite(t)]):
+            sel = (owner == g) & np.isfinite(t)
+            prim = prims[g]
+            _, grad = _sdf_local(prim.kind, (points[sel] - prim.pos) @ prim.rot, prim.size)
+            n = grad @ prim.rot.T
+            normals[sel] = n / np.linalg.norm(n, axis=1, keepdims=True)
+        points[~np.isfinite(t)] = np.nan
+        return points, normals
 
 
 CURVED_COS = 0.7

@@ -76,7 +76,7 @@ def _closure(m: str) -> set[str]:
 
 @pytest.mark.parametrize("module", ["nbt_envs.belief", "nbt_envs.information",
                                     "nbt_envs.geometry", "nbt_envs.sensing",
-                                    "nbt_envs.inference"])
+                                    "nbt_envs.inference", "nbt_envs.sampled"])
 def test_the_inference_side_never_reaches_the_simulator_or_gymnasium(module):
     reached = _closure(module)
     banned = {m for m in reached if m.startswith("nbt_envs.envs") or m in (

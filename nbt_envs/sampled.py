@@ -1,0 +1,166 @@
+"""The information a touch's update delivers in expectation, by sampling its readings.
+
+:class:`nbt_envs.information.InformationGain` scores a touch's outcome on a model of
+the reading: the stop step exactly, and (``tactile=True``) the class of the tactile
+reading as the belief's geometry predicts it for every cell, noise-free. The update the
+env applies (:meth:`nbt_envs.inference.InferenceModel.update`) scores the reading
+itself: the measured point's distance to each hypothesis' surface and its normal against
+the best-aligned one near there, with the widened sigma_p and sigma_n and the floor of
+Eqs. 10-11. This module computes what that update delivers in expectation: the expected
+KL divergence of its posterior from the belief over readings distributed as the update's
+own likelihood says,
+
+    I(a) = sum_o P(o, phantom) KL(post_o || bel) + P(no stop) KL(post_T || bel)
+           + P(real contact) E[KL(post_{o, z} || bel) | real contact],
+
+the first two exact (a false positive's reading is at the floor for every cell, so its
+posterior is that of the stop alone), the last by Monte Carlo: a cell ``c`` and a stop
+``o`` drawn as bel(c) P(first contact at k <= o, stop at o | c) says, the reading ``z``
+drawn at that cell's first contact (:func:`nbt_envs.geometry.first_contact_points`, the
+belief's own geometry) with the update's sigma_p and sigma_n, and the posterior by the
+update's own tactile factor (:meth:`~nbt_envs.inference.InferenceModel.tactile_factor`).
+The estimate comes with its standard error (the sampled part's, over the draws).
+
+It reads the belief's model only, never the simulation. Its approximations are stated
+where they enter: one flagged surface per reading (a touch that flags two reads both),
+the contact point where the geometry puts it (the first point of the footprint's
+minimum; MuJoCo reports the centre of pressure, on the same surface).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nbt_envs._checks import check_int
+from nbt_envs.belief import Belief
+from nbt_envs.geometry import first_contact_points
+from nbt_envs.hand import HandModel
+from nbt_envs.inference import InferenceModel
+from nbt_envs.information import outcome_matrix, split_outcomes
+from nbt_envs.sensing import Measurement, travel_range
+
+_LN2 = math.log(2.0)
+
+
+def _kl_by_bins(h: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """KL (nats) of the posteriors bel * L[:, o] / Z from bel, per column o, where the
+    likelihood depends on a cell only through its bin (``h``: the belief's mass per bin,
+    ``L``: (bins, outcomes))."""
+    Z = h @ L
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = L / Z[None, :]
+        t = np.where((h[:, None] > 0) & (r > 0), h[:, None] * r * np.log(r), 0.0)
+    return np.where(Z > 0, t.sum(axis=0), 0.0)
+
+
+def _kl(p: np.ndarray, lik: np.ndarray) -> float:
+    """KL (nats) of the posterior p * lik / Z from p (flat arrays)."""
+    w = p * lik
+    Z = w.sum()
+    if Z <= 0:
+        return 0.0
+    post = w / Z
+    on = post > 0
+    return max(float(np.sum(post[on] * np.log(post[on] / p[on]))), 0.0)
+
+
+class SampledInformationGain:
+    """What the env's update delivers in expectation for one touch (module docstring).
+
+    ``model``: an :class:`~nbt_envs.inference.InferenceModel` (an env's is
+    ``env.unwrapped.inference``); ``hand``: the belief's hand (default: the shipped
+    hand's, :meth:`nbt_envs.hand.HandModel.shipped`)."""
+
+    def __init__(self, model: InferenceModel, hand: HandModel | None = None):
+        if not isinstance(model, InferenceModel):
+            raise ValueError("model must be an nbt_envs.inference.InferenceModel (an env's "
+                             f"is env.unwrapped.inference), got {type(model).__name__}")
+        if hand is not None and not isinstance(hand, HandModel):
+            raise ValueError(f"hand must be a HandModel or None, got {type(hand).__name__}")
+        self.model = model
+        self.hand = hand if hand is not None else HandModel.shipped()
+        self._mats: dict = {}
+
+    def _matrices(self, T: int):
+        got = self._mats.get(T)
+        if got is None:
+            mm = self.model.measurement
+            M = outcome_matrix(T, mm.alpha, mm.beta)
+            got = self._mats[T] = (M, *split_outcomes(M))
+        return got
+
+    def _parts(self, a: int, p: np.ndarray):
+        """Per joint cell its quantized travel bin; per bin (A, B, E) of candidate ``a``:
+        P(stop o, real contact), P(stop o, false positive), P(no stop)."""
+        model = self.model
+        T = model.candidates[a].T
+        M, M_in, M_out = self._matrices(T)
+        W = model.step_weights(a)
+        q = model.table_row(a).astype(np.int64) - travel_range(T)[0]
+        return q, W @ M_in, W @ M_out, W @ M[:, T]
+
+    def estimate(self, belief, a: int, samples: int = 64,
+                 rng: np.random.Generator | None = None) -> tuple[float, float]:
+        """(expected KL in bits, its standard error in bits) of the update after
+        candidate ``a`` (at its current aim) for ``belief`` (a :class:`~nbt_envs.belief.
+        Belief` or its probabilities), from ``samples`` draws of a real contact's reading
+        (``rng``: a ``numpy.random.Generator``; default seed 0)."""
+        model = self.model
+        K = len(model.candidates)
+        if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or not 0 <= a < K:
+            raise ValueError(f"a must be a candidate index in [0, {K}), got {a!r}")
+        samples = check_int("samples", samples, 2, 10 ** 6)
+        if rng is None:
+            rng = np.random.default_rng(0)
+        elif not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        p = (belief.probs if isinstance(belief, Belief)
+             else np.asarray(belief, dtype=float)).reshape(-1)
+        if p.size != model.n_cells:
+            raise ValueError(f"belief must have {model.n_cells} cells, got {p.size}")
+        q, A, B, E = self._parts(a, p)
+        h = np.bincount(q, weights=p, minlength=len(A))
+        # Exact: the false positives (their reading at the floor for every cell: the
+        # stop's posterior), and the end reached.
+        exact = float((h @ B) @ _kl_by_bins(h, A + B)) + float((h @ E)
+                                                                * _kl_by_bins(h, E[:, None])[0])
+        real_by_q = A.sum(axis=1)
+        real = float(h @ real_by_q)
+        if real <= 0:
+            return exact / _LN2, 0.0
+        # Sampled: a real contact's cell and stop, and its reading.
+        w = p * real_by_q[q]
+        cum = np.cumsum(w)
+        cells = np.minimum(np.searchsorted(cum, rng.random(samples) * cum[-1], side="right"),
+                           len(p) - 1)
+        n_pos = len(model.points)
+        stops = np.empty(samples, dtype=np.int64)
+        for s, c in enumerate(cells):
+            row = np.cumsum(A[q[c]])
+            stops[s] = min(int(np.searchsorted(row, rng.random() * row[-1], side="right")),
+                           len(row) - 1)
+        points = np.full((samples, 3), np.nan)
+        normals = np.full((samples, 3), np.nan)
+        cand = model.candidates[a]
+        for m in np.unique(cells // n_pos):
+            sel = np.flatnonzero(cells // n_pos == m)
+            _, P, N = first_contact_points(model.tables.prims[m], self.hand, cand,
+                                           model.points[cells[sel] % n_pos])
+            points[sel], normals[sel] = P, N
+        mm = model.measurement
+        kl = np.empty(samples)
+        for s in range(samples):
+            o = int(stops[s])
+            if not np.isfinite(points[s]).all():
+                kl[s] = _kl_by_bins(h, (A[:, o] + B[:, o])[:, None])[0]
+                continue
+            zp = points[s] + rng.normal(0.0, mm.sigma_p, size=3)
+            zn = normals[s] + rng.normal(0.0, mm.sigma_n, size=3)
+            zn /= np.linalg.norm(zn)
+            R, floor = model.tactile_factor(Measurement(o, True, zp[None], zn[None]))
+            kl[s] = _kl(p, A[q, o] * R + B[q, o] * floor)
+        value = exact + real * float(kl.mean())
+        se = real * float(kl.std(ddof=1)) / math.sqrt(samples)
+        return value / _LN2, se / _LN2
