@@ -32,9 +32,11 @@ CONTINUOUS: tuple[str, ...] = (*CONTINUOUS_SIMPLE, *CONTINUOUS_LEARNED)
 AGENTS: tuple[str, ...] = (*COMPARED, *CONTINUOUS)
 
 
-READINGS = ("task", "contact", "whole")
+READINGS = ("task", "contact", "whole", "update")
 """What NBT scores: the task's default (:attr:`nbt_envs.task.TaskSpec.nbt_reading`), the
-stop alone, or the whole reading."""
+stop alone, the whole reading (the stop and the tactile reading's class), or what the
+update delivers (sampled; :class:`baselines.nbt.NBTAgent`). Continuous NBT scores the
+exact ones only (its default: :attr:`nbt_envs.task.TaskSpec.exact_reading`)."""
 
 
 def make_agent(name: str, env, seed: int | None = None, model: str | None = None,
@@ -56,6 +58,9 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
             raise ValueError(f"agent {name!r} takes no model, got {model!r}")
         if name == "random-continuous":
             return ContinuousRandomAgent(env, seed)
+        if reading == "update":
+            raise ValueError("nbt-continuous scores the exact information only: reading "
+                             "must be task, contact or whole, got 'update'")
         return ContinuousNBTAgent(env, seed,
                                   tactile=None if reading == "task" else reading == "whole")
     if model is not None:
@@ -64,8 +69,7 @@ def make_agent(name: str, env, seed: int | None = None, model: str | None = None
                          f"got {model!r}")
     if name == "nbt":
         from baselines.nbt import NBTAgent
-        return NBTAgent(env, seed=seed,
-                        tactile=None if reading == "task" else reading == "whole")
+        return NBTAgent(env, seed=seed, reading=None if reading == "task" else reading)
     if name == "planner":
         from baselines.planning import PlannerAgent
         return PlannerAgent(env, seed=seed)

@@ -242,7 +242,10 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
     outcome, and of the whole reading, ``--reading whole``) on the default
     belief after the per-episode precompute, median over ``repeats``; and, in the same
     process, one numpy pass (sum) over a float64 array of cells x K, the memory-bound
-    limit, with the ratio of the contact IG's time to it. Beside them the planner's whole
+    limit, with the ratio of the contact IG's time to it. NBT's whole decision on the
+    update's information (its default, :class:`baselines.nbt.NBTAgent`, sampled on its
+    shortlist) at the prior and after its first two touches (median of ``min(repeats,
+    3)`` each). Beside them the planner's whole
     decision (:class:`baselines.planning.PlannerAgent`, two touches ahead) on the same
     belief, the broadest it sees in an episode (median of ``min(repeats, 5)``); and
     continuous NBT's (:class:`baselines.nbt.ContinuousNBTAgent`, on the env made with
@@ -250,7 +253,7 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
     ``min(repeats, 3)`` each)."""
     import gymnasium as gym
 
-    from baselines.nbt import ContinuousNBTAgent
+    from baselines.nbt import ContinuousNBTAgent, NBTAgent
     from baselines.planning import PlannerAgent
     from nbt_envs.information import InformationGain
 
@@ -270,6 +273,15 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
         block = np.random.default_rng(seed).random((len(env.candidates), env.belief.n_cells))
         block.sum()
         sum_ms = 1e3 * _median_time(block.sum, repeats)
+        nbt = NBTAgent(env, seed=seed, reading="update")
+        sampled_prior_ms = 1e3 * _median_time(nbt.act, min(repeats, 3))
+        walk = gym.make(env_id).unwrapped
+        walk.reset(seed=seed)
+        walker = NBTAgent(walk, seed=seed, reading="update")
+        for _ in range(2):
+            if any(walk.step(walker.act())[2:4]):
+                break
+        sampled_later_ms = 1e3 * _median_time(walker.act, min(repeats, 3))
         cont = gym.make(env_id, continuous=True).unwrapped
         cont.reset(seed=seed)
         agent = ContinuousNBTAgent(cont, seed=seed)
@@ -282,6 +294,8 @@ def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
                      "candidates": len(env.candidates), "score_ms": score_ms,
                      "whole_reading_ms": whole_ms, "planner_ms": plan_ms,
                      "sum_pass_ms": sum_ms, "ratio": score_ms / sum_ms,
+                     "sampled_prior_ms": sampled_prior_ms,
+                     "sampled_later_ms": sampled_later_ms,
                      "continuous_prior_ms": prior_ms, "continuous_later_ms": later_ms})
         if progress is not None:
             progress(1)

@@ -10,14 +10,21 @@ the predicted IG's mean: their ratio is 1. A ratio below 1 is an IG that promise
 the update does not deliver (the touch is chosen for it all the same).
 
 Per task and per IG NBT offers (the stop alone, ``contact``; the stop and the tactile
-class, ``whole``), NBT with that IG runs episodes and each touch records:
+class, ``whole``; what the update delivers, sampled, ``update``), NBT with that IG runs
+episodes and each touch records:
 
 * ``predicted``: the IG of the chosen touch, on the belief the update starts from (after
   Eq. 1's diffusion of the previous touch's motion, which the agent does not apply);
-* ``delivered``: the KL of the posterior from that belief (bits);
-* ``predicted_model`` / ``delivered_model``: the same for the model alone (radius or
-  class; the marginal over positions), where the task has more than one model;
-* ``other``: the other IG's prediction for the same touch.
+  ``predicted_contact``, ``predicted_whole``, ``predicted_update`` (with its standard
+  error, :data:`SAMPLES` readings): each IG's for the same touch;
+* ``delivered``: the KL of the env's posterior from that belief (bits), the whole
+  reading's; ``delivered_stop``: the KL of the posterior the stop alone gives (the
+  update's contact term, Eq. 9, without the tactile factor), what the contact IG
+  promises. The contact IG is read against ``delivered_stop``, the others against
+  ``delivered``;
+* ``predicted_model`` / ``delivered_model`` / ``delivered_stop_model``: the same for the
+  model alone (radius or class; the marginal over positions), where the task has more
+  than one model.
 
 A single touch's delivered KL is far from its expectation (a touch that misses the
 object delivers almost nothing, one that hits delivers more than the mean), so the
@@ -38,9 +45,15 @@ import numpy as np
 from nbt_envs import task
 from nbt_envs.belief import Belief
 from nbt_envs.information import InformationGain
+from nbt_envs.sampled import SampledInformationGain
+from nbt_envs.sensing import contact_log_likelihood, travel_range
 
-KINDS = ("contact", "whole")
-"""The IGs NBT offers: the stop alone (``tactile=False``), the whole reading (``True``)."""
+KINDS = ("contact", "whole", "update")
+"""The IGs NBT offers (:data:`baselines.nbt.SCORED`): the stop alone, the stop and the
+reading's class (both exact), what the update delivers (sampled)."""
+
+SAMPLES = 64
+"""Readings sampled for each touch's ``predicted_update``."""
 
 MIN_PREDICTED = 0.01
 """Bits: touches promised less are left out of the per-touch ratios (not of the means)."""
@@ -65,10 +78,11 @@ def touches_of(env_id: str, kind: str, episodes: int = 50, seed: int = 0,
     env_id = task.get(env_id).id
     env = gym.make(env_id)
     base = env.unwrapped
-    igs = {k: InformationGain(base.inference, tactile=(k == "whole")) for k in KINDS}
-    other = KINDS[1 - KINDS.index(kind)]
-    agent = NBTAgent(env, tactile=(kind == "whole"))
-    several = base.inference.n_models > 1
+    inf = base.inference
+    igs = {k: InformationGain(inf, tactile=(k == "whole")) for k in KINDS[:2]}
+    sampled = SampledInformationGain(inf)
+    agent = NBTAgent(env, reading=kind)
+    several = inf.n_models > 1
     rows = []
     for i in range(episodes):
         obs, info = env.reset(seed=seed + i)
@@ -83,24 +97,56 @@ def touches_of(env_id: str, kind: str, episodes: int = 50, seed: int = 0,
                 if base.touches > 0:
                     start.diffuse(base.diffusion_shares)
                 row = {"env": env_id, "kind": kind, "seed": seed + i, "touch": base.touches,
-                       "action": int(a),
-                       "predicted": float(igs[kind].scores(start)[a]),
-                       "other": float(igs[other].scores(start)[a])}
+                       "action": int(a)}
+                for k, ig in igs.items():
+                    row[f"predicted_{k}"] = float(ig.scores(start)[a])
+                rng = np.random.default_rng([seed + i, base.touches])
+                got = sampled.estimate(start, a, SAMPLES, rng, model=True)
+                row["predicted_update"], row["predicted_update_se"] = got[0], got[1]
+                row["predicted"] = row[f"predicted_{kind}"]
                 if several:
-                    row["predicted_model"] = igs[kind].model_information_gain(a, start)
+                    row["predicted_model"] = (got[2] if kind == "update" else
+                                              igs[kind].model_information_gain(a, start))
                     pm = start.model_probabilities()
+                # The stop's posterior needs the candidate at the aim it is executed at.
+                stop_kl = _bound_stop_kl(inf, a, start)
             obs, _, term, trunc, info = env.step(a)
             done = term or trunc
             if executed:
+                reading = env.unwrapped.last_reading
                 row["delivered"] = float(info["ig_bits"])
-                row["stopped"] = bool(env.unwrapped.last_reading.stopped)
+                row["stopped"] = bool(reading.stopped)
+                row["delivered_stop"], stop_pm = stop_kl(reading)
                 if several:
                     row["delivered_model"] = _model_kl(base.belief.model_probabilities(), pm)
+                    row["delivered_stop_model"] = _model_kl(stop_pm, pm)
                 rows.append(row)
         if progress is not None:
             progress(1)
     env.close()
     return rows
+
+
+def _bound_stop_kl(model, a: int, start: Belief):
+    """For a reading to come of candidate ``a`` (at its aim now): a function of the reading
+    giving (the KL in bits of the stop's posterior from ``start``, that posterior's model
+    marginal), the update's contact term alone (Eq. 9 over each cell's window), without
+    the tactile factor."""
+    T = model.candidates[a].T
+    rows = model.table_row(a).astype(np.int64) - travel_range(T)[0]
+    W = model.step_weights(a)
+    mm = model.measurement
+    p = start.probs.reshape(-1)
+
+    def kl(z) -> tuple[float, np.ndarray]:
+        lik = np.exp(contact_log_likelihood(np.arange(T + 1), z.stop_index, z.stopped, T,
+                                            mm.alpha, mm.beta))
+        w = p * (W @ lik)[rows]
+        post = w / w.sum()
+        on = post > 0
+        return (max(float(np.sum(post[on] * np.log2(post[on] / p[on]))), 0.0),
+                post.reshape(model.n_models, -1).sum(axis=1))
+    return kl
 
 
 def _ratio_interval(by_episode: list[tuple[float, float]], seed: int = 0,
@@ -126,8 +172,9 @@ def summarize(rows: list[dict], env_id: str, kind: str, seed: int = 0) -> dict:
     per-touch ratio; the same for the model part where there is one."""
     out = {"env": env_id, "ig": kind, "touches": len(rows),
            "episodes": len({r["seed"] for r in rows})}
-    for part, p_key, d_key in (("", "predicted", "delivered"),
-                               ("model_", "predicted_model", "delivered_model")):
+    stop = "_stop" if kind == "contact" else ""       # what the IG models
+    for part, p_key, d_key in (("", "predicted", f"delivered{stop}"),
+                               ("model_", "predicted_model", f"delivered{stop}_model")):
         if not rows or p_key not in rows[0]:
             for key in ("predicted", "delivered", "ratio", "ratio_lo", "ratio_hi",
                         "median_ratio"):
@@ -154,7 +201,9 @@ def summarize(rows: list[dict], env_id: str, kind: str, seed: int = 0) -> dict:
 def write_touches(rows: list[dict], path: Path) -> None:
     """Every touch's row as CSV (the columns of the first row with a model part)."""
     fields = ["env", "kind", "seed", "touch", "action", "stopped", "predicted", "delivered",
-              "other", "predicted_model", "delivered_model"]
+              "delivered_stop", "predicted_contact", "predicted_whole", "predicted_update",
+              "predicted_update_se", "predicted_model", "delivered_model",
+              "delivered_stop_model"]
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields, restval="")
         w.writeheader()
@@ -181,12 +230,13 @@ def plot(rows: list[dict], path: Path) -> bool:
     fig, axes = plt.subplots(1, len(envs), figsize=(3.4 * len(envs), 3.4), squeeze=False)
     for ax, env_id in zip(axes[0], envs, strict=True):
         top = 0.0
-        for kind, color in zip(KINDS, ("tab:blue", "tab:orange"), strict=True):
+        for kind, color in zip(KINDS, ("tab:blue", "tab:orange", "tab:green"), strict=True):
             sel = [r for r in rows if r["env"] == env_id and r["kind"] == kind]
             if not sel:
                 continue
             p = np.array([r["predicted"] for r in sel])
-            d = np.array([r["delivered"] for r in sel])
+            key = "delivered_stop" if kind == "contact" else "delivered"
+            d = np.array([r[key] for r in sel])
             edges = np.unique(np.quantile(p, np.linspace(0, 1, BINS + 1)))
             which = np.clip(np.searchsorted(edges, p, side="right") - 1, 0, len(edges) - 2)
             xs, ys, es = [], [], []
@@ -208,7 +258,7 @@ def plot(rows: list[dict], path: Path) -> bool:
         ax.set_title(env_id.split("/")[-1], fontsize=9)
         ax.set_xlabel("predicted IG (bits)")
         ax.legend(fontsize=7, loc="lower right")
-    axes[0][0].set_ylabel("delivered KL (bits)")
+    axes[0][0].set_ylabel("delivered KL (bits; the stop's for contact)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -202,6 +202,8 @@ def cmd_bench(args) -> int:
                 ("planner_ms", "planner decision (ms)", ".1f"),
                 ("sum_pass_ms", "numpy sum over cells x K (ms)", ".2f"),
                 ("ratio", "ratio", ".2f"),
+                ("sampled_prior_ms", "NBT on the update at the prior (ms)", ".0f"),
+                ("sampled_later_ms", "after 2 touches (ms)", ".0f"),
                 ("continuous_prior_ms", "continuous NBT at the prior (ms)", ".0f"),
                 ("continuous_later_ms", "after 2 touches (ms)", ".0f")]
     else:
@@ -366,8 +368,8 @@ def _run_into(args, out: Path) -> None:
         "env": args.env, "agent": args.agent, "episodes": args.episodes, "seed": args.seed,
         "action_set": args.action_set, "reaim": not args.no_reaim,
         "continuous": args.continuous,
-        "ig": ("whole reading" if getattr(agent, "tactile", False) else "contact")
-        if args.agent == "nbt" else None, "machine": _machine(),
+        "ig": getattr(agent, "reading", None) if args.agent == "nbt" else None,
+        "machine": _machine(),
         "summary": summary,
         "per_episode": [vars(e) for e in episodes]}, indent=2))
 
@@ -666,10 +668,13 @@ def cmd_diagnose(args) -> int:
 
 def _reading_arguments(parser) -> None:
     g = parser.add_mutually_exclusive_group()
-    g.add_argument("--reading", choices=["task", "contact", "whole"], default="task",
-                   help="what NBT scores: the task's default (task: the whole reading on "
-                        "the door and the mug, the stop alone elsewhere), the stop alone "
-                        "(contact), or the stop and the tactile reading's class (whole)")
+    g.add_argument("--reading", choices=["task", "contact", "whole", "update"],
+                   default="task",
+                   help="what NBT scores: the task's default (task: update on every "
+                        "task; continuous NBT: the whole reading on the door and the mug, "
+                        "the stop alone elsewhere), the stop alone (contact), the stop and "
+                        "the tactile reading's class (whole), or what the env's update "
+                        "delivers, sampled (update)")
     g.add_argument("--whole-reading", action="store_true",
                    help="the same as --reading whole")
 

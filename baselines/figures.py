@@ -70,8 +70,9 @@ def compute_screwdriver(radius_bin: int = 6, touches: int = 3, seeds=range(20),
     seeds = list(seeds)
     if not seeds:
         raise ValueError("seeds must hold at least one seed")
-    episodes = [_screwdriver_episode(env, NBTAgent(env), prior, truth, s, touches)
-                for s in seeds]
+    # NBT on the task's exact IG, as the paper's figure (README, "The figures").
+    agent = NBTAgent(env, reading=base.spec_task.exact_reading)
+    episodes = [_screwdriver_episode(env, agent, prior, truth, s, touches) for s in seeds]
     # The example: the first seed whose touches read no false positive.
     clean = [e for e in episodes if not any(e["phantom"])]
     out = dict(clean[0] if clean else episodes[0])
@@ -194,7 +195,7 @@ def _door_fig7(env, ig, whole, action_set: str, out: dict) -> None:
 
 def _door_episode(action_set: str, seed: int) -> dict:
     env = gym.make("nbt_envs/DoorHandle-v0", action_set=action_set)
-    agent = NBTAgent(env)
+    agent = NBTAgent(env, reading=env.unwrapped.spec_task.exact_reading)   # the paper's
     obs, info = env.reset(seed=seed)
     base = env.unwrapped
     episode = {"action_set": action_set, "seed": int(seed), "prior": "uniform (the default)",

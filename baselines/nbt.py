@@ -10,46 +10,99 @@ from nbt_envs.information import InformationGain
 
 def _gamma_and_reading(base, gamma, tactile) -> tuple[float, bool]:
     """The cost weight (default: the env's ``gamma``) and whether the whole reading is
-    scored (default: the task's :attr:`~nbt_envs.task.TaskSpec.nbt_reading`), checked."""
+    scored (default: the task's :attr:`~nbt_envs.task.TaskSpec.exact_reading`), checked."""
+    gamma = _gamma(base, gamma)
+    if tactile is None:
+        tactile = base.spec_task.exact_reading == "whole"
+    elif not isinstance(tactile, (bool, np.bool_)):
+        raise ValueError(f"tactile must be True, False or None, got {tactile!r}")
+    return gamma, bool(tactile)
+
+
+def _gamma(base, gamma) -> float:
     if gamma is not None and not (isinstance(gamma, (int, float))
                                   and not isinstance(gamma, bool) and gamma >= 0
                                   and np.isfinite(gamma)):
         raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
-    if tactile is None:
-        tactile = base.spec_task.nbt_reading == "whole"
-    elif not isinstance(tactile, (bool, np.bool_)):
+    return base.gamma if gamma is None else float(gamma)
+
+
+SCORED = ("contact", "whole", "update")
+"""What :class:`NBTAgent` scores: the stop alone, the stop and the reading's class, or
+what the update delivers (sampled)."""
+
+
+def _scored(base, tactile, reading) -> str:
+    if reading is not None and reading not in SCORED:
+        raise ValueError(f"reading must be one of {SCORED} or None, got {reading!r}")
+    if tactile is not None and not isinstance(tactile, (bool, np.bool_)):
         raise ValueError(f"tactile must be True, False or None, got {tactile!r}")
-    return (base.gamma if gamma is None else float(gamma)), bool(tactile)
+    if tactile is not None and reading is not None:
+        raise ValueError(f"give tactile or reading, not both (got tactile={tactile!r}, "
+                         f"reading={reading!r})")
+    if reading is not None:
+        return reading
+    if tactile is not None:
+        return "whole" if tactile else "contact"
+    return base.spec_task.nbt_reading
 
 
 class NBTAgent:
     """Greedy information-gain agent over the env's candidates and belief.
 
     ``gamma`` (>= 0; default: the env's ``gamma``) weighs the action cost (hand path
-    length, m) against the information gain (bits). ``tactile``: True scores the
-    information of the whole reading (the stop and the tactile reading's class, paper Eq.
-    8), False the stop alone (the contact-only IG;
-    :class:`nbt_envs.information.InformationGain`); None (the default) the task's choice,
-    :attr:`nbt_envs.task.TaskSpec.nbt_reading`: the whole reading on the door (the paper's
-    measurement) and on the mug (where it tells the class better than the thesis's stop
-    alone), whose IG the update delivers there (``nbt-bench diagnose calibration``); the
-    stop alone on the screwdriver, where the whole reading's classes tell sub-millimetre
-    features that the belief's tactile update (sigma_p about 1.2 mm) cannot resolve and NBT
-    chases radius information it never gets, and on ``MugCupYaw-v0``, where it succeeds
-    less often (README, "The information of the whole reading"). Masked candidates are never chosen;
-    ties go to the lowest index. The stopping rule (uncertainty below the threshold) is
-    the env's termination. ``seed`` is accepted for the common agent interface; the
-    choice is deterministic.
+    length, m) against the information gain (bits). ``reading``, what the information
+    is of:
+
+    * ``"contact"``: the stop alone (the contact-only IG,
+      :class:`nbt_envs.information.InformationGain`; the thesis's choice for the class
+      case, Eq. 4.12);
+    * ``"whole"``: the stop and the tactile reading's class, as the belief's geometry
+      predicts it noise-free (paper Eq. 8). The classes can be sharper than the update
+      resolves, so this IG can promise what the update does not deliver (on the
+      screwdriver 0.74 of it; ``nbt-bench diagnose calibration``);
+    * ``"update"``: what the env's update delivers in expectation, the stop and the
+      reading as the update scores it (:class:`nbt_envs.sampled.SampledInformationGain`,
+      ``samples`` readings per candidate). Sampling every candidate would cost seconds,
+      so the ``shortlist`` best by each of the two exact IGs are sampled (at most twice
+      that many) and the best of them taken; the others keep their contact IG in
+      :meth:`scores`, a lower bound of what the update delivers. The samples of a
+      decision come from a generator seeded by ``seed`` and a checksum of the belief
+      (the same readings for every shortlisted candidate: their differences are
+      sharper), so the choice is a function of the belief, whatever the order of the
+      episodes;
+    * None (the default): the task's :attr:`nbt_envs.task.TaskSpec.nbt_reading`.
+
+    ``tactile`` (True: ``"whole"``, False: ``"contact"``) is the older spelling of
+    ``reading``; give one of them. Masked candidates are never chosen; ties go to the
+    lowest index. The stopping rule (uncertainty below the threshold) is the env's
+    termination.
     """
 
     def __init__(self, env, seed: int | None = None, gamma: float | None = None,
-                 tactile: bool | None = None):
+                 tactile: bool | None = None, reading: str | None = None,
+                 samples: int = 32, shortlist: int = 4):
+        from nbt_envs._checks import check_int
+
         base = as_touch_env(env)
         self.env = base
-        self.gamma, self.tactile = _gamma_and_reading(base, gamma, tactile)
+        self.gamma = _gamma(base, gamma)
+        self.reading = _scored(base, tactile, reading)
+        self.tactile = self.reading != "contact"
+        self.samples = check_int("samples", samples, 2, 100_000)
+        self.shortlist = check_int("shortlist", shortlist, 1, 10_000)
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                                 or seed < 0):
+            raise ValueError(f"seed must be an int >= 0 or None, got {seed!r}")
         self.seed = seed
-        self._ig = InformationGain(base.inference, tactile=self.tactile)   # once per env
+        inf = base.inference
+        self._ig = InformationGain(inf, tactile=self.reading == "whole")   # once per env
+        if self.reading == "update":
+            from nbt_envs.sampled import SampledInformationGain
+            self._whole = InformationGain(inf, tactile=True)
+            self._sampled = SampledInformationGain(inf)
         self._scores = np.zeros(len(base.candidates))
+        self.standard_errors = np.zeros(len(base.candidates))
 
     def reset(self) -> None:
         """Start of an episode (the agent keeps no state of its own between touches)."""
@@ -59,12 +112,36 @@ class NBTAgent:
         return self._scores.copy()
 
     def act(self, obs=None, info=None) -> int:
-        self._scores = self._ig.scores(self.env.belief)
+        belief = self.env.belief
         mask = self.env.action_masks()
-        value = np.where(mask, self._scores - self.gamma * self.env.costs, -np.inf)
         if not mask.any():
+            self._scores = self._ig.scores(belief)
             return 0          # nothing is feasible: any step is a flagged no-op
+        costs = self.gamma * self.env.costs
+        self._scores = self._ig.scores(belief)
+        self.standard_errors = np.zeros(len(mask))
+        if self.reading == "update":
+            self._rescore(belief, mask, costs)
+        value = np.where(mask, self._scores - costs, -np.inf)
+        if self.reading == "update":
+            value = np.where(self.standard_errors > 0, value, -np.inf)
         return int(np.argmax(value))
+
+    def _rescore(self, belief, mask, costs) -> None:
+        import zlib
+
+        short = set()
+        for ig in (self._scores, self._whole.scores(belief)):
+            v = np.where(mask, ig - costs, -np.inf)
+            order = np.argsort(-v, kind="stable")
+            short.update(int(a) for a in order[:self.shortlist] if mask[a])
+        key = [0 if self.seed is None else int(self.seed),
+               zlib.crc32(np.ascontiguousarray(belief.probs).view(np.uint8))]
+        for a in sorted(short):
+            got, se = self._sampled.estimate(belief, a, self.samples,
+                                             np.random.default_rng(key))
+            self._scores[a] = got
+            self.standard_errors[a] = max(se, 1e-300)
 
 
 class ContinuousNBTAgent:

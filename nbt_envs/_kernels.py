@@ -24,7 +24,9 @@ Each kernel has a plain numpy reference in the module that owns the concept, and
 * :func:`shifted_run_sums`: :func:`nbt_envs.inference.blocked_mass_reference` over the
   re-aimed tables, and :func:`run_sums_below` its decision against a limit;
 * :func:`summed_volume`: cumulative sums along the three axes (numpy's ``cumsum``);
-* :func:`code_ranks`: the ranks among the sorted distinct codes (``numpy.unique``).
+* :func:`code_ranks`: the ranks among the sorted distinct codes (``numpy.unique``);
+* :func:`posterior_kl`: ``nbt_envs.sampled._kl`` (the KL of a posterior, by its
+  definition).
 
 One pass over the cells each, instead of a few dozen numpy passes.
 """
@@ -979,3 +981,40 @@ def code_ranks(codes, most, ids):
     for i in range(codes.shape[0]):
         ids[i] = rank[codes[i]] if codes[i] >= 0 else 0
     return n
+
+
+@njit(nogil=True)
+def posterior_kl(p, q, a_col, b_col, R, floor, far, model_of, zm):
+    """KL (nats) of the posterior p * L / Z from p, L = a_col[q] * R + b_col[q] * floor per
+    cell (the update's likelihood of one stop and reading), in one pass: (1/Z) sum p L
+    log L - log Z. The cells whose R is ``far`` (the tactile factor of a cell beyond the
+    cutoff) have L per travel bin, its log taken once per bin. ``zm`` (models,) receives
+    sum p L per model (``model_of``: each cell's). 0 when no cell has likelihood."""
+    n_q = a_col.shape[0]
+    lf = np.empty(n_q)
+    lflog = np.empty(n_q)
+    for k in range(n_q):
+        v = a_col[k] * far + b_col[k] * floor
+        lf[k] = v
+        lflog[k] = v * math.log(v) if v > 0.0 else 0.0
+    zm[:] = 0.0
+    S = 0.0
+    for i in range(p.shape[0]):
+        w = p[i]
+        if w <= 0.0:
+            continue
+        k = q[i]
+        if R[i] == far:
+            zm[model_of[i]] += w * lf[k]
+            S += w * lflog[k]
+            continue
+        L = a_col[k] * R[i] + b_col[k] * floor
+        if L > 0.0:
+            zm[model_of[i]] += w * L
+            S += w * L * math.log(L)
+    Z = 0.0
+    for m in range(zm.shape[0]):
+        Z += zm[m]
+    if Z <= 0.0:
+        return 0.0
+    return max(S / Z - math.log(Z), 0.0)

@@ -34,6 +34,7 @@ import math
 import numpy as np
 
 from nbt_envs._checks import check_int
+from nbt_envs._kernels import posterior_kl
 from nbt_envs.belief import Belief
 from nbt_envs.geometry import first_contact_points
 from nbt_envs.hand import HandModel
@@ -42,6 +43,10 @@ from nbt_envs.information import outcome_matrix, split_outcomes
 from nbt_envs.sensing import Measurement, travel_range
 
 _LN2 = math.log(2.0)
+
+SUPPORT = 1e-12
+"""The sampled part scores the cells whose belief is above this share of the largest cell's
+(the others hold at most cells x 1e-12 of it; the exact parts score every cell)."""
 
 
 def _kl_by_bins(h: np.ndarray, L: np.ndarray) -> np.ndarray:
@@ -53,6 +58,16 @@ def _kl_by_bins(h: np.ndarray, L: np.ndarray) -> np.ndarray:
         r = L / Z[None, :]
         t = np.where((h[:, None] > 0) & (r > 0), h[:, None] * r * np.log(r), 0.0)
     return np.where(Z > 0, t.sum(axis=0), 0.0)
+
+
+def _model_kl(Zm: np.ndarray, pm: np.ndarray) -> np.ndarray:
+    """KL (nats) of the model marginals Zm[:, o] / sum from ``pm`` (the belief's), per
+    column o of the per-model evidence ``Zm`` (models, outcomes)."""
+    Z = Zm.sum(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        post = Zm / Z[None, :]
+        t = np.where((post > 0) & (pm[:, None] > 0), post * np.log(post / pm[:, None]), 0.0)
+    return np.where(Z > 0, np.maximum(t.sum(axis=0), 0.0), 0.0)
 
 
 def _kl(p: np.ndarray, lik: np.ndarray) -> float:
@@ -102,13 +117,15 @@ class SampledInformationGain:
         return q, W @ M_in, W @ M_out, W @ M[:, T]
 
     def estimate(self, belief, a: int, samples: int = 64,
-                 rng: np.random.Generator | None = None) -> tuple[float, float]:
+                 rng: np.random.Generator | None = None, model: bool = False) -> tuple:
         """(expected KL in bits, its standard error in bits) of the update after
         candidate ``a`` (at its current aim) for ``belief`` (a :class:`~nbt_envs.belief.
         Belief` or its probabilities), from ``samples`` draws of a real contact's reading
-        (``rng``: a ``numpy.random.Generator``; default seed 0)."""
-        model = self.model
-        K = len(model.candidates)
+        (``rng``: a ``numpy.random.Generator``; default seed 0). ``model=True`` adds the
+        same two for the model alone (the KL of the posterior's model marginal, class or
+        radius, from the belief's), from the same draws: a 4-tuple."""
+        inf = self.model
+        K = len(inf.candidates)
         if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or not 0 <= a < K:
             raise ValueError(f"a must be a candidate index in [0, {K}), got {a!r}")
         samples = check_int("samples", samples, 2, 10 ** 6)
@@ -116,26 +133,39 @@ class SampledInformationGain:
             rng = np.random.default_rng(0)
         elif not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        if not isinstance(model, (bool, np.bool_)):
+            raise ValueError(f"model must be True or False, got {model!r}")
         p = (belief.probs if isinstance(belief, Belief)
              else np.asarray(belief, dtype=float)).reshape(-1)
-        if p.size != model.n_cells:
-            raise ValueError(f"belief must have {model.n_cells} cells, got {p.size}")
+        if p.size != inf.n_cells:
+            raise ValueError(f"belief must have {inf.n_cells} cells, got {p.size}")
         q, A, B, E = self._parts(a, p)
-        h = np.bincount(q, weights=p, minlength=len(A))
+        n_pos = len(inf.points)
+        hm = np.stack([np.bincount(q[m * n_pos:(m + 1) * n_pos],
+                                   weights=p[m * n_pos:(m + 1) * n_pos], minlength=len(A))
+                       for m in range(inf.n_models)])                      # (models, Q)
+        h = hm.sum(axis=0)
+        pm = hm.sum(axis=1)
         # Exact: the false positives (their reading at the floor for every cell: the
         # stop's posterior), and the end reached.
         exact = float((h @ B) @ _kl_by_bins(h, A + B)) + float((h @ E)
                                                                 * _kl_by_bins(h, E[:, None])[0])
+        exact_m = float((h @ B) @ _model_kl(hm @ (A + B), pm)) \
+            + float((h @ E) * _model_kl((hm @ E)[:, None], pm)[0])
         real_by_q = A.sum(axis=1)
         real = float(h @ real_by_q)
         if real <= 0:
-            return exact / _LN2, 0.0
-        # Sampled: a real contact's cell and stop, and its reading.
-        w = p * real_by_q[q]
-        cum = np.cumsum(w)
-        cells = np.minimum(np.searchsorted(cum, rng.random(samples) * cum[-1], side="right"),
-                           len(p) - 1)
-        n_pos = len(model.points)
+            out = (exact / _LN2, 0.0)
+            return out + (exact_m / _LN2, 0.0) if model else out
+        # Sampled: a real contact's cell and stop, and its reading, on the belief's
+        # support (the cells above SUPPORT of the largest).
+        keep = np.flatnonzero(p > SUPPORT * p.max())
+        whole = len(keep) == len(p)
+        pk, qk = np.ascontiguousarray(p[keep]), q[keep]
+        model_of = keep // n_pos
+        cum = np.cumsum(pk * real_by_q[qk])
+        draws = np.searchsorted(cum, rng.random(samples) * cum[-1], side="right")
+        cells = keep[np.minimum(draws, len(keep) - 1)]
         stops = np.empty(samples, dtype=np.int64)
         for s, c in enumerate(cells):
             row = np.cumsum(A[q[c]])
@@ -143,24 +173,34 @@ class SampledInformationGain:
                            len(row) - 1)
         points = np.full((samples, 3), np.nan)
         normals = np.full((samples, 3), np.nan)
-        cand = model.candidates[a]
+        cand = inf.candidates[a]
         for m in np.unique(cells // n_pos):
             sel = np.flatnonzero(cells // n_pos == m)
-            _, P, N = first_contact_points(model.tables.prims[m], self.hand, cand,
-                                           model.points[cells[sel] % n_pos])
+            _, P, N = first_contact_points(inf.tables.prims[m], self.hand, cand,
+                                           inf.points[cells[sel] % n_pos])
             points[sel], normals[sel] = P, N
-        mm = model.measurement
+        mm = inf.measurement
         kl = np.empty(samples)
+        kl_m = np.empty(samples)
+        zm = np.empty(inf.n_models)
         for s in range(samples):
             o = int(stops[s])
+            a_col, b_col = np.ascontiguousarray(A[:, o]), np.ascontiguousarray(B[:, o])
             if not np.isfinite(points[s]).all():
-                kl[s] = _kl_by_bins(h, (A[:, o] + B[:, o])[:, None])[0]
-                continue
-            zp = points[s] + rng.normal(0.0, mm.sigma_p, size=3)
-            zn = normals[s] + rng.normal(0.0, mm.sigma_n, size=3)
-            zn /= np.linalg.norm(zn)
-            R, floor = model.tactile_factor(Measurement(o, True, zp[None], zn[None]))
-            kl[s] = _kl(p, A[q, o] * R + B[q, o] * floor)
-        value = exact + real * float(kl.mean())
-        se = real * float(kl.std(ddof=1)) / math.sqrt(samples)
-        return value / _LN2, se / _LN2
+                # Nothing to read: the stop's posterior.
+                R, floor = np.ones(len(keep)), 1.0
+            else:
+                zp = points[s] + rng.normal(0.0, mm.sigma_p, size=3)
+                zn = normals[s] + rng.normal(0.0, mm.sigma_n, size=3)
+                zn /= np.linalg.norm(zn)
+                R, floor = inf.tactile_factor(Measurement(o, True, zp[None], zn[None]))
+                if not whole:
+                    R = R[keep]
+            # One point: a cell beyond the cutoff has the floor's factor.
+            kl[s] = posterior_kl(pk, qk, a_col, b_col, R, floor, floor, model_of, zm)
+            kl_m[s] = _model_kl(zm[:, None], pm)[0]
+        out = (exact + real * float(kl.mean()), real * float(kl.std(ddof=1)) / math.sqrt(samples))
+        if model:
+            out += (exact_m + real * float(kl_m.mean()),
+                    real * float(kl_m.std(ddof=1)) / math.sqrt(samples))
+        return tuple(x / _LN2 for x in out)

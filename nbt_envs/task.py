@@ -36,8 +36,10 @@ class ModelParameter:
     tolerance_mm: float
 
 
-READINGS = ("contact", "whole")
+READINGS = ("contact", "whole", "update")
 """The information gains NBT offers (:attr:`TaskSpec.nbt_reading`)."""
+EXACT_READINGS = ("contact", "whole")
+"""The exact ones among them (:attr:`TaskSpec.exact_reading`)."""
 
 
 @dataclass(frozen=True)
@@ -74,9 +76,14 @@ class TaskSpec:
     * ``extra_actions(origin, half_width)``: templates added to the generated set (the
       ring of pokes that finds a handle at any yaw); ``clear_of_all_models``: start poses
       are backed off from every model, not only ``clearance_model``.
-    * ``nbt_reading``: the information NBT scores by default on this task, ``"contact"``
-      (the stop alone) or ``"whole"`` (the stop and the tactile reading's class; see
-      :class:`nbt_envs.information.InformationGain`).
+    * ``nbt_reading``: the information NBT scores by default on this task (see
+      :class:`baselines.nbt.NBTAgent`): ``"update"`` (what the env's update delivers,
+      sampled: :class:`nbt_envs.sampled.SampledInformationGain`), ``"contact"`` (the stop
+      alone) or ``"whole"`` (the stop and the tactile reading's class; both exact,
+      :class:`nbt_envs.information.InformationGain`). ``exact_reading``: the exact one
+      (``"contact"`` or ``"whole"``) for the agents that score many touches and cannot
+      sample each (continuous NBT): the one whose promise the update keeps best on
+      this task (``nbt-bench diagnose calibration``).
     """
 
     name: str
@@ -103,11 +110,15 @@ class TaskSpec:
     accepts: tuple | None = None
     extra_actions: Callable | None = None
     clear_of_all_models: bool = False
-    nbt_reading: str = "contact"
+    nbt_reading: str = "update"
+    exact_reading: str = "contact"
 
     def __post_init__(self):
         if self.nbt_reading not in READINGS:
             raise ValueError(f"nbt_reading must be one of {READINGS}, got {self.nbt_reading!r}")
+        if self.exact_reading not in EXACT_READINGS:
+            raise ValueError(f"exact_reading must be one of {EXACT_READINGS}, got "
+                             f"{self.exact_reading!r}")
         n = len(self.scenes)
         if n < 1 or len(self.labels) != n:
             raise ValueError(f"task {self.name!r}: scenes and labels must have the same "

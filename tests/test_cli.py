@@ -114,10 +114,10 @@ def test_run_with_the_whole_reading_scores_it(tmp_path, capsys):
         s = InformationGain(env.inference, tactile=tactile).scores(env.belief)
         first[tactile] = int(np.argmax(np.where(env.action_masks(), s, -np.inf)))
     assert first == {True: 0, False: 1}     # the handle on the whole reading, else the side
-    # The mug's default is the whole reading; --reading contact and --whole-reading pick.
+    # --reading contact and --whole-reading pick (the default, the update, is sampled).
     for flags, ig, tactile in ((["--reading", "contact"], "contact", False),
-                               (["--whole-reading"], "whole reading", True),
-                               ([], "whole reading", True)):
+                               (["--whole-reading"], "whole", True),
+                               (["--reading", "whole"], "whole", True)):
         out = tmp_path / f"r{len(flags)}{ig[0]}"
         assert main(["run", "--env", "MugCup-v0", "--episodes", "1", "--action-set", "paper",
                      "--seed", "2", "--max-touches", "1", "--out", str(out), *flags]) == 0
@@ -147,5 +147,6 @@ def test_bench_decide_times_every_decision_on_every_task(tmp_path):
                                                       "MugCup-v0", "MugCupYaw-v0"]
     for r in rows:
         for key in ("score_ms", "whole_reading_ms", "planner_ms", "sum_pass_ms",
-                    "continuous_prior_ms", "continuous_later_ms"):
+                    "continuous_prior_ms", "continuous_later_ms", "sampled_prior_ms",
+                    "sampled_later_ms"):
             assert r[key] > 0, (r["env"], key)

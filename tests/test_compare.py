@@ -34,8 +34,8 @@ def test_compare_writes_the_summary_files_and_plots(tmp_path):
     data = json.loads((out / "summary.json").read_text())
     assert data["summary"] and data["entropy_bits"]
     assert data["reading"] == "task" and data["nbt_scores"] == {
-        "nbt_envs/DoorHandle-v0": "whole", "nbt_envs/Screwdriver-v0": "contact",
-        "nbt_envs/MugCup-v0": "whole", "nbt_envs/MugCupYaw-v0": "contact"}
+        "nbt_envs/DoorHandle-v0": "update", "nbt_envs/Screwdriver-v0": "update",
+        "nbt_envs/MugCup-v0": "update", "nbt_envs/MugCupYaw-v0": "update"}
     assert "| DoorHandle-v0 | nbt |" in cmp.table(res["summary"])
     # The freshly trained model is of this env revision: not stale.
     assert not res["stale"] and all(r["stale"] == "" for r in rows)

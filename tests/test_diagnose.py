@@ -47,8 +47,11 @@ def test_calibration_rows_are_the_agents_promise_and_the_envs_kl():
     """Replayed by hand: the first touch of an episode starts from the belief the agent
     scored (no diffusion yet), so its prediction is the agent's own score and its delivery
     the env's KL; later touches start from the diffused belief, which only Eq. 1 moves."""
+    import copy
+
     from baselines import calibration
     from baselines.nbt import NBTAgent
+    from nbt_envs.information import reading_likelihood
 
     rows = calibration.touches_of("nbt_envs/MugCup-v0", "whole", episodes=2, seed=4)
     env = gym.make("nbt_envs/MugCup-v0")
@@ -59,17 +62,30 @@ def test_calibration_rows_are_the_agents_promise_and_the_envs_kl():
         done = False
         while not done:
             a = agent.act(obs, info)
-            pm = env.unwrapped.belief.model_probabilities()
+            base = env.unwrapped
+            pm = base.belief.model_probabilities()
             score = agent.scores()[a]
+            before = base.belief.probs.reshape(-1).copy()
+            aimed = copy.copy(base.inference)            # the aim the touch is made at
             obs, _, term, trunc, info = env.step(a)
             done = term or trunc
             if info["action_valid"]:
-                after = env.unwrapped.belief.model_probabilities()
+                after = base.belief.model_probabilities()
                 kl = float(np.sum(after * np.log2(after / pm)))
-                got.append((seed, a, score, info["ig_bits"], kl))
+                # The stop alone, by the definition (the first touch: no diffusion).
+                z = base.last_reading
+                lik = reading_likelihood(aimed, a, z.stop_index if z.stopped else
+                                         aimed.candidates[a].T, None)
+                post = before * lik / (before @ lik)
+                on = post > 0
+                stop = float(np.sum(post[on] * np.log2(post[on] / before[on])))
+                got.append((seed, a, score, info["ig_bits"], kl, stop))
     assert [(r["seed"], r["action"]) for r in rows] == [g[:2] for g in got]
-    for r, (_, _, score, ig, kl) in zip(rows, got, strict=True):
+    for r, (_, _, score, ig, kl, stop) in zip(rows, got, strict=True):
         assert r["delivered"] == ig
+        assert r["predicted_whole"] == r["predicted"] and r["predicted_update_se"] > 0
+        if r["touch"] == 0:
+            assert r["delivered_stop"] == pytest.approx(stop, rel=1e-9, abs=1e-12)
         assert r["delivered_model"] == pytest.approx(kl, abs=1e-9)
         if r["touch"] == 0:
             assert r["predicted"] == pytest.approx(score, rel=1e-12)
@@ -99,13 +115,13 @@ def test_calibration_writes_touches_and_the_reliability_plot(tmp_path, capsys):
     out = tmp_path / "cal"
     rows = calibration.calibration(1, out=out, env_ids=["DoorHandle-v0", "MugCup-v0"])
     assert [(r["env"], r["ig"]) for r in rows] == [
-        ("nbt_envs/DoorHandle-v0", "contact"), ("nbt_envs/DoorHandle-v0", "whole"),
-        ("nbt_envs/MugCup-v0", "contact"), ("nbt_envs/MugCup-v0", "whole")]
+        (e, k) for e in ("nbt_envs/DoorHandle-v0", "nbt_envs/MugCup-v0")
+        for k in ("contact", "whole", "update")]
     lines = (out / "touches.csv").read_text().splitlines()
     assert len(lines) == 1 + sum(r["touches"] for r in rows)
     assert (out / "reliability.png").stat().st_size > 1000
     assert rows[0]["ratio_lo"] is None              # one episode: no interval
-    assert rows[0]["model_ratio"] is None and rows[2]["model_ratio"] is not None
+    assert rows[0]["model_ratio"] is None and rows[3]["model_ratio"] is not None
     assert main(["diagnose", "truth", "-n", "1", "--out", str(out)]) == 2
     assert "--out is for diagnose calibration" in capsys.readouterr().err
     with pytest.raises(ValueError, match="what must be one of"):

@@ -56,7 +56,8 @@ def _plain_monte_carlo(model, belief, a, n, rng, hand):
     a cell from the belief, its first-contact step from the cell's window, the stop from
     Eq. 9 step by step; a real contact reads its geometry's point and normal with the
     update's noise, a false positive flags nothing; the posterior by Bayes' rule with
-    :meth:`InferenceModel.log_likelihood`, its KL from the belief. (mean, se) in bits."""
+    :meth:`InferenceModel.log_likelihood`, its KL from the belief. (mean, se) in bits, of
+    the whole posterior and of its model marginal."""
     T = model.candidates[a].T
     mm = model.measurement
     p = belief.probs.reshape(-1)
@@ -64,7 +65,8 @@ def _plain_monte_carlo(model, belief, a, n, rng, hand):
     W = model.step_weights(a)
     cum = np.cumsum(p)
     n_pos = len(model.points)
-    kls = []
+    kls, kls_m = [], []
+    pm = p.reshape(model.n_models, -1).sum(axis=1)
     for _ in range(n):
         c = min(int(np.searchsorted(cum, rng.random() * cum[-1], side="right")), len(p) - 1)
         k = int(np.searchsorted(np.cumsum(W[rows[c]]), rng.random(), side="right"))
@@ -86,8 +88,9 @@ def _plain_monte_carlo(model, belief, a, n, rng, hand):
         post = w / w.sum()
         on = post > 0
         kls.append(float(np.sum(post[on] * np.log2(post[on] / p[on]))))
-    kls = np.array(kls)
-    return kls.mean(), kls.std(ddof=1) / math.sqrt(n)
+        qm = post.reshape(model.n_models, -1).sum(axis=1)
+        kls_m.append(float(np.sum(np.where(qm > 0, qm * np.log2(qm / pm), 0.0))))
+    return [(x.mean(), x.std(ddof=1) / math.sqrt(n)) for x in (np.array(kls), np.array(kls_m))]
 
 
 @pytest.mark.parametrize("env_id,touches", [("nbt_envs/DoorHandle-v0", 1),
@@ -105,11 +108,18 @@ def test_estimate_equals_a_plain_monte_carlo_of_the_update(env_id, touches):
     ig = InformationGain(model).scores(belief)
     a = int(np.argmax(np.where(env.action_masks(), ig, -1)))
     S = SampledInformationGain(model)
-    got, se = S.estimate(belief, a, samples=200, rng=np.random.default_rng(1))
-    want, se_want = _plain_monte_carlo(model, belief, a, 300, np.random.default_rng(2),
-                                       S.hand)
+    got, se, got_m, se_m = S.estimate(belief, a, samples=200, rng=np.random.default_rng(1),
+                                      model=True)
+    assert S.estimate(belief, a, samples=200, rng=np.random.default_rng(1)) == (got, se)
+    (want, se_want), (want_m, se_want_m) = _plain_monte_carlo(
+        model, belief, a, 300, np.random.default_rng(2), S.hand)
     assert se > 0 and se_want > 0
     assert abs(got - want) <= 4 * math.hypot(se, se_want), (got, se, want, se_want)
+    if model.n_models > 1:
+        assert se_m > 0 and 0 < got_m < got
+        assert abs(got_m - want_m) <= 4 * math.hypot(se_m, se_want_m), (got_m, want_m)
+    else:
+        assert abs(got_m) < 1e-12 and abs(want_m) < 1e-12
     # The stop alone carries at most what the update delivers (up to sampling).
     assert got >= ig[a] - 4 * se
 
@@ -132,3 +142,29 @@ def test_estimate_is_deterministic_and_validates():
         SampledInformationGain(env)
     with pytest.raises(ValueError, match="hand must be"):
         SampledInformationGain(env.inference, hand="shipped")
+
+
+def test_posterior_kl_kernel_equals_its_definition():
+    from nbt_envs._kernels import posterior_kl
+    from nbt_envs.sampled import _kl
+
+    rng = np.random.default_rng(4)
+    n, Q = 3000, 40
+    floor = math.exp(-12.0)
+    for _ in range(5):
+        p = rng.gamma(0.3, 1.0, n)
+        p[rng.random(n) < 0.2] = 0.0
+        p /= p.sum()
+        q = rng.integers(0, Q, n)
+        a_col, b_col = rng.random(Q), rng.random(Q) * 0.01
+        a_col[rng.random(Q) < 0.3] = 0.0
+        R = np.where(rng.random(n) < 0.7, floor, rng.random(n) * 3)
+        zm = np.empty(2)
+        got = posterior_kl(p, q, a_col, b_col, R, floor, floor, np.arange(n) % 2, zm)
+        assert zm.sum() == pytest.approx(p @ (a_col[q] * R + b_col[q] * floor))
+        assert zm[1] == pytest.approx(p[1::2] @ (a_col[q] * R + b_col[q] * floor)[1::2])
+        assert got == pytest.approx(_kl(p, a_col[q] * R + b_col[q] * floor), rel=1e-9,
+                                    abs=1e-12)
+    none = np.zeros(Q)
+    assert posterior_kl(p, q, none, none, R, floor, floor, np.zeros(n, dtype=np.int64),
+                        zm) == 0.0

@@ -126,5 +126,5 @@ class DoorHandleEnv(TouchEnv):
         labels=("door_handle",), half_width=HALF_WIDTH, table=False,
         approach=(0.0, -1.0, 0.0), paper_actions=paper_actions, benchmark=True,
         probes=((0, 1, 0), (0, 0, -1), (-1, 0, 0), (1, 0, 0)), train_steps=100_000,
-        top=(-0.06, -0.055, 0.01), top_roll=0.0, nbt_reading="whole",
+        top=(-0.06, -0.055, 0.01), top_roll=0.0, exact_reading="whole",
         entry_point="nbt_envs.envs.door_handle:DoorHandleEnv"))

@@ -67,5 +67,5 @@ class MugCupEnv(TouchEnv):
         paper_actions=paper_actions, benchmark=True,
         probes=((0, 0, -1), (1, 0, 0), (-1, 0, 0), (0, -1, 0), (0, 1, 0)),
         train_steps=100_000, train_steps_longer=(("dqn", 200_000),),
-        top=(0.038, 0.0, 0.095), top_roll=np.pi / 2, nbt_reading="whole",
+        top=(0.038, 0.0, 0.095), top_roll=np.pi / 2, exact_reading="whole",
         entry_point="nbt_envs.envs.mug_cup:MugCupEnv"))
