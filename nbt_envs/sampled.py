@@ -13,18 +13,23 @@ own likelihood says,
     I(a) = sum_o P(o, phantom) KL(post_o || bel) + P(no stop) KL(post_T || bel)
            + P(real contact) E[KL(post_{o, z} || bel) | real contact],
 
-the first two exact (a false positive's reading is at the floor for every cell, so its
-posterior is that of the stop alone), the last by Monte Carlo: a cell ``c`` and a stop
+the first two exact, the last by Monte Carlo. A false positive's reading is taken to be
+at the floor for every cell, so that its posterior is the stop's alone (the simulator
+draws it anywhere on the pad with a normal anywhere in its hemisphere, and the update's
+density of a false positive is that floor). The sampled part: a cell ``c`` and a stop
 ``o`` drawn as bel(c) P(first contact at k <= o, stop at o | c) says, the reading ``z``
 drawn at that cell's first contact (:func:`nbt_envs.geometry.first_contact_points`, the
 belief's own geometry) with the update's sigma_p and sigma_n, and the posterior by the
 update's own tactile factor (:meth:`~nbt_envs.inference.InferenceModel.tactile_factor`).
 The estimate comes with its standard error (the sampled part's, over the draws).
 
-It reads the belief's model only, never the simulation. Its approximations are stated
-where they enter: one flagged surface per reading (a touch that flags two reads both),
-the contact point where the geometry puts it (the first point of the footprint's
-minimum; MuJoCo reports the centre of pressure, on the same surface).
+It reads the belief's model only, never the simulation. Its other approximations: one
+flagged surface per reading (the simulator can flag two, both fingertips on a face: the
+update then scores both), the contact point where the geometry puts it (the first point
+of the footprint's minimum; MuJoCo reports the one nearest the centre of pressure, on the
+same surface: ``tests/test_sampled.py`` holds them to MuJoCo's). Over NBT's touches the
+delivered KL's mean is this estimate's within a few percent on every task (``nbt-bench
+diagnose calibration``).
 """
 
 from __future__ import annotations
