@@ -614,7 +614,8 @@ def cmd_diagnose(args) -> int:
     n = args.n or {"tactile": 400, "truth": 50, "motion": 30, "calibration": 50,
                    "physics": 1000}[args.what]
     desc = "touches" if args.what in ("tactile", "physics") else "episodes"
-    per_task = 2 * n if args.what in ("motion", "calibration") else n
+    from baselines.calibration import KINDS
+    per_task = {"motion": 2 * n, "calibration": len(KINDS) * n}.get(args.what, n)
     staged = StagedOutput(args.out or "results/calibration") \
         if args.what == "calibration" else None
     bar, tick = _progress(per_task * len(diagnose.task.benchmark_tasks()), desc,

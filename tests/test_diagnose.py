@@ -139,4 +139,4 @@ def test_diagnose_calibration_prints_its_table(tmp_path, capsys):
                  "--json", str(tmp_path / "c.json")]) == 0
     assert "delivered / predicted" in capsys.readouterr().out
     rows = json.loads((tmp_path / "c.json").read_text())["rows"]
-    assert len(rows) == 8 and (tmp_path / "cal" / "touches.csv").is_file()
+    assert len(rows) == 12 and (tmp_path / "cal" / "touches.csv").is_file()
