@@ -103,10 +103,12 @@ MOTION_LIMIT_MM = 1.0
 """DESIGN.md section 2: a touch must not displace a free object by more than this."""
 
 
-def touch_motion(env_id: str, episodes: int = 50, seed: int = 0, progress=None) -> list[dict]:
+def touch_motion(env_id: str, episodes: int = 50, seed: int = 0, progress=None,
+                 reading: str | None = None) -> list[dict]:
     """Per agent (NBT, random): how far (mm) each touch moved the object, over
     ``episodes`` episodes (seeds ``seed``...; random touches run to ``max_touches``), and
-    the RMS displacement per axis (Eq. 1's diffusion is calibrated from it)."""
+    the RMS displacement per axis (Eq. 1's diffusion is calibrated from it). ``reading``:
+    what NBT scores (:class:`baselines.nbt.NBTAgent`; None: its default)."""
     from baselines.nbt import NBTAgent
 
     env = gym.make(env_id)
@@ -114,7 +116,7 @@ def touch_motion(env_id: str, episodes: int = 50, seed: int = 0, progress=None) 
     rows = []
     for name in ("nbt", "random"):
         rng = np.random.default_rng(seed)
-        agent = NBTAgent(env) if name == "nbt" else None
+        agent = NBTAgent(env, reading=reading) if name == "nbt" else None
         moved = []
         for i in range(episodes):
             obs, info = env.reset(seed=seed + i)

@@ -235,14 +235,17 @@ def test_compare_without_reaiming_runs_the_env_with_reaim_false(tmp_path):
     from baselines.nbt import NBTAgent
     from nbt_envs.metrics import run_episode
 
+    # NBT on the stop alone: what is tested is the un-aimed env, not the IG (and the
+    # sampled one would cost 20 s here).
     res = cmp.compare(2, 3, tmp_path / "out", max_touches=3, agents=["nbt"],
-                      tasks=["Screwdriver-v0"], reaim=False, log=lambda m: None)
+                      tasks=["Screwdriver-v0"], reaim=False, log=lambda m: None,
+                      reading="contact")
     data = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert data["reaim"] is False
     got = list(csv.DictReader(open(tmp_path / "out" / "episodes.csv")))
     env = gym.make("nbt_envs/Screwdriver-v0", reaim=False, max_touches=3)
     assert env.unwrapped.inference.reaims is False
-    agent = NBTAgent(env, seed=3)
+    agent = NBTAgent(env, seed=3, reading="contact")
     for row, seed in zip(got, (3, 4), strict=True):
         ep = run_episode(env, agent, seed)
         assert int(row["touches"]) == ep.touches

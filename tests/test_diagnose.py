@@ -35,7 +35,9 @@ def test_touches_barely_move_the_screwdriver():
     # DESIGN.md: a touch moves a free object by at most 1 mm. Measured (README, nbt-bench
     # diagnose motion): under 0.6% of random touches exceed it. Binomial, ~80 random
     # touches: P(more than 3 over | 0.6%) < 0.2%.
-    nbt, rand = diagnose.touch_motion("nbt_envs/Screwdriver-v0", episodes=8, seed=5)
+    # NBT on the stop alone: the physics is tested, not the IG (the sampled one: 45 s more).
+    nbt, rand = diagnose.touch_motion("nbt_envs/Screwdriver-v0", episodes=8, seed=5,
+                                      reading="contact")
     assert (nbt["agent"], rand["agent"]) == ("nbt", "random")
     assert rand["touches"] >= 60 and nbt["touches"] >= 8
     assert rand["over_limit"] <= 3, rand
