@@ -315,6 +315,8 @@ def _run_into(args, out: Path) -> None:
     kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
     if args.no_reaim:
         kwargs["reaim"] = False
+    if args.path_share is not None:
+        kwargs["path_share"] = args.path_share
     name = args.agent
     if args.continuous:
         name = {"nbt": "nbt-continuous", "random": "random-continuous"}.get(name, name)
@@ -367,7 +369,7 @@ def _run_into(args, out: Path) -> None:
     (out / "summary.json").write_text(json.dumps({
         "env": args.env, "agent": args.agent, "episodes": args.episodes, "seed": args.seed,
         "action_set": args.action_set, "reaim": not args.no_reaim,
-        "continuous": args.continuous,
+        "continuous": args.continuous, "path_share": args.path_share,
         "ig": getattr(agent, "reading", None) if args.agent == "nbt" else None,
         "machine": _machine(),
         "summary": summary,
@@ -427,7 +429,8 @@ def cmd_compare(args) -> int:
                           progress=bar.update, log=lambda m: tqdm.write(m),
                           workers=args.workers, ray=args.ray, agents=agents, tasks=tasks,
                           action_set=args.action_set, reading=_reading(args),
-                          reaim=not args.no_reaim, continuous=args.continuous)
+                          reaim=not args.no_reaim, continuous=args.continuous,
+                          path_share=args.path_share)
     tables = [("", cmp.table(res["summary"]))]
     if res["training"]:
         tables.append(("Learned comparators' training, the shipped seed (learning_curves.png):",
@@ -500,6 +503,24 @@ def _plan(agents, tasks, episodes: int, workers: int, action_set: str, ray,
     return text + "."
 
 
+def _share(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number in [0, 1], got {text!r}")
+    return v
+
+
+def _path_share_argument(p) -> None:
+    p.add_argument("--path-share", type=_share, default=None, metavar="SHARE",
+                   help="also mask a candidate whose path meets something it does not aim "
+                        "at (the table, another part of the object) for more than SHARE of "
+                        "the belief: the paper's path pruning, the env's path_share "
+                        "(default: off; not for the learned comparators)")
+
+
 def _check_reference(args, episodes: int, max_touches) -> None:
     # The reference is the protocol's run: every agent and task at their defaults.
     if args.reference is None:
@@ -510,6 +531,7 @@ def _check_reference(args, episodes: int, max_touches) -> None:
         ("--quick / --max-touches", max_touches is not None), ("--train", args.train),
         ("--agents", args.agents is not None), ("--tasks", args.tasks is not None),
         ("--action-set", args.action_set != "generated"), ("--no-reaim", args.no_reaim),
+        ("--path-share", args.path_share is not None),
         ("--reading / --whole-reading", _reading(args) != "task")) if bad]
     if off:
         raise ValueError(f"--reference records the protocol's run (every agent and task, "
@@ -722,6 +744,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-reaim", action="store_true",
                    help="keep the candidates aimed at the prior's mean (reaim=False): the "
                         "fixed set, to measure what re-aiming at the belief does")
+    _path_share_argument(r)
     _reading_arguments(r)
     r.add_argument("--out", help="output folder (default results/run-<env>-<agent>)")
     r.add_argument("--model", help="model zip of a learned agent (default: the shipped one), "
@@ -783,6 +806,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--no-reaim", action="store_true",
                    help="keep the candidates aimed at the prior's mean (the env's "
                         "reaim=False; not for the learned comparators)")
+    _path_share_argument(c)
     c.add_argument("--continuous", action="store_true",
                    help="compare on the continuous touches (continuous=True): "
                         f"{', '.join(CONTINUOUS)}, the learners where a model is shipped")

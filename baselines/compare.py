@@ -87,7 +87,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             train_steps: int | None = None, max_touches: int | None = None,
             models: Path = MODELS, progress=None, log=print, workers: int = 1,
             ray: str | None = None, agents=None, tasks=None, action_set: str = "generated",
-            reading: str = "task", reaim: bool = True, continuous: bool = False) -> dict:
+            reading: str = "task", reaim: bool = True, continuous: bool = False,
+            path_share: float | None = None) -> dict:
     """Run every agent on every task for ``episodes`` seeds (seed, seed + 1, ...), one
     (task, agent) job at a time on each of ``workers`` processes (the results do not
     depend on it, the decision times aside), or as Ray tasks (``ray``: a cluster's address,
@@ -106,7 +107,10 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     prior's mean (the env's ``reaim``; the learned comparators are trained with
     re-aiming). ``continuous=True``: the agents of the continuous touches instead
     (:data:`baselines.agents.CONTINUOUS`; the envs made with ``continuous=True``, the
-    learners' models from ``models`` where there is one)."""
+    learners' models from ``models`` where there is one). ``path_share``: also mask a
+    candidate whose path meets something it does not aim at for more than this share of
+    the belief (the env's ``path_share``, :mod:`nbt_envs.paths`; not for the learned
+    comparators, trained without it)."""
     from baselines.agents import COMPARED, CONTINUOUS, CONTINUOUS_LEARNED
     if not isinstance(continuous, bool):
         raise TypeError(f"continuous must be True or False, got {continuous!r}")
@@ -130,7 +134,18 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     if not reaim and any(a in LEARNED for a in agents):
         raise ValueError("the learned comparators are trained with re-aimed candidates: "
                          "leave them out of agents with reaim=False")
+    if path_share is not None:
+        if isinstance(path_share, bool) or not isinstance(path_share, (int, float)) \
+                or not 0.0 <= path_share <= 1.0:
+            raise ValueError(f"path_share must be None or a number in [0, 1], got "
+                             f"{path_share!r}")
+        if continuous or any(a in LEARNED for a in agents):
+            raise ValueError("path_share masks the discrete candidates of the agents that "
+                             "read the masks as they are: leave out continuous and the "
+                             "learned comparators (trained without it)")
     env_kwargs = {} if action_set == "generated" else {"action_set": action_set}
+    if path_share is not None:
+        env_kwargs["path_share"] = float(path_share)
     if not reaim:
         env_kwargs["reaim"] = False
     if continuous:
@@ -182,6 +197,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
         "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
         "agents": agents, "tasks": tasks, "action_set": action_set,
         "reading": reading, "reaim": reaim, "continuous": continuous,
+        "path_share": path_share,
         "nbt_scores": {t: task.get(t).nbt_reading if reading == "task" else reading
                        for t in tasks},
         "stale": stale_models, "env_revision": task.ENV_REVISION,

@@ -99,32 +99,11 @@ class Tables:
                                                     strict=True)], dtype=np.int64)
 
     def z_runs(self) -> tuple:
-        """The blocked cells (travel <= 0) of every extended table as runs along z:
-        (row_base (K,), row_ptr, z0s, z1s): z-row r = row_base[a] + (m X + X') Y + Y' of
-        template a's (models, X, Y, Z) table has the runs row_ptr[r]:row_ptr[r + 1], each
-        over [z0, z1). For :func:`nbt_envs._kernels.shifted_run_sums`; computed once per
-        configuration, on first use."""
+        """The blocked cells (travel <= 0) of every extended table as runs along z
+        (:func:`z_runs_of`), for :func:`nbt_envs._kernels.shifted_run_sums`; computed once
+        per configuration, on first use."""
         if self._z_runs is None:
-            bases, counts, z0s, z1s = [], [], [], []
-            rows = 0
-            for a in range(len(self.candidates)):
-                Z = self.dims[a, 2]
-                flat = self.travel[self.starts[a]:self.starts[a + 1]].reshape(-1, Z)
-                b = np.zeros((len(flat), Z + 2), dtype=np.int8)
-                b[:, 1:-1] = flat <= 0
-                d = np.diff(b, axis=1)
-                r, z0 = np.nonzero(d == 1)
-                _, z1 = np.nonzero(d == -1)
-                bases.append(rows)
-                counts.append(np.bincount(r, minlength=len(flat)))
-                z0s.append(z0)
-                z1s.append(z1)
-                rows += len(flat)
-            ptr = np.zeros(rows + 1, dtype=np.int64)
-            np.cumsum(np.concatenate(counts), out=ptr[1:])
-            self._z_runs = (np.array(bases, dtype=np.int64), ptr,
-                            np.concatenate(z0s).astype(np.int64),
-                            np.concatenate(z1s).astype(np.int64))
+            self._z_runs = z_runs_of(self.travel <= 0, self.dims, self.starts)
         return self._z_runs
 
     def blocked_boxes(self) -> np.ndarray:
@@ -150,6 +129,32 @@ class Tables:
         flat = self.reading if reading else self.travel
         return grid_window(flat[self.starts[a]:self.starts[a + 1]], e,
                            [len(x) for x in self.axes], len(self.prims), g)
+
+
+def z_runs_of(flags: np.ndarray, dims: np.ndarray, starts: np.ndarray) -> tuple:
+    """The True cells of ``flags`` (bool, flat beside :attr:`Tables.travel`: template a's
+    (models, X, Y, Z) = ``dims[a]`` table at ``starts[a]:starts[a + 1]``) as runs along z:
+    (row_base (K,), row_ptr, z0s, z1s): z-row r = row_base[a] + (m X + X') Y + Y' of
+    template a's table has the runs row_ptr[r]:row_ptr[r + 1], each over [z0, z1)."""
+    bases, counts, z0s, z1s = [], [], [], []
+    rows = 0
+    for a in range(len(dims)):
+        Z = dims[a, 2]
+        flat = flags[starts[a]:starts[a + 1]].reshape(-1, Z)
+        b = np.zeros((len(flat), Z + 2), dtype=np.int8)
+        b[:, 1:-1] = flat
+        d = np.diff(b, axis=1)
+        r, z0 = np.nonzero(d == 1)
+        _, z1 = np.nonzero(d == -1)
+        bases.append(rows)
+        counts.append(np.bincount(r, minlength=len(flat)))
+        z0s.append(z0)
+        z1s.append(z1)
+        rows += len(flat)
+    ptr = np.zeros(rows + 1, dtype=np.int64)
+    np.cumsum(np.concatenate(counts), out=ptr[1:])
+    return (np.array(bases, dtype=np.int64), ptr, np.concatenate(z0s).astype(np.int64),
+            np.concatenate(z1s).astype(np.int64))
 
 
 def blocked_mass_reference(travel: np.ndarray, p: np.ndarray) -> np.ndarray:

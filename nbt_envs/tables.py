@@ -68,7 +68,8 @@ def extended_axes(axes: list, extent) -> list:
     return out
 
 
-def _points(axes: list) -> np.ndarray:
+def grid_points(axes: list) -> np.ndarray:
+    """(cells, 3): the offsets of the grid ``axes`` span, x slowest, z fastest."""
     grids = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grids], axis=1)
 
@@ -103,7 +104,7 @@ def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
 
     def one(a):
         e = reaim_extent(a, n)
-        pts = _points(extended_axes(axes, e))
+        pts = grid_points(extended_axes(axes, e))
         got = [first_contact_reading(p, hand, a, pts) for p in prims]
         return (np.concatenate([quantize_travel(u, a.T) for u, _ in got]),
                 reading_classes(np.concatenate([c for _, c in got])), e)
@@ -212,7 +213,7 @@ def tables_for(spec, spacing: float, action_set: str) -> Tables:
         return _TABLES[key]
     axes = grid_axes(spec.half_width, spacing)
     n = [len(a) for a in axes]
-    points = _points(axes)
+    points = grid_points(axes)
     scenes = [Scene.build(name, r) for name, r in spec.scenes]
     prims = [object_primitives(s.model, s.data) for s in scenes]
     hand = HandModel.from_model(scenes[0].model)

@@ -35,6 +35,7 @@ from nbt_envs.envs._render import Frames
 from nbt_envs.envs._state import Pickling
 from nbt_envs.hand import HandModel
 from nbt_envs.inference import InferenceModel
+from nbt_envs.paths import path_flags
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import MeasurementModel, SensorNoise
 from nbt_envs.tables import check_memory, tables_for
@@ -68,7 +69,8 @@ class TouchEnv(Pickling, gym.Env):
                  max_memory_gb: float = 1.0, diffusion=None, reward: str = "entropy",
                  reaim: bool = True, task: str | None = None, width: int = 480,
                  height: int = 360, camera_name: str = "viewer", touch_frames: int = 12,
-                 physics: str = "fast", continuous: bool = False, touch_surface: str = "tips"):
+                 physics: str = "fast", continuous: bool = False, touch_surface: str = "tips",
+                 path_share: float | None = None):
         # Every keyword but task (added below when given): the pickle rebuilds from them.
         self._kwargs = {k: v for k, v in locals().items() if k not in ("self", "task", "__class__")}
         if task is not None:
@@ -98,6 +100,9 @@ class TouchEnv(Pickling, gym.Env):
         self.inference = InferenceModel(tables_for(spec, self.grid_spacing, action_set),
                                         MeasurementModel.for_grid(self.noise, self.grid_spacing),
                                         self.n_models, reaim=check_bool("reaim", reaim))
+        self.path_share = None if path_share is None else check_number(
+            "path_share", path_share, 0.0, 1.0)                     # paper III-C (paths.py)
+        self._paths = None if path_share is None else path_flags(self.inference.tables)
         self.diffusion = check_diffusion(spec.diffusion if diffusion is None else diffusion,
                                          self.grid_spacing)
         self.diffusion_shares = tuple(diffusion_share(d, self.grid_spacing)
@@ -110,8 +115,7 @@ class TouchEnv(Pickling, gym.Env):
         self._frames = Frames(self, width, height, camera_name, touch_frames)
         self.belief: Belief | None = None
         self._last_reading: TouchReading | None = None
-        self._done = True
-        self._reset_called = False
+        self._done, self._reset_called = True, False
         self.continuous = check_bool("continuous", continuous)
         self._continuous = None                 # touch anywhere (envs/_continuous.py)
         if self.continuous:
@@ -171,12 +175,8 @@ class TouchEnv(Pickling, gym.Env):
         self._touchers[self.true_model].hand.park(scene.data)
         mujoco.mj_forward(scene.model, scene.data)
         self._placed = (self.true_position.copy(), scene.object_position())
-        self.touches = 0
-        self.steps = 0
-        self.path_length = 0.0
-        self._done = False
-        self._reset_called = True
-        self._last_reading = None
+        self.touches, self.steps, self.path_length = 0, 0, 0.0
+        self._done, self._reset_called, self._last_reading = False, True, None
         self._frames.start()
         return self._observation(None), self._info(ig=0.0, valid=True, cost=0.0)
 
@@ -243,7 +243,8 @@ class TouchEnv(Pickling, gym.Env):
         return self._continuous.touch(action, self.belief, cells)
 
     def action_masks(self) -> np.ndarray:
-        """Bool (K,): candidates whose start pose is in contact for at most 1% of the belief,
+        """Bool (K,): candidates whose start pose is in contact for at most 1% of the belief
+        (and, with ``path_share``, whose path meets nothing else for more than that share),
         less any seen not to start at its current aim."""
         if self.belief is None:
             return np.ones(len(self.candidates), dtype=bool)
@@ -252,6 +253,8 @@ class TouchEnv(Pickling, gym.Env):
     def _masks(self) -> np.ndarray:
         # A move seen not to start (the start pose hit the object) stays masked at its aim.
         mask = self.inference.masks(self.belief)
+        if self._paths is not None:
+            mask &= self._paths.clear(self.belief.probs, self.inference.offsets, self.path_share)
         for a, shift in self._blocked.items():
             mask[a] &= not np.array_equal(self.inference.shifts[a], shift)
         return mask

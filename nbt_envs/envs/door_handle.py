@@ -88,6 +88,10 @@ class DoorHandleEnv(TouchEnv):
     * ``max_touches`` (10, in [1, 1000]); ``gamma`` (0, >= 0): action-cost weight.
     * ``action_set`` ("generated" or "paper"); ``render_mode`` (None or "rgb_array").
     * ``reaim`` (True): re-aim the candidates at the belief after every touch.
+    * ``path_share`` (None: off): the paper's path pruning (Section III-C,
+      :mod:`nbt_envs.paths`): also mask a candidate whose path meets something it does
+      not aim at (the table, another part of the object) for more than this share of the
+      belief, in [0, 1].
     * ``reward`` ("entropy" or "kl", see Rewards).
     * ``threshold`` (0.003 m, in (0, 0.1]): position uncertainty that ends the episode.
     * ``model_threshold`` (0.95, in (0, 1]): probability the most likely model must
