@@ -26,6 +26,41 @@ OVERSHOOT = 0.01
 """The typical poke ends this far (m) below the lowest surface the prior allows."""
 
 
+TARGETS = {
+    "touch": [("touches_per_s", "touches/s", {"door_handle": 2000.0}, 1000.0, "min")],
+    "envs": [("step_ms", "step median (ms)", {"nbt_envs/DoorHandle-v0": 1.5,
+                                              "nbt_envs/Screwdriver-v0": 4.0,
+                                              "nbt_envs/MugCup-v0": 1.5,
+                                              "nbt_envs/MugCupYaw-v0": 2.5}, None, "max"),
+             ("precompute_s", "first env, empty disk cache (s)", {}, 1.0, "max"),
+             ("gym_steps_per_s", "benchmark_step (steps/s)",
+              {"nbt_envs/DoorHandle-v0": 500.0, "nbt_envs/Screwdriver-v0": 200.0}, None,
+              "min")],
+    "decide": [("ratio", "contact IG / numpy pass", {}, 1.5, "max")],
+}
+"""The speed targets the benchmarks are read against (from the issue "A benchmark you can
+learn on"), per bench: (column, what, per-row targets, target of the other rows or None,
+"min" or "max"). :func:`against_targets` reports each beside the measurement."""
+
+
+def against_targets(what: str, rows: list[dict]) -> list[dict]:
+    """One row per (benchmark row, target) of :data:`TARGETS`: the measured value, the
+    target, and whether it is met, else by what factor it falls short."""
+    out = []
+    for column, label, per_row, other, kind in TARGETS.get(what, []):
+        for r in rows:
+            name = r.get("scene", r.get("env"))
+            target = per_row.get(name, other)
+            if target is None:
+                continue
+            v = float(r[column])
+            ok = v >= target if kind == "min" else v <= target
+            factor = target / v if kind == "min" else v / target
+            out.append({"row": name, "metric": label, "measured": v, "target": target,
+                        "verdict": "met" if ok else f"{factor:.1f}x short"})
+    return out
+
+
 def bench_scenes_of_tasks() -> list[tuple[str, TaskSpec]]:
     """Each distinct scene of the registered tasks (at its nominal parameter), with its task."""
     out = []

@@ -113,18 +113,21 @@ def _progress(total: int, desc: str, unit: str = "touch"):
     return bar, bar.update
 
 
-def _report(rows: list[dict], cols, json_path: str | None, args=None) -> int:
-    """Print a benchmark's table and the machine; also write them as JSON, and as a
-    Markdown record (``--record``), if asked."""
+def _report(rows: list[dict], cols, json_path: str | None, args=None, extra=()) -> int:
+    """Print a benchmark's table (and the ``extra`` (title, text) tables after it) and the
+    machine; also write them as JSON, and as a Markdown record (``--record``), if asked."""
     text = _table(rows, cols)
     print(text)
+    for title, t in extra:
+        print(f"\n{title}\n\n{t}")
     print(f"machine: {_machine()}")
     if json_path:
         write_file_atomically(json_path, json.dumps({"machine": _machine(), "rows": rows},
                                                     indent=2))
     if args is not None and getattr(args, "record", None):
         from baselines import record
-        path = record.write(args.record, "nbt-bench " + " ".join(args.argv), [("", text)])
+        path = record.write(args.record, "nbt-bench " + " ".join(args.argv),
+                            [("", text), *extra])
         print(f"wrote the record {path}")
     return 0
 
@@ -209,7 +212,12 @@ def cmd_bench(args) -> int:
     else:
         rows = bench.bench_scenes()
         cols = [("composer", "composition", ""), ("ms_per_variant", "ms", ".1f")]
-    return _report(rows, cols, args.json, args)
+    goals = bench.against_targets(args.what, rows)
+    extra = [("Against the speed targets (baselines.bench.TARGETS):",
+              _table(goals, [("row", "for", ""), ("metric", "metric", ""),
+                             ("measured", "measured", ".2f"), ("target", "target", ".2f"),
+                             ("verdict", "verdict", "")]))] if goals else []
+    return _report(rows, cols, args.json, args, extra)
 
 
 def _env_id(text: str) -> str:

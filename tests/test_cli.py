@@ -23,6 +23,23 @@ def test_bench_touch_prints_a_table_and_writes_json(tmp_path, capsys):
         assert r["steps_per_touch"] < r["dynamic_steps_per_touch"]
 
 
+def test_the_benchmarks_are_read_against_their_targets(capsys):
+    from baselines.bench import TARGETS, against_targets
+    rows = [{"scene": "door_handle", "touches_per_s": 2500.0},
+            {"scene": "mug", "touches_per_s": 500.0}]
+    got = against_targets("touch", rows)
+    assert [(g["row"], g["target"], g["verdict"]) for g in got] == [
+        ("door_handle", 2000.0, "met"), ("mug", 1000.0, "2.0x short")]
+    envs = against_targets("envs", [{"env": "nbt_envs/Screwdriver-v0", "step_ms": 12.0,
+                                     "precompute_s": 0.5, "gym_steps_per_s": 100.0}])
+    assert [(g["metric"], g["verdict"]) for g in envs] == [
+        ("step median (ms)", "3.0x short"), ("first env, empty disk cache (s)", "met"),
+        ("benchmark_step (steps/s)", "2.0x short")]
+    assert against_targets("scenes", [{"composer": "x"}]) == [] and "decide" in TARGETS
+    main(["bench", "touch", "--touches", "2"])
+    assert "Against the speed targets" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("argv, needle", [
     (["bench", "kettle"], "invalid choice: 'kettle'"),
     (["bench", "touch", "--touches", "-3"], "must be a positive integer, got '-3'"),
