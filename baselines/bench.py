@@ -212,7 +212,7 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
 
     import gymnasium as gym
 
-    from nbt_envs.tables import clear_tables
+    from nbt_envs.precompute import clear_tables
 
     rows = []
     saved_env = os.environ.get("NBT_ENVS_CACHE")

@@ -95,7 +95,7 @@ def touches_of(env_id: str, kind: str, episodes: int = 50, seed: int = 0,
                 # The belief the update will start from: the agent's, moved by Eq. 1.
                 start = Belief(base.belief.axes, base.belief.shape[0], base.belief.log)
                 if base.touches > 0:
-                    start.diffuse(base.diffusion_shares)
+                    base.inference.predict(start)
                 row = {"env": env_id, "kind": kind, "seed": seed + i, "touch": base.touches,
                        "action": int(a)}
                 for k, ig in igs.items():

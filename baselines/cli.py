@@ -484,7 +484,7 @@ def _plan(agents, tasks, episodes: int, workers: int, action_set: str, ray,
     import inspect
 
     from baselines.evaluate import protocol
-    from nbt_envs import tables, task
+    from nbt_envs import precompute, task
     from nbt_envs.envs.base import TouchEnv
 
     spacing = inspect.signature(TouchEnv.__init__).parameters["grid_spacing"].default
@@ -496,7 +496,7 @@ def _plan(agents, tasks, episodes: int, workers: int, action_set: str, ray,
     text = (f"compare: {n(len(agents), 'agent')} x {n(len(tasks), 'task')} x "
             f"{n(episodes, 'episode')} = {n(jobs * episodes, 'episode')}, {where}")
     cold = [t.split("/")[1] for t in tasks
-            if not tables.cached(task.get(t), spacing, action_set)]
+            if not precompute.cached(task.get(t), spacing, action_set)]
     if cold:
         text += (f"; first the precompute of {', '.join(cold)}, not in the disk cache "
                  "(once: later runs read it)")

@@ -128,20 +128,33 @@ class NBTAgent:
         return int(np.argmax(value))
 
     def _rescore(self, belief, mask, costs) -> None:
-        import zlib
-
         short = set()
         for ig in (self._scores, self._whole.scores(belief)):
             v = np.where(mask, ig - costs, -np.inf)
             order = np.argsort(-v, kind="stable")
             short.update(int(a) for a in order[:self.shortlist] if mask[a])
-        key = [0 if self.seed is None else int(self.seed),
-               zlib.crc32(np.ascontiguousarray(belief.probs).view(np.uint8))]
+        key = [0 if self.seed is None else int(self.seed), belief_checksum(belief.probs)]
         for a in sorted(short):
             got, se = self._sampled.estimate(belief, a, self.samples,
                                              np.random.default_rng(key))
             self._scores[a] = got
             self.standard_errors[a] = max(se, 1e-300)
+
+
+CHECKSUM_BITS = 30
+"""A belief's checksum reads its probabilities in units of 2 ** -30 (about 1e-9)."""
+
+
+def belief_checksum(probs: np.ndarray) -> int:
+    """A CRC32 of the probabilities ``probs`` rounded to :data:`CHECKSUM_BITS` bits: the
+    same for beliefs that differ only in the last bits of their floats, as the same
+    computation gives on CPUs whose BLAS and SIMD kernels round differently. (Relative
+    differences of 1e-15 move one probability of a belief across a rounding boundary
+    with a chance of about 2e-15 x 2 ** 30, 2e-6, per checksum.)"""
+    import zlib
+
+    q = np.rint(np.ldexp(np.asarray(probs, dtype=float), CHECKSUM_BITS)).astype(np.int64)
+    return zlib.crc32(np.ascontiguousarray(q).view(np.uint8))
 
 
 class ContinuousNBTAgent:

@@ -7,7 +7,7 @@ all (the least recently used go first). A file that cannot be read or does not f
 configuration is a miss: one warning, recompute, replace. The file name (and the file)
 carry a fingerprint of everything the tables depend on: the configuration, the task's
 spec, its MJCF and the package's, the source of every module the precompute imports
-(found by walking the imports of :mod:`nbt_envs.tables`, so a new module is never
+(found by walking the imports of :mod:`nbt_envs.precompute`, so a new module is never
 missed), and the versions of numpy and MuJoCo.
 """
 
@@ -101,7 +101,8 @@ def fingerprint(key, spec) -> str:
     ``spec`` depend on (see the module docstring)."""
     h = hashlib.sha256(repr(key).encode())
     h.update(repr(spec.fingerprint_fields()).encode())
-    files = sorted((_PACKAGE / "xml").glob("**/*.xml")) + list(module_closure("nbt_envs.tables"))
+    files = sorted((_PACKAGE / "xml").glob("**/*.xml"))
+    files += list(module_closure("nbt_envs.precompute"))
     files += [Path(p) for p in spec.scene_files()]
     source = inspect.getsourcefile(spec.paper_actions)
     if source is not None:

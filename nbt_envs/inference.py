@@ -1,8 +1,8 @@
 """The belief's model of a task configuration: the model the env keeps and the agents plan on.
 
 It knows nothing of Gymnasium or of the simulation it estimates. A configuration (a
-task, a grid spacing, an action set) has :class:`Tables`, computed once by
-:func:`nbt_envs.tables.tables_for`: the state grid, the candidates and the first-contact
+task, a grid spacing, an action set) has :class:`~nbt_envs.tables.Tables`, computed once by
+:func:`nbt_envs.precompute.tables_for`: the state grid, the candidates and the first-contact
 travel of every candidate for every cell and model (predicted by :mod:`nbt_envs.geometry`
 from the belief's own compiled copy of the task's MJCF). :class:`InferenceModel` adds the
 measurement model the belief assumes (:class:`nbt_envs.sensing.MeasurementModel`) and
@@ -21,140 +21,33 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nbt_envs._checks import check_bool, check_choice, check_diffusion, check_number
 from nbt_envs._kernels import (
-    blocked_boxes,
     run_sums_below,
     shifted_run_sums,
     tactile_factor_all,
     touch_update_q,
 )
 from nbt_envs.actions import TouchAction
-from nbt_envs.belief import Belief
+from nbt_envs.belief import Belief, diffusion_share
 from nbt_envs.candidates import LIFT_QUANTILE, reaim_projection, reaim_shift
-from nbt_envs.geometry import PackedPrimitives, surface_terms
+from nbt_envs.geometry import surface_terms
+from nbt_envs.paths import path_flags
 from nbt_envs.sensing import (
     TRAVEL_QUANTUM,
     Measurement,
     MeasurementModel,
+    SensorNoise,
     cell_contact_log_likelihood,
     contact_log_likelihood,
     step_weights,
     tactile_log_density,
     travel_range,
 )
+from nbt_envs.tables import ACTION_SETS, Tables
 
 MAX_BLOCKED = 0.01
 """A candidate is masked when more belief mass than this has its start pose in contact."""
-
-
-def grid_window(flat: np.ndarray, extent, n, n_models: int, shift) -> np.ndarray:
-    """(models, n[0], n[1], n[2]): the grid's view of one template's flat extended table
-    ((models, n + 2 extent) cells) for the template translated by the grid vector
-    ``shift``: cell x reads the table at x - shift."""
-    e = np.asarray(extent)
-    full = flat.reshape(n_models, *(np.asarray(n) + 2 * e))
-    lo = e - np.asarray(shift)
-    return full[:, lo[0]:lo[0] + n[0], lo[1]:lo[1] + n[1], lo[2]:lo[2] + n[2]]
-
-
-@dataclass
-class Tables:
-    """What a configuration shares across envs and episodes (computed once)."""
-
-    axes: list                    # three 1-D arrays of cell centres (m, offsets)
-    spacing: float                # the grid spacing (m)
-    points: np.ndarray            # (cells, 3) offsets
-    prims: list                   # the object primitives of each model (nominal pose)
-    origin: np.ndarray            # nominal object origin (world)
-    candidates: list              # the templates, at the nominal aim
-    travel: np.ndarray            # flat int16: first contact (step quanta) of every template
-                                  # over its extended grid (:meth:`table`), concatenated
-    extent: np.ndarray            # (K, 3) int: cells each template may re-aim by, per axis
-    step_length: np.ndarray       # (K,): travel (m) of the leading part per step
-    packed: PackedPrimitives      # the primitives of every model, for the compiled kernels
-    reading: np.ndarray           # flat uint8, beside ``travel``: the class of the tactile
-                                  # reading of that first contact (its template's own ids,
-                                  # :func:`nbt_envs.geometry.first_contact_reading`)
-    weights: dict = field(default_factory=dict)   # per candidate: step weights (on demand)
-    starts: np.ndarray = field(init=False)
-
-    dims: np.ndarray = field(init=False)
-    n_readings: np.ndarray = field(init=False)
-    _z_runs: tuple | None = field(init=False, default=None)
-    _boxes: np.ndarray | None = field(init=False, default=None)
-
-    def __post_init__(self):
-        n = np.array([len(a) for a in self.axes])
-        self.dims = (n[None, :] + 2 * np.asarray(self.extent)).astype(np.int64)   # (K, 3)
-        sizes = [len(self.prims) * int(np.prod(d)) for d in self.dims]
-        self.starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        if self.starts[-1] != len(self.travel):
-            raise ValueError(f"travel has {len(self.travel)} entries, the extents need "
-                             f"{self.starts[-1]}")
-        if self.reading.shape != self.travel.shape or self.reading.dtype != np.uint8:
-            raise ValueError(f"reading must be uint8 of travel's shape {self.travel.shape}, "
-                             f"got {self.reading.dtype} {self.reading.shape}")
-        self.n_readings = np.array([int(self.reading[a:b].max()) + 1 if b > a else 1
-                                    for a, b in zip(self.starts[:-1], self.starts[1:],
-                                                    strict=True)], dtype=np.int64)
-
-    def z_runs(self) -> tuple:
-        """The blocked cells (travel <= 0) of every extended table as runs along z
-        (:func:`z_runs_of`), for :func:`nbt_envs._kernels.shifted_run_sums`; computed once
-        per configuration, on first use."""
-        if self._z_runs is None:
-            self._z_runs = z_runs_of(self.travel <= 0, self.dims, self.starts)
-        return self._z_runs
-
-    def blocked_boxes(self) -> np.ndarray:
-        """(K, models, 6) int: per template and model, the bounding box (x0, x1, y0, y1, z0,
-        z1, half-open, in its extended table's cells) of its blocked cells; x0 >= x1 where
-        there are none (:func:`nbt_envs._kernels.blocked_boxes`, once, on first use)."""
-        if self._boxes is None:
-            base, ptr, z0s, z1s = self.z_runs()
-            boxes = np.empty((len(self.candidates), len(self.prims), 6), dtype=np.int64)
-            blocked_boxes(self.dims, len(self.prims), base, ptr, z0s, z1s, boxes)
-            self._boxes = boxes
-        return self._boxes
-
-    def table(self, a: int, shift=(0, 0, 0), reading: bool = False) -> np.ndarray:
-        """(models, nx, ny, nz) int16: the first-contact travel of template ``a``
-        translated by the grid vector ``shift`` (|shift| <= :attr:`extent`), over the grid
-        (a view, :func:`grid_window`); ``reading``: the uint8 reading classes instead."""
-        e = self.extent[a]
-        g = np.asarray(shift, dtype=np.int64)
-        if np.any(np.abs(g) > e):
-            raise ValueError(f"shift {g.tolist()} of candidate {a} exceeds its extent "
-                             f"{e.tolist()}")
-        flat = self.reading if reading else self.travel
-        return grid_window(flat[self.starts[a]:self.starts[a + 1]], e,
-                           [len(x) for x in self.axes], len(self.prims), g)
-
-
-def z_runs_of(flags: np.ndarray, dims: np.ndarray, starts: np.ndarray) -> tuple:
-    """The True cells of ``flags`` (bool, flat beside :attr:`Tables.travel`: template a's
-    (models, X, Y, Z) = ``dims[a]`` table at ``starts[a]:starts[a + 1]``) as runs along z:
-    (row_base (K,), row_ptr, z0s, z1s): z-row r = row_base[a] + (m X + X') Y + Y' of
-    template a's table has the runs row_ptr[r]:row_ptr[r + 1], each over [z0, z1)."""
-    bases, counts, z0s, z1s = [], [], [], []
-    rows = 0
-    for a in range(len(dims)):
-        Z = dims[a, 2]
-        flat = flags[starts[a]:starts[a + 1]].reshape(-1, Z)
-        b = np.zeros((len(flat), Z + 2), dtype=np.int8)
-        b[:, 1:-1] = flat
-        d = np.diff(b, axis=1)
-        r, z0 = np.nonzero(d == 1)
-        _, z1 = np.nonzero(d == -1)
-        bases.append(rows)
-        counts.append(np.bincount(r, minlength=len(flat)))
-        z0s.append(z0)
-        z1s.append(z1)
-        rows += len(flat)
-    ptr = np.zeros(rows + 1, dtype=np.int64)
-    np.cumsum(np.concatenate(counts), out=ptr[1:])
-    return (np.array(bases, dtype=np.int64), ptr, np.concatenate(z0s).astype(np.int64),
-            np.concatenate(z1s).astype(np.int64))
 
 
 def blocked_mass_reference(travel: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -200,16 +93,72 @@ class AimedCandidates(Sequence):
         return f"AimedCandidates({len(self)} templates)"
 
 
+@dataclass(frozen=True)
+class BeliefConfig:
+    """The configuration of the belief's model of a task, every field checked here: the
+    grid (``grid_spacing``, m), the candidates (``action_set``), the sensor noise the
+    measurement model assumes (``noise``), re-aiming (``reaim``), Eq. 1's per-touch
+    ``diffusion`` (None: the task's), the stopping rule (``threshold`` on the position
+    std, m; ``model_threshold`` on the model's confidence), path pruning (``path_share``,
+    None: off; :mod:`nbt_envs.paths`) and the memory the tables may take
+    (``max_memory_gb``). The env's keywords of the same names, with their defaults."""
+
+    grid_spacing: float = 0.0025
+    action_set: str = "generated"
+    noise: SensorNoise = field(default_factory=SensorNoise)
+    reaim: bool = True
+    diffusion: object = None
+    threshold: float = 0.003
+    model_threshold: float = 0.95
+    path_share: float | None = None
+    max_memory_gb: float = 1.0
+
+    def __post_init__(self):
+        spacing = check_number("grid_spacing", self.grid_spacing, 0.001, 0.02)
+        fields = {
+            "grid_spacing": spacing,
+            "action_set": check_choice("action_set", self.action_set, ACTION_SETS),
+            "reaim": check_bool("reaim", self.reaim),
+            "diffusion": None if self.diffusion is None else check_diffusion(self.diffusion,
+                                                                             spacing),
+            "threshold": check_number("threshold", self.threshold, 0.0, 0.1, lo_open=True),
+            "model_threshold": check_number("model_threshold", self.model_threshold, 0.0,
+                                            1.0, lo_open=True),
+            "path_share": None if self.path_share is None else check_number(
+                "path_share", self.path_share, 0.0, 1.0),
+            "max_memory_gb": check_number("max_memory_gb", self.max_memory_gb, 0.0, 1e4,
+                                          lo_open=True)}
+        if not isinstance(self.noise, SensorNoise):
+            raise ValueError(f"noise must be a SensorNoise, got {type(self.noise).__name__}")
+        for k, v in fields.items():
+            object.__setattr__(self, k, v)
+
+
 class InferenceModel:
     """The belief's model of one configuration with one measurement model (see the module
-    docstring). ``tables`` from :func:`nbt_envs.tables.tables_for`; ``measurement`` the belief's
+    docstring). ``tables`` from :func:`nbt_envs.precompute.tables_for`; ``measurement`` the belief's
     :class:`~nbt_envs.sensing.MeasurementModel`; ``n_models`` the discrete models."""
 
     def __init__(self, tables: Tables, measurement: MeasurementModel, n_models: int,
-                 reaim: bool = True):
+                 reaim: bool = True, spec=None, config: BeliefConfig | None = None):
         if not isinstance(measurement, MeasurementModel):
             raise ValueError(f"measurement must be a MeasurementModel, got "
                              f"{type(measurement).__name__}")
+        if (spec is None) != (config is None):
+            raise ValueError("spec and config go together: a task's model has both "
+                             "(nbt_envs.precompute.inference_model), a bare one neither")
+        if config is not None and not isinstance(config, BeliefConfig):
+            raise ValueError(f"config must be a BeliefConfig, got {type(config).__name__}")
+        # The task's configuration: Eq. 1's diffusion, the stopping rule, path pruning.
+        self.spec, self.config = spec, config
+        self.diffusion = (0.0, 0.0, 0.0) if config is None else (
+            config.diffusion if config.diffusion is not None
+            else check_diffusion(spec.diffusion, tables.spacing))
+        self.diffusion_shares = tuple(diffusion_share(d, tables.spacing) for d in self.diffusion)
+        self.threshold = None if config is None else config.threshold
+        self.model_threshold = None if config is None else config.model_threshold
+        self.path_share = None if config is None else config.path_share
+        self._paths = None if self.path_share is None else path_flags(tables)
         self.tables = tables
         self.measurement = measurement
         self.n_models = int(n_models)
@@ -224,6 +173,32 @@ class InferenceModel:
         self._travel = None                # the re-aimed tables, materialized on demand
         self._readings = None
         self.shifts = np.zeros((K, 3), dtype=np.int64)
+
+    # --- the prediction step (Eq. 1) and the stopping rule ------------------------------------
+    def predict(self, belief: Belief) -> None:
+        """Eq. 1, before every touch after the first: the belief diffused by the task's
+        per-touch displacement (the last touch may have moved the object)."""
+        belief.diffuse(self.diffusion_shares)
+
+    def model_confidence(self, belief: Belief) -> float:
+        """P(the reported model is right) of ``belief``
+        (:meth:`nbt_envs.task.TaskSpec.model_confidence`)."""
+        return self._configured().model_confidence(belief.model_probabilities())
+
+    def resolves(self, belief: Belief) -> bool:
+        """The stopping rule: ``belief``'s position std (the root of its covariance's
+        trace) within :attr:`threshold` and its :meth:`model_confidence` at least
+        :attr:`model_threshold`."""
+        spec = self._configured()
+        std = math.sqrt(max(float(np.trace(belief.covariance())), 0.0))
+        return std <= self.threshold and \
+            spec.model_confidence(belief.model_probabilities()) >= self.model_threshold
+
+    def _configured(self):
+        if self.spec is None:
+            raise ValueError("this model has no task configuration: build it with "
+                             "nbt_envs.precompute.inference_model")
+        return self.spec
 
     # --- the grid and the candidates ------------------------------------------------------
     @property
@@ -365,13 +340,17 @@ class InferenceModel:
         """Bool (K,): candidates whose start pose is in contact for at most
         :data:`MAX_BLOCKED` of the belief: ``blocked_mass(belief) <= MAX_BLOCKED``, the
         runs summed only for the candidates whose blocked cells' bounding boxes hold more
-        (:func:`nbt_envs._kernels.run_sums_below`)."""
+        (:func:`nbt_envs._kernels.run_sums_below`); with :attr:`path_share`, also those
+        whose path meets something else for at most that share
+        (:class:`nbt_envs.paths.PathFlags`)."""
         t = self.tables
         if self._volume is None:
             self._volume = np.empty((self.shape[0], *(n + 1 for n in self.shape[1:])))
         out = np.zeros(len(self.candidates), dtype=bool)
         run_sums_below(belief.probs, t.dims, self.offsets, *t.z_runs(), t.blocked_boxes(),
                        MAX_BLOCKED, self._volume, out)
+        if self._paths is not None:
+            out &= self._paths.clear(belief.probs, self.offsets, self.path_share)
         return out
 
     # --- the contact model ------------------------------------------------------------------

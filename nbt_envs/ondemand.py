@@ -23,9 +23,9 @@ import numpy as np
 from nbt_envs.actions import TouchAction
 from nbt_envs.geometry import PartMotion, first_contact_reading
 from nbt_envs.hand import HandModel
-from nbt_envs.inference import InferenceModel, Tables
+from nbt_envs.inference import InferenceModel
 from nbt_envs.sensing import MeasurementModel, quantize_travel, travel_range
-from nbt_envs.tables import precompute_threads, reading_classes
+from nbt_envs.tables import Tables, precompute_threads, reading_classes
 
 POSE_RESOLUTION = 1e-4
 """Two touches whose start and end positions (m), orientation quaternion and openings (m)
@@ -36,7 +36,7 @@ CACHE_SIZE = 64
 
 def touch_tables(tables: Tables, hand: HandModel, action: TouchAction,
                  cells: np.ndarray | None = None) -> Tables:
-    """The one-touch :class:`~nbt_envs.inference.Tables` of ``action`` over the grid of
+    """The one-touch :class:`~nbt_envs.tables.Tables` of ``action`` over the grid of
     ``tables`` (its axes, models' primitives and origin): its first-contact travel and
     reading classes for every cell and model, extent 0 (the touch is aimed as it is). The
     models are independent: a thread each, up to :func:`nbt_envs.tables.precompute_threads`

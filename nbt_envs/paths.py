@@ -15,7 +15,7 @@ cages, the paper's and the tasks' extra actions) aims at the whole object, so on
 table counts against it.
 
 Per template and model the flag is one boolean per cell of its extended table, beside the
-first-contact travel (:class:`~nbt_envs.inference.Tables`): the cell's first contact with
+first-contact travel (:class:`~nbt_envs.tables.Tables`): the cell's first contact with
 the aimed parts alone comes later than its first contact with everything (whole travel
 quanta; a start in contact is the start mask's, not this one's). Re-aiming shifts it as
 it shifts the travel, and the belief mass on it is summed by the start mask's own kernel
@@ -38,9 +38,8 @@ from nbt_envs._kernels import shifted_run_sums
 from nbt_envs.actions import TouchAction
 from nbt_envs.geometry import Primitive, first_contact_travel
 from nbt_envs.hand import HandModel
-from nbt_envs.inference import Tables, z_runs_of
 from nbt_envs.sensing import quantize_travel
-from nbt_envs.tables import extended_axes, grid_points, precompute_threads
+from nbt_envs.tables import Tables, extended_axes, grid_points, precompute_threads, z_runs_of
 
 ROUNDING = 1e-12
 """The masses are compared with this allowance for their rounding (a prefix sum over z:

@@ -1,51 +1,144 @@
-"""The precompute of a task configuration: the inference tables, from the task's MJCF.
+"""The belief's tables of a task configuration, and the grid they live on.
 
-The grid, the candidate templates (the paper's, or the generated set backed off from the
-prior) and the first-contact travel of every template for every model over a grid
-*extended* beyond the prior box across the directions it re-aims in
-(:func:`nbt_envs.candidates.reaim_extent`), predicted by :mod:`nbt_envs.geometry` from
-the belief's own compiled copies of the task's scenes (never from a simulation).
-Translating a template by a whole grid vector ``g`` shifts its table over the grid
-(``u'(x) = u(x - g)``), so re-aiming at the current belief is a slice of the extended
-table (:meth:`Tables.table`). Computed once per configuration, shared in the process and
-kept on disk (:mod:`nbt_envs._cache`).
+:class:`Tables` holds what a configuration shares across envs and episodes: the grid, the
+candidate templates and the first-contact travel of every template for every model over
+a grid *extended* beyond the prior box across the directions it re-aims in
+(:func:`nbt_envs.candidates.reaim_extent`), with the class of the tactile reading of each
+first contact. Translating a template by a whole grid vector ``g`` shifts its table over
+the grid (``u'(x) = u(x - g)``), so re-aiming at the current belief is a slice of the
+extended table (:meth:`Tables.table`, :func:`grid_window`). The model's side: they are
+computed from the task's MJCF by :func:`nbt_envs.precompute.tables_for`, which this module
+never imports.
 """
 
 from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm import tqdm
 
-from nbt_envs import _cache
-from nbt_envs._kernels import code_ranks
-from nbt_envs.candidates import backed_off, generated, reaim_extent
-from nbt_envs.geometry import (
-    PackedPrimitives,
-    PartMotion,
-    first_contact_reading,
-    object_primitives,
-    strip_position,
-)
-from nbt_envs.hand import HandModel
-from nbt_envs.inference import Tables, grid_window
-from nbt_envs.scenes import Scene
-from nbt_envs.sensing import quantize_travel, travel_range
+from nbt_envs._kernels import blocked_boxes, code_ranks
+from nbt_envs.geometry import PackedPrimitives, strip_position
 
+ACTION_SETS = ("generated", "paper")
+"""The candidate sets a configuration may have: generated from the model's faces (Section
+III-C), or the paper's three actions of the task."""
 BYTES_PER_CELL = 56
 """Memory per joint cell besides the tables: log and probability, the update's outputs,
 the tactile scratch (distance and normal)."""
 K_BOUND = {"paper": 3, "generated": 256}
 """The most candidates an action set has (the memory estimate's bound; the mug's generated
 set has 253)."""
-COARSE_POINTS = 5
-"""Hypotheses per axis of the coarse prior grid a generated start is backed off from."""
-MIN_USABLE = 0.01
-"""A generated candidate is dropped when it starts in contact for all but this share of
-the prior (over every model): it could never be used."""
+def grid_window(flat: np.ndarray, extent, n, n_models: int, shift) -> np.ndarray:
+    """(models, n[0], n[1], n[2]): the grid's view of one template's flat extended table
+    ((models, n + 2 extent) cells) for the template translated by the grid vector
+    ``shift``: cell x reads the table at x - shift."""
+    e = np.asarray(extent)
+    full = flat.reshape(n_models, *(np.asarray(n) + 2 * e))
+    lo = e - np.asarray(shift)
+    return full[:, lo[0]:lo[0] + n[0], lo[1]:lo[1] + n[1], lo[2]:lo[2] + n[2]]
+
+
+@dataclass
+class Tables:
+    """What a configuration shares across envs and episodes (computed once)."""
+
+    axes: list                    # three 1-D arrays of cell centres (m, offsets)
+    spacing: float                # the grid spacing (m)
+    points: np.ndarray            # (cells, 3) offsets
+    prims: list                   # the object primitives of each model (nominal pose)
+    origin: np.ndarray            # nominal object origin (world)
+    candidates: list              # the templates, at the nominal aim
+    travel: np.ndarray            # flat int16: first contact (step quanta) of every template
+                                  # over its extended grid (:meth:`table`), concatenated
+    extent: np.ndarray            # (K, 3) int: cells each template may re-aim by, per axis
+    step_length: np.ndarray       # (K,): travel (m) of the leading part per step
+    packed: PackedPrimitives      # the primitives of every model, for the compiled kernels
+    reading: np.ndarray           # flat uint8, beside ``travel``: the class of the tactile
+                                  # reading of that first contact (its template's own ids,
+                                  # :func:`nbt_envs.geometry.first_contact_reading`)
+    weights: dict = field(default_factory=dict)   # per candidate: step weights (on demand)
+    starts: np.ndarray = field(init=False)
+
+    dims: np.ndarray = field(init=False)
+    n_readings: np.ndarray = field(init=False)
+    _z_runs: tuple | None = field(init=False, default=None)
+    _boxes: np.ndarray | None = field(init=False, default=None)
+
+    def __post_init__(self):
+        n = np.array([len(a) for a in self.axes])
+        self.dims = (n[None, :] + 2 * np.asarray(self.extent)).astype(np.int64)   # (K, 3)
+        sizes = [len(self.prims) * int(np.prod(d)) for d in self.dims]
+        self.starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        if self.starts[-1] != len(self.travel):
+            raise ValueError(f"travel has {len(self.travel)} entries, the extents need "
+                             f"{self.starts[-1]}")
+        if self.reading.shape != self.travel.shape or self.reading.dtype != np.uint8:
+            raise ValueError(f"reading must be uint8 of travel's shape {self.travel.shape}, "
+                             f"got {self.reading.dtype} {self.reading.shape}")
+        self.n_readings = np.array([int(self.reading[a:b].max()) + 1 if b > a else 1
+                                    for a, b in zip(self.starts[:-1], self.starts[1:],
+                                                    strict=True)], dtype=np.int64)
+
+    def z_runs(self) -> tuple:
+        """The blocked cells (travel <= 0) of every extended table as runs along z
+        (:func:`z_runs_of`), for :func:`nbt_envs._kernels.shifted_run_sums`; computed once
+        per configuration, on first use."""
+        if self._z_runs is None:
+            self._z_runs = z_runs_of(self.travel <= 0, self.dims, self.starts)
+        return self._z_runs
+
+    def blocked_boxes(self) -> np.ndarray:
+        """(K, models, 6) int: per template and model, the bounding box (x0, x1, y0, y1, z0,
+        z1, half-open, in its extended table's cells) of its blocked cells; x0 >= x1 where
+        there are none (:func:`nbt_envs._kernels.blocked_boxes`, once, on first use)."""
+        if self._boxes is None:
+            base, ptr, z0s, z1s = self.z_runs()
+            boxes = np.empty((len(self.candidates), len(self.prims), 6), dtype=np.int64)
+            blocked_boxes(self.dims, len(self.prims), base, ptr, z0s, z1s, boxes)
+            self._boxes = boxes
+        return self._boxes
+
+    def table(self, a: int, shift=(0, 0, 0), reading: bool = False) -> np.ndarray:
+        """(models, nx, ny, nz) int16: the first-contact travel of template ``a``
+        translated by the grid vector ``shift`` (|shift| <= :attr:`extent`), over the grid
+        (a view, :func:`grid_window`); ``reading``: the uint8 reading classes instead."""
+        e = self.extent[a]
+        g = np.asarray(shift, dtype=np.int64)
+        if np.any(np.abs(g) > e):
+            raise ValueError(f"shift {g.tolist()} of candidate {a} exceeds its extent "
+                             f"{e.tolist()}")
+        flat = self.reading if reading else self.travel
+        return grid_window(flat[self.starts[a]:self.starts[a + 1]], e,
+                           [len(x) for x in self.axes], len(self.prims), g)
+
+
+def z_runs_of(flags: np.ndarray, dims: np.ndarray, starts: np.ndarray) -> tuple:
+    """The True cells of ``flags`` (bool, flat beside :attr:`Tables.travel`: template a's
+    (models, X, Y, Z) = ``dims[a]`` table at ``starts[a]:starts[a + 1]``) as runs along z:
+    (row_base (K,), row_ptr, z0s, z1s): z-row r = row_base[a] + (m X + X') Y + Y' of
+    template a's table has the runs row_ptr[r]:row_ptr[r + 1], each over [z0, z1)."""
+    bases, counts, z0s, z1s = [], [], [], []
+    rows = 0
+    for a in range(len(dims)):
+        Z = dims[a, 2]
+        flat = flags[starts[a]:starts[a + 1]].reshape(-1, Z)
+        b = np.zeros((len(flat), Z + 2), dtype=np.int8)
+        b[:, 1:-1] = flat
+        d = np.diff(b, axis=1)
+        r, z0 = np.nonzero(d == 1)
+        _, z1 = np.nonzero(d == -1)
+        bases.append(rows)
+        counts.append(np.bincount(r, minlength=len(flat)))
+        z0s.append(z0)
+        z1s.append(z1)
+        rows += len(flat)
+    ptr = np.zeros(rows + 1, dtype=np.int64)
+    np.cumsum(np.concatenate(counts), out=ptr[1:])
+    return (np.array(bases, dtype=np.int64), ptr, np.concatenate(z0s).astype(np.int64),
+            np.concatenate(z1s).astype(np.int64))
 
 
 def grid_axes(half_width, spacing: float) -> list:
@@ -72,63 +165,6 @@ def grid_points(axes: list) -> np.ndarray:
     """(cells, 3): the offsets of the grid ``axes`` span, x slowest, z fastest."""
     grids = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grids], axis=1)
-
-
-def _candidates_and_travel(spec, action_set, prims, hand, origin, axes):
-    """The templates, their re-aiming extents and their first-contact travel per model
-    over their extended grids, flat (the costly part)."""
-    half = np.array(spec.half_width)
-    c = [np.linspace(-h, h, COARSE_POINTS) for h in half]
-    coarse = np.stack(np.meshgrid(*c, indexing="ij"), -1).reshape(-1, 3)
-    # The first env of a configuration waits for these two steps (seconds to a minute
-    # or more): each shows a bar at a terminal (tqdm stays silent where stderr is not
-    # one), short enough to leave the count visible in 80 columns.
-    def bar(items, what, total=None):
-        return tqdm(items, total=total, desc=f"nbt_envs {spec.env_id} {what} (once)",
-                    unit="template", leave=False, disable=None)
-
-    if action_set == "paper":
-        cands = list(spec.paper_actions(origin, half))
-        if spec.clear_of_all_models:    # the paper's poses, started clear of every model
-            every = [p for model in prims for p in model]
-            cands = [backed_off(a, every, hand, coarse) for a in bar(cands, "clear starts")]
-    else:
-        cands = generated(prims[spec.generator_model], origin, half, spec.table,
-                          approach=spec.approach, hand=hand)
-        if spec.extra_actions is not None:
-            cands += list(spec.extra_actions(origin, half))
-        clear = ([p for model in prims for p in model] if spec.clear_of_all_models
-                 else prims[spec.clearance_model])
-        cands = [backed_off(a, clear, hand, coarse) for a in bar(cands, "clear starts")]
-    n = [len(a) for a in axes]
-
-    def one(a):
-        e = reaim_extent(a, n)
-        pts = grid_points(extended_axes(axes, e))
-        got = [first_contact_reading(p, hand, a, pts) for p in prims]
-        return (np.concatenate([quantize_travel(u, a.T) for u, _ in got]),
-                reading_classes(np.concatenate([c for _, c in got])), e)
-
-    # The templates are independent: a thread each (numpy and the compiled kernels release
-    # the GIL); the results keep the templates' order, whatever the number of threads.
-    workers = precompute_threads()
-    if workers == 1:
-        results = [one(a) for a in bar(cands, "first contacts")]
-    else:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            results = list(bar(pool.map(one, cands), "first contacts", len(cands)))
-    rows = [r[0] for r in results]
-    readings = [r[1] for r in results]
-    extents = [r[2] for r in results]
-    extent = np.array(extents, dtype=np.int64)
-    if action_set == "generated":
-        usable = [(grid_window(u, e, n, len(prims), np.zeros(3, dtype=np.int64)) > 0).mean()
-                  > MIN_USABLE for u, e in zip(rows, extent, strict=True)]
-        cands = [a for a, ok in zip(cands, usable, strict=True) if ok]
-        rows = [u for u, ok in zip(rows, usable, strict=True) if ok]
-        readings = [r for r, ok in zip(readings, usable, strict=True) if ok]
-        extent = extent[np.array(usable, dtype=bool)]
-    return cands, np.concatenate(rows), extent, np.concatenate(readings)
 
 
 def precompute_threads() -> int:
@@ -162,76 +198,6 @@ def reading_classes(codes: np.ndarray) -> np.ndarray:
     return ids
 
 
-_TABLES: dict = {}
-
-
-REACH = 1.0
-"""Every candidate's palm path lies within this distance (m) of the object's origin."""
-
-
-def _checker(spec, action_set: str, n: list, origin: np.ndarray):
-    """The check a cached ``(candidates, travel, extent)`` must pass to be this
-    configuration's."""
-    names = None
-    if action_set == "paper":
-        names = [a.name for a in spec.paper_actions(origin, np.array(spec.half_width))]
-
-    def check(cands, travel, extent, reading):
-        if not cands or extent.shape != (len(cands), 3):
-            raise ValueError(f"extent has shape {extent.shape}, the configuration needs "
-                             f"({len(cands)}, 3)")
-        want = [reaim_extent(c, n) for c in cands]
-        if not np.array_equal(extent, np.array(want)):
-            raise ValueError("the re-aiming extents are not the configuration's")
-        sizes = [spec.n_models * int(np.prod(np.asarray(n) + 2 * e)) for e in extent]
-        if travel.ndim != 1 or len(travel) != sum(sizes):
-            raise ValueError(f"travel has shape {travel.shape}, the configuration needs "
-                             f"({sum(sizes)},)")
-        if reading.shape != travel.shape:
-            raise ValueError(f"reading has shape {reading.shape}, travel {travel.shape}")
-        if names is not None and [c.name for c in cands] != names:
-            raise ValueError("the candidates are not the task's paper actions")
-        start = 0
-        for c, size in zip(cands, sizes, strict=True):
-            lo, hi = travel_range(c.T)
-            row = travel[start:start + size]
-            start += size
-            if row.min() < lo or row.max() > hi:
-                raise ValueError(f"travel of {c.name!r} leaves [{lo}, {hi}]")
-            if np.abs(c.positions - origin).max() > REACH:
-                raise ValueError(f"candidate {c.name!r} lies more than {REACH} m from the "
-                                 "object")
-    return check
-
-
-def tables_for(spec, spacing: float, action_set: str) -> Tables:
-    """The tables of a task configuration: shared in the process, kept on disk
-    (:mod:`nbt_envs._cache`) between processes. The geometry is read from the belief's
-    own compiled copies of the task's MJCF (one per model), never from a simulation."""
-    key = (spec.name, float(spacing), action_set)
-    if key in _TABLES:
-        return _TABLES[key]
-    axes = grid_axes(spec.half_width, spacing)
-    n = [len(a) for a in axes]
-    points = grid_points(axes)
-    scenes = [Scene.build(name, r) for name, r in spec.scenes]
-    prims = [object_primitives(s.model, s.data) for s in scenes]
-    hand = HandModel.from_model(scenes[0].model)
-    origin = scenes[spec.reference_model].nominal_position
-    stored = _cache.load(key, spec, _checker(spec, action_set, n, origin))
-    if stored is not None:
-        cands, u, extent, reading = stored
-    else:
-        cands, u, extent, reading = _candidates_and_travel(spec, action_set, prims, hand,
-                                                           origin, axes)
-        _cache.store(key, spec, cands, u, extent, reading)
-    steps = [float(PartMotion.of(hand, a).lengths.max()) / (a.T - 1) for a in cands]
-    tables = Tables(axes, float(spacing), points, prims, origin, cands, u, extent, np.array(steps),
-                    PackedPrimitives.of(prims), reading)
-    _TABLES[key] = tables
-    return tables
-
-
 EXTENT_BOUND = {"paper": 8, "generated": 4}
 """Cells of a template's extended table per grid cell, at most on average over an action
 set: a template re-aiming along two axes at full reach has 4 (2 x 2), along three at half
@@ -258,15 +224,3 @@ def check_memory(spec, spacing: float, action_set: str, limit_gb: float) -> None
         raise ValueError(f"grid_spacing={spacing} gives {cells:,} joint cells of "
                          f"{spec.env_id}, about {need / 1e9:.2f} GB (limit {limit_gb} GB): a "
                          "coarser grid_spacing, or max_memory_gb above the estimate to allow it")
-
-
-def cached(spec, spacing: float, action_set: str) -> bool:
-    """Whether the tables of this configuration are at hand, in this process or in the
-    disk cache (a first env then reads them instead of precomputing them)."""
-    key = (spec.name, float(spacing), action_set)
-    return key in _TABLES or _cache.has(key, spec)
-
-
-def clear_tables() -> None:
-    """Forget the tables computed in this process (the disk cache stays)."""
-    _TABLES.clear()

@@ -76,11 +76,13 @@ def _closure(m: str) -> set[str]:
 
 @pytest.mark.parametrize("module", ["nbt_envs.belief", "nbt_envs.information",
                                     "nbt_envs.geometry", "nbt_envs.sensing",
-                                    "nbt_envs.inference", "nbt_envs.sampled"])
+                                    "nbt_envs.inference", "nbt_envs.sampled",
+                                    "nbt_envs.tables", "nbt_envs.paths"])
 def test_the_inference_side_never_reaches_the_simulator_or_gymnasium(module):
     reached = _closure(module)
     banned = {m for m in reached if m.startswith("nbt_envs.envs") or m in (
-        "nbt_envs.touch", "nbt_envs.scenes", "nbt_envs.task", "nbt_envs")}
+        "nbt_envs.touch", "nbt_envs.scenes", "nbt_envs.task", "nbt_envs",
+        "nbt_envs.precompute")}
     assert not banned, f"{module} reaches {sorted(banned)}"
     for m in reached | {module}:
         tree = ast.parse(MODULES[m].read_text())
@@ -115,9 +117,9 @@ def test_the_cache_fingerprint_covers_every_module_the_precompute_imports():
     from nbt_envs import _cache
     installed = Path(nbt_envs.__file__).resolve().parent
     files = {str(Path(p).resolve().relative_to(installed))
-             for p in _cache.module_closure("nbt_envs.tables")}
+             for p in _cache.module_closure("nbt_envs.precompute")}
     want = {str(MODULES[m].relative_to(ROOT / "nbt_envs"))
-            for m in _closure("nbt_envs.tables") | {"nbt_envs.tables"}}
+            for m in _closure("nbt_envs.precompute") | {"nbt_envs.precompute"}}
     assert want <= files, want - files
     assert {"_kernels.py", "geometry.py", "sensing.py", "candidates.py"} <= files
 

@@ -283,7 +283,7 @@ def test_compare_says_what_it_will_do_before_it_starts(tmp_path, capsys, monkeyp
     from baselines.cli import main
     from baselines.evaluate import protocol
     monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path / "cache"))
-    from nbt_envs import tables
+    from nbt_envs import precompute as tables
     tables.clear_tables()
     try:
         assert main(["compare", "--quick", "--agents", "random", "scripted", "--tasks",
@@ -333,8 +333,11 @@ def test_shipped_continuous_learners_match_their_documented_training(env_id):
         agent = RLAgent(env, algo, folder / "model.zip")
         for e in eps[:5]:
             m = run_episode(env, agent, int(e["seed"]), env_id, algo)
-            assert (m.touches, round(m.error_mm, 6)) == \
-                (int(e["touches"]), round(float(e["error_mm"]), 6)), (algo, e["seed"])
+            # The policy's continuous action carries torch's float rounding, which differs
+            # between CPUs in the last bits: the recorded error (6 decimals, mm) is met
+            # within 1 um, the touches exactly.
+            assert m.touches == int(e["touches"]), (algo, e["seed"])
+            assert abs(m.error_mm - float(e["error_mm"])) <= 1e-3, (algo, e["seed"])
 
 
 def test_compare_on_the_continuous_touches_runs_their_agents_and_learners(tmp_path):

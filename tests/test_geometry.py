@@ -185,8 +185,8 @@ def test_a_hypothesis_first_contact_does_not_depend_on_the_other_hypotheses():
     batch's own minimum hit or missed a face by ulps (175 cells of this template)."""
     from nbt_envs import task
     from nbt_envs.geometry import first_contact_reading, first_contact_travel
+    from nbt_envs.precompute import tables_for
     from nbt_envs.sensing import quantize_travel
-    from nbt_envs.tables import tables_for
 
     spec = task.get("door_handle")
     t = tables_for(spec, 0.0025, "generated")

@@ -16,8 +16,8 @@ from nbt_envs import task
 from nbt_envs.envs.mug_cup_yaw import RING, YAW_BINS, YAWS
 from nbt_envs.geometry import first_contact_steps
 from nbt_envs.hand import HandModel
+from nbt_envs.precompute import tables_for
 from nbt_envs.scenes import Scene, build_model
-from nbt_envs.tables import tables_for
 from nbt_envs.touch import Toucher
 
 SPEC = task.get("mug_cup_yaw")

@@ -14,9 +14,9 @@ from nbt_envs.geometry import first_contact_steps, steps_from_travel
 from nbt_envs.hand import HandModel
 from nbt_envs.inference import InferenceModel
 from nbt_envs.ondemand import TouchModels, pose_key, touch_tables
+from nbt_envs.precompute import tables_for
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import TRAVEL_QUANTUM, MeasurementModel, SensorNoise, travel_range
-from nbt_envs.tables import tables_for
 from nbt_envs.touch import Toucher
 
 NOISE = SensorNoise(alpha=0.005, beta=0.02, sigma_p=0.001, sigma_n=0.05)   # the envs' own

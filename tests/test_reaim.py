@@ -24,9 +24,9 @@ from nbt_envs.geometry import (
     steps_from_travel,
 )
 from nbt_envs.hand import HandModel
+from nbt_envs.precompute import tables_for
 from nbt_envs.scenes import Scene
 from nbt_envs.sensing import quantize_travel
-from nbt_envs.tables import tables_for
 from nbt_envs.touch import Toucher
 
 TASKS = ["door_handle", "screwdriver", "mug_cup"]

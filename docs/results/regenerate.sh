@@ -20,6 +20,7 @@ nbt-bench compare --agents nbt --reading contact --episodes 50 --record $r/conta
 nbt-bench compare --agents nbt --action-set paper --episodes 50 --record $r/paper-set-50.md --out results/paper-set-50
 nbt-bench compare --agents nbt --action-set paper --reading contact --episodes 50 --record $r/paper-set-contact-50.md --out results/paper-set-contact-50
 nbt-bench compare --agents nbt --no-reaim --tasks Screwdriver-v0 --episodes 50 --record $r/no-reaim-50.md --out results/no-reaim-50
+nbt-bench compare --agents nbt random --path-share 0.01 --episodes 50 --record $r/paths-50.md --out results/paths-50
 nbt-bench evaluate --agent examples/spread_agent.py:make_agent --name spread --record $r/evaluate-spread.md --out results/evaluate-spread
 nbt-bench figures --record $r/figures.md
 nbt-bench diagnose tactile --record $r/diagnose-tactile.md

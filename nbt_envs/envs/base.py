@@ -10,7 +10,6 @@ MJCF), never with the simulation's state. What a task is comes from its
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import ClassVar
 
 import gymnasium as gym
@@ -23,26 +22,24 @@ from nbt_envs._checks import (
     check_action,
     check_bool,
     check_choice,
-    check_diffusion,
     check_int,
     check_number,
 )
-from nbt_envs.belief import Belief, diffusion_share
+from nbt_envs.belief import Belief
 from nbt_envs.envs import _observation
 from nbt_envs.envs._continuous import ContinuousTouches
 from nbt_envs.envs._continuous import action_space as continuous_space
 from nbt_envs.envs._render import Frames
 from nbt_envs.envs._state import Pickling
 from nbt_envs.hand import HandModel
-from nbt_envs.inference import InferenceModel
-from nbt_envs.paths import path_flags
+from nbt_envs.inference import BeliefConfig
+from nbt_envs.precompute import inference_model
 from nbt_envs.scenes import Scene
-from nbt_envs.sensing import MeasurementModel, SensorNoise
-from nbt_envs.tables import check_memory, tables_for
+from nbt_envs.sensing import SensorNoise
+from nbt_envs.tables import ACTION_SETS  # noqa: F401  (the candidate sets, importable here)
 from nbt_envs.task import TaskSpec, get
 from nbt_envs.touch import PHYSICS, TouchConfig, Toucher, TouchReading
 
-ACTION_SETS = ("generated", "paper")
 REWARDS = ("entropy", "kl")
 
 
@@ -79,34 +76,21 @@ class TouchEnv(Pickling, gym.Env):
         elif self.spec_task is None:
             raise ValueError("task must name a registered task (nbt_envs.task.tasks())")
         self.noise = SensorNoise(alpha=alpha, beta=beta, sigma_p=sigma_p, sigma_n=sigma_n)
-        self.grid_spacing = check_number("grid_spacing", grid_spacing, 0.001, 0.02)
         self.max_touches = check_int("max_touches", max_touches, 1, 1000)
         self.gamma = check_number("gamma", gamma, 0.0, 1e6)
-        self.action_set = check_choice("action_set", action_set, ACTION_SETS)
         self.reward = check_choice("reward", reward, REWARDS)
         self._touch_config = TouchConfig(physics=check_choice("physics", physics, PHYSICS))
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'rgb_array_list', "
                              f"got {render_mode!r}")
         self.render_mode = render_mode
-
-        self.threshold = check_number("threshold", threshold, 0.0, 0.1, lo_open=True)
-        self.model_threshold = check_number("model_threshold", model_threshold, 0.0, 1.0,
-                                            lo_open=True)
         spec = self.spec_task
         self.n_models = spec.n_models
-        check_memory(spec, self.grid_spacing, action_set,
-                     check_number("max_memory_gb", max_memory_gb, 0.0, 1e4, lo_open=True))
-        self.inference = InferenceModel(tables_for(spec, self.grid_spacing, action_set),
-                                        MeasurementModel.for_grid(self.noise, self.grid_spacing),
-                                        self.n_models, reaim=check_bool("reaim", reaim))
-        self.path_share = None if path_share is None else check_number(
-            "path_share", path_share, 0.0, 1.0)                     # paper III-C (paths.py)
-        self._paths = None if path_share is None else path_flags(self.inference.tables)
-        self.diffusion = check_diffusion(spec.diffusion if diffusion is None else diffusion,
-                                         self.grid_spacing)
-        self.diffusion_shares = tuple(diffusion_share(d, self.grid_spacing)
-                                      for d in self.diffusion)   # Belief.diffuse's steps
+        # The belief's side, configured in one place (the env holds none of its logic).
+        self.inference = inference_model(spec, BeliefConfig(
+            grid_spacing, action_set, self.noise, reaim, diffusion, threshold,
+            model_threshold, path_share, max_memory_gb))
+        self.grid_spacing, self.action_set = self.inference.tables.spacing, action_set
         self.costs = np.array([a.path_length for a in self.candidates])
         self.action_space = spaces.Discrete(len(self.candidates))
         self.observation_space = _observation.observation_space()
@@ -132,6 +116,14 @@ class TouchEnv(Pickling, gym.Env):
             self._touchers[m] = Toucher(self._scenes[m], self._touch_config)
         return self._scenes[m]
 
+    threshold = property(lambda self: self.inference.threshold,
+                         doc="The position std (m) that ends an episode (the model's).")
+    model_threshold = property(lambda self: self.inference.model_threshold,
+                               doc="The model confidence that ends an episode (the model's).")
+    diffusion = property(lambda self: self.inference.diffusion,
+                         doc="Eq. 1's per-touch displacement (m, per axis; the model's).")
+    path_share = property(lambda self: self.inference.path_share,
+                          doc="Path pruning's share (None: off; the model's).")
     candidates = property(lambda self: self.inference.candidates,
                           doc="The candidates (TouchActions) at their current aim: slot k is "
                               "template k re-aimed at the belief after every touch.")
@@ -200,7 +192,7 @@ class TouchEnv(Pickling, gym.Env):
             return (self._observation(self._last_reading), 0.0, False, truncated,
                     self._info(ig=0.0, valid=False, cost=0.0, ended=truncated))
         if self.touches > 0:
-            self.belief.diffuse(self.diffusion_shares)   # Eq. 1: the last touch may have moved it
+            self.inference.predict(self.belief)   # Eq. 1: the last touch may have moved it
         reading = self._touchers[self.true_model].execute(
             cand, self.noise, self.np_random, observer=self._frames.observer(cand))
         # The object's actual pose now (a touch may nudge a free object).
@@ -253,8 +245,6 @@ class TouchEnv(Pickling, gym.Env):
     def _masks(self) -> np.ndarray:
         # A move seen not to start (the start pose hit the object) stays masked at its aim.
         mask = self.inference.masks(self.belief)
-        if self._paths is not None:
-            mask &= self._paths.clear(self.belief.probs, self.inference.offsets, self.path_share)
         for a, shift in self._blocked.items():
             mask[a] &= not np.array_equal(self.inference.shifts[a], shift)
         return mask
@@ -263,18 +253,16 @@ class TouchEnv(Pickling, gym.Env):
         """P(the reported model is right) (:meth:`nbt_envs.task.TaskSpec.model_confidence`)
         of ``belief`` (default: the env's own), so a resolved episode meets the success
         criterion with that chance."""
-        pm = (self.belief if belief is None else belief).model_probabilities()
-        return self.spec_task.model_confidence(pm)
+        return self.inference.model_confidence(self.belief if belief is None else belief)
 
     def _resolved(self) -> bool:
-        return self.resolves(self.belief)
+        return self.inference.resolves(self.belief)
 
     def resolves(self, belief) -> bool:
-        """The stopping rule: whether ``belief`` (a :class:`~nbt_envs.belief.Belief` over
-        this env's grid) has its position std (the root of the covariance's trace) within
-        ``threshold`` and its :meth:`model_confidence` at least ``model_threshold``."""
-        std = math.sqrt(max(float(np.trace(belief.covariance())), 0.0))
-        return std <= self.threshold and self.model_confidence(belief) >= self.model_threshold
+        """The stopping rule (:meth:`nbt_envs.inference.InferenceModel.resolves`): whether
+        ``belief`` has its position std within ``threshold`` and its
+        :meth:`model_confidence` at least ``model_threshold``."""
+        return self.inference.resolves(belief)
 
     # --- observation and info -------------------------------------------------------
     def _observation(self, reading) -> dict:
