@@ -101,7 +101,7 @@ def test_the_first_precompute_shows_each_of_its_steps(monkeypatch):
     # issue 15, item 5: the two long steps of a first env (the clear starts, then the
     # first contacts) each show a bar, with a description short enough to leave the
     # count visible in an 80-column terminal.
-    from nbt_envs import tables, task
+    from nbt_envs import precompute, task
 
     seen = []
 
@@ -111,10 +111,10 @@ def test_the_first_precompute_shows_each_of_its_steps(monkeypatch):
         return iter(items)
 
     monkeypatch.setenv("NBT_ENVS_CACHE", "off")
-    monkeypatch.setattr(tables, "tqdm", recording)
-    tables.clear_tables()
-    t = tables.tables_for(task.get("door_handle"), 0.02, "generated")
-    tables.clear_tables()
+    monkeypatch.setattr(precompute, "tqdm", recording)
+    precompute.clear_tables()
+    t = precompute.tables_for(task.get("door_handle"), 0.02, "generated")
+    precompute.clear_tables()
     assert [d for d, _, _ in seen] == ["nbt_envs DoorHandle-v0 clear starts (once)",
                                       "nbt_envs DoorHandle-v0 first contacts (once)"]
     assert seen[1][1] >= len(t.candidates) > 10      # every template counted

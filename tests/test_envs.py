@@ -342,13 +342,13 @@ def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id)
 
 
 def test_the_precompute_is_kept_on_disk_and_read_back_identically(tmp_path, monkeypatch):
-    from nbt_envs import _cache, tables
+    from nbt_envs import _cache, precompute
     monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path))
-    monkeypatch.setattr(tables, "_TABLES", {})
-    first = tables.tables_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
+    monkeypatch.setattr(precompute, "_TABLES", {})
+    first = precompute.tables_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
     assert len(list(tmp_path.glob("door_handle-*.npz"))) == 1
-    monkeypatch.setattr(tables, "_TABLES", {})
-    again = tables.tables_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
+    monkeypatch.setattr(precompute, "_TABLES", {})
+    again = precompute.tables_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
     assert again is not first
     np.testing.assert_array_equal(again.travel, first.travel)
     for a, b in zip(first.candidates, again.candidates, strict=True):

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 from baselines import evaluate as ev
@@ -20,9 +21,22 @@ DOOR, MUG = "nbt_envs/DoorHandle-v0", "nbt_envs/MugCup-v0"
 
 
 def _same(a, b):
-    keys = ("touches", "steps", "terminated", "success", "error_mm", "position_std_mm",
-            "model_correct", "radius_error_mm", "entropy_bits", "ig_bits")
-    return {k: getattr(a, k) for k in keys} == {k: getattr(b, k) for k in keys}
+    """The same episode: the counts and flags exactly, the floats to 1e-9 relative (bit for
+    bit on the CPU that recorded the reference; another CPU's BLAS and SIMD kernels round
+    the last bits differently, and NBT's draws do not depend on them:
+    :func:`baselines.nbt.belief_checksum`)."""
+    exact = ("touches", "steps", "terminated", "success", "model_correct")
+    floats = ("error_mm", "position_std_mm", "radius_error_mm", "entropy_bits", "ig_bits")
+    if any(getattr(a, k) != getattr(b, k) for k in exact):
+        return False
+    for k in floats:
+        x, y = getattr(a, k), getattr(b, k)
+        if (x is None) != (y is None):
+            return False
+        if x is not None and not np.allclose(np.asarray(x, dtype=float),
+                                             np.asarray(y, dtype=float), rtol=1e-9, atol=1e-12):
+            return False
+    return True
 
 
 @pytest.mark.parametrize("spec, word", [
@@ -107,8 +121,8 @@ def test_your_nbt_is_the_shipped_nbt_beside_it(tmp_path):
         for metric in ("touches", "success", "error_mm"):
             mine, shipped = rows[(name, "my-nbt", metric)], rows[(name, "nbt", metric)]
             assert mine["source"] == "this run" and shipped["source"] == "reference"
-            assert {k: mine[k] for k in ("mean", "ci95_low", "ci95_high", "n")} == \
-                {k: shipped[k] for k in ("mean", "ci95_low", "ci95_high", "n")}
+            for k in ("mean", "ci95_low", "ci95_high", "n"):   # (to the CPU's last bits)
+                assert float(mine[k]) == pytest.approx(float(shipped[k]), rel=1e-9), k
     with pytest.raises(ValueError, match="shipped agent"):
         ev.evaluate(lambda env, seed: NBTAgent(env, seed=seed), "nbt", [DOOR], 1)
 
@@ -174,8 +188,9 @@ def test_a_model_zip_is_scored_as_the_shipped_comparator_it_is(tmp_path, capsys)
                  str(tmp_path / "o")]) == 0
     rows = list(csv.DictReader(open(tmp_path / "o" / "summary.csv")))
     got = {(r["agent"], r["metric"]): r["mean"] for r in rows}
-    for metric in ("touches", "success", "error_mm"):
-        assert got[("my-ppo", metric)] == got[("ppo", metric)]
+    for metric in ("touches", "success", "error_mm"):    # (to the CPU's last bits: _same)
+        assert float(got[("my-ppo", metric)]) == pytest.approx(float(got[("ppo", metric)]),
+                                                               rel=1e-9)
     for argv, word in ((["--model", zip_path], "--algo"), (["--agent", "x:y", "--algo", "ppo"],
                        "--algo goes with --model"), ([], "one of them"),
                        (["--model", str(tmp_path / "none.zip"), "--algo", "dqn"],

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import nbt_envs  # noqa: F401  (registers the tasks)
-from nbt_envs import _cache, tables, task
+from nbt_envs import _cache, precompute, task
 
 TRIALS = 20
 CTX = multiprocessing.get_context("fork")     # the children start warm, in milliseconds
@@ -45,9 +45,9 @@ def test_killed_cache_writers_never_leave_a_file_that_is_accepted(tmp_path, monk
                                                                    tally):
     monkeypatch.setenv("NBT_ENVS_CACHE", "off")
     spec = task.get("door_handle")
-    tables.clear_tables()
-    ref = tables.tables_for(spec, 0.01, "paper")
-    tables.clear_tables()
+    precompute.clear_tables()
+    ref = precompute.tables_for(spec, 0.01, "paper")
+    precompute.clear_tables()
     monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path))
     key = (spec.name, 0.01, "paper")
     rng = np.random.default_rng(0)
@@ -57,10 +57,10 @@ def test_killed_cache_writers_never_leave_a_file_that_is_accepted(tmp_path, monk
         _kill_at_random(_store_forever, (key, spec, ref.candidates, ref.travel, ref.extent, ref.reading, ready), rng,
                         ready, 0.05)
         # The next run: whatever the kill left, it reads a whole file or recomputes.
-        tables.clear_tables()
+        precompute.clear_tables()
         with warnings.catch_warnings():
             warnings.simplefilter("error")        # never a half-written file to warn about
-            got = tables.tables_for(spec, 0.01, "paper")
+            got = precompute.tables_for(spec, 0.01, "paper")
         np.testing.assert_array_equal(got.travel, ref.travel)
         assert [c.name for c in got.candidates] == [c.name for c in ref.candidates]
     assert len(list(tmp_path.glob("*.npz"))) == 1

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import nbt_envs
-from nbt_envs import _cache, tables, task
+from nbt_envs import _cache, precompute, task
 
 DOOR = "nbt_envs/DoorHandle-v0"
 ROOT = Path(__file__).resolve().parent.parent
@@ -117,15 +117,15 @@ def _cache_file(tmp_path, spec, spacing, action_set):
 @pytest.fixture
 def fresh_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path))
-    monkeypatch.setattr(tables, "_TABLES", {})
+    monkeypatch.setattr(precompute, "_TABLES", {})
     return tmp_path
 
 
 def _reference(spec, spacing, action_set, monkeypatch):
     monkeypatch.setenv("NBT_ENVS_CACHE", "off")
-    tables.clear_tables()
-    ref = tables.tables_for(spec, spacing, action_set)
-    tables.clear_tables()
+    precompute.clear_tables()
+    ref = precompute.tables_for(spec, spacing, action_set)
+    precompute.clear_tables()
     return ref
 
 
@@ -169,7 +169,7 @@ def test_a_broken_cache_file_is_a_miss_that_heals(fresh_cache, monkeypatch, tall
     spec = task.get("door_handle")
     ref = _reference(spec, 0.01, "paper", monkeypatch)
     monkeypatch.setenv("NBT_ENVS_CACHE", str(fresh_cache))
-    tables.tables_for(spec, 0.01, "paper")
+    precompute.tables_for(spec, 0.01, "paper")
     path = _cache_file(fresh_cache, spec, 0.01, "paper")
     good = path.read_bytes()
     with np.load(path) as z:
@@ -178,15 +178,15 @@ def test_a_broken_cache_file_is_a_miss_that_heals(fresh_cache, monkeypatch, tall
     for name, data in cases:
         tally()
         path.write_bytes(data)
-        tables.clear_tables()
+        precompute.clear_tables()
         with pytest.warns(UserWarning, match=str(path.name)):
-            got = tables.tables_for(spec, 0.01, "paper")
+            got = precompute.tables_for(spec, 0.01, "paper")
         _same_tables(got, ref)
         assert path.read_bytes() != data, name          # replaced by a good file
-        tables.clear_tables()
+        precompute.clear_tables()
         with warnings.catch_warnings():
             warnings.simplefilter("error")                # healed: read back silently
-            _same_tables(tables.tables_for(spec, 0.01, "paper"), ref)
+            _same_tables(precompute.tables_for(spec, 0.01, "paper"), ref)
 
 
 @pytest.mark.tried("inputs", "a FIFO at the cache path")
@@ -195,10 +195,10 @@ def test_a_fifo_at_the_cache_path_never_blocks(fresh_cache, monkeypatch):
     spec = task.get("door_handle")
     path = _cache_file(fresh_cache, spec, 0.01, "paper")
     os.mkfifo(path)
-    code = ("import warnings, nbt_envs\nfrom nbt_envs import tables, task\n"
+    code = ("import warnings, nbt_envs\nfrom nbt_envs import precompute, task\n"
             "with warnings.catch_warnings(record=True) as w:\n"
             "    warnings.simplefilter('always')\n"
-            "    t = tables.tables_for(task.get('door_handle'), 0.01, 'paper')\n"
+            "    t = precompute.tables_for(task.get('door_handle'), 0.01, 'paper')\n"
             "print(len(t.candidates), any('not a regular file' in str(x.message) for x in w))")
     proc = _python(code, timeout=120, NBT_ENVS_CACHE=str(fresh_cache))
     assert proc.stdout.split() == ["3", "True"]
@@ -512,17 +512,17 @@ def test_the_precompute_is_the_same_on_one_thread_or_several(monkeypatch):
     got = {}
     for threads in ("1", "3"):
         monkeypatch.setenv("NBT_ENVS_THREADS", threads)
-        tables.clear_tables()
-        t = tables.tables_for(spec, 0.01, "generated")
+        precompute.clear_tables()
+        t = precompute.tables_for(spec, 0.01, "generated")
         got[threads] = (t.travel.copy(), t.reading.copy(), [c.name for c in t.candidates])
-    tables.clear_tables()
+    precompute.clear_tables()
     np.testing.assert_array_equal(got["1"][0], got["3"][0])
     np.testing.assert_array_equal(got["1"][1], got["3"][1])
     assert got["1"][2] == got["3"][2]
     monkeypatch.setenv("NBT_ENVS_THREADS", "0")
     with pytest.raises(ValueError, match="NBT_ENVS_THREADS must be an integer >= 1, got '0'"):
-        tables.tables_for(spec, 0.01, "generated")
-    tables.clear_tables()
+        precompute.tables_for(spec, 0.01, "generated")
+    precompute.clear_tables()
 
 
 @pytest.mark.tried("inputs", "actions the dm_env face must refuse: floats, bools, strings, "
@@ -833,9 +833,9 @@ def test_a_second_thread_can_render_and_the_first_still_can():
 def test_the_cache_says_what_it_holds(fresh_cache, monkeypatch, capsys):
     from baselines.cli import main
     spec = nbt_envs.DoorHandleEnv.spec_task
-    monkeypatch.setattr(tables, "_TABLES", {})
+    monkeypatch.setattr(precompute, "_TABLES", {})
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
-    tables.tables_for(spec, 0.01, "paper")
+    precompute.tables_for(spec, 0.01, "paper")
     err = capsys.readouterr().err
     assert "nbt_envs: kept DoorHandle-v0's precompute" in err and str(fresh_cache) in err
     assert main(["cache"]) == 0
