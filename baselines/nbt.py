@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from baselines.context import DecisionContext, context_of
 from nbt_envs.envs.base import as_touch_env
+from nbt_envs.inference import InferenceModel
 from nbt_envs.information import InformationGain
 
 
 def _gamma_and_reading(base, gamma, tactile) -> tuple[float, bool]:
     """The cost weight (default: the env's ``gamma``) and whether the whole reading is
     scored (default: the task's :attr:`~nbt_envs.task.TaskSpec.exact_reading`), checked."""
-    gamma = _gamma(base, gamma)
+    gamma = _gamma(base.gamma, gamma)
     if tactile is None:
         tactile = base.spec_task.exact_reading == "whole"
     elif not isinstance(tactile, (bool, np.bool_)):
@@ -19,12 +21,12 @@ def _gamma_and_reading(base, gamma, tactile) -> tuple[float, bool]:
     return gamma, bool(tactile)
 
 
-def _gamma(base, gamma) -> float:
+def _gamma(default: float, gamma) -> float:
     if gamma is not None and not (isinstance(gamma, (int, float))
                                   and not isinstance(gamma, bool) and gamma >= 0
                                   and np.isfinite(gamma)):
         raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
-    return base.gamma if gamma is None else float(gamma)
+    return float(default) if gamma is None else float(gamma)
 
 
 SCORED = ("contact", "whole", "update")
@@ -32,7 +34,7 @@ SCORED = ("contact", "whole", "update")
 what the update delivers (sampled)."""
 
 
-def _scored(base, tactile, reading) -> str:
+def _scored(spec, tactile, reading) -> str:
     if reading is not None and reading not in SCORED:
         raise ValueError(f"reading must be one of {SCORED} or None, got {reading!r}")
     if tactile is not None and not isinstance(tactile, (bool, np.bool_)):
@@ -44,7 +46,7 @@ def _scored(base, tactile, reading) -> str:
         return reading
     if tactile is not None:
         return "whole" if tactile else "contact"
-    return base.spec_task.nbt_reading
+    return spec.nbt_reading
 
 
 class NBTAgent:
@@ -82,12 +84,33 @@ class NBTAgent:
     def __init__(self, env, seed: int | None = None, gamma: float | None = None,
                  tactile: bool | None = None, reading: str | None = None,
                  samples: int = 32, shortlist: int = 4):
+        base = as_touch_env(env)
+        self._setup(base.inference, _gamma(base.gamma, gamma), seed, tactile, reading,
+                    samples, shortlist)
+        self.env = base
+
+    @classmethod
+    def on_model(cls, model: InferenceModel, seed: int | None = None,
+                 tactile: bool | None = None, reading: str | None = None,
+                 samples: int = 32, shortlist: int = 4) -> NBTAgent:
+        """NBT on a task's model alone, without an env (a robot's agent: the model from
+        :func:`nbt_envs.precompute.inference_model`): it decides with :meth:`decide`,
+        given the belief and the step's :class:`~baselines.context.DecisionContext`, whose
+        costs carry the cost weight (``gamma`` is None here)."""
+        if not isinstance(model, InferenceModel) or model.spec is None:
+            raise ValueError("model must be a task's InferenceModel "
+                             "(nbt_envs.precompute.inference_model)")
+        agent = cls.__new__(cls)
+        agent._setup(model, None, seed, tactile, reading, samples, shortlist)
+        agent.env = None
+        return agent
+
+    def _setup(self, model, gamma, seed, tactile, reading, samples, shortlist) -> None:
         from nbt_envs._checks import check_int
 
-        base = as_touch_env(env)
-        self.env = base
-        self.gamma = _gamma(base, gamma)
-        self.reading = _scored(base, tactile, reading)
+        self.model = model
+        self.gamma = gamma
+        self.reading = _scored(model.spec, tactile, reading)
         self.tactile = self.reading != "contact"
         self.samples = check_int("samples", samples, 2, 100_000)
         self.shortlist = check_int("shortlist", shortlist, 1, 10_000)
@@ -95,14 +118,13 @@ class NBTAgent:
                                  or seed < 0):
             raise ValueError(f"seed must be an int >= 0 or None, got {seed!r}")
         self.seed = seed
-        inf = base.inference
-        self._ig = InformationGain(inf, tactile=self.reading == "whole")   # once per env
+        self._ig = InformationGain(model, tactile=self.reading == "whole")   # once per model
         if self.reading == "update":
             from nbt_envs.sampled import SampledInformationGain
-            self._whole = InformationGain(inf, tactile=True)
-            self._sampled = SampledInformationGain(inf)
-        self._scores = np.zeros(len(base.candidates))
-        self.standard_errors = np.zeros(len(base.candidates))
+            self._whole = InformationGain(model, tactile=True)
+            self._sampled = SampledInformationGain(model)
+        self._scores = np.zeros(len(model.candidates))
+        self.standard_errors = np.zeros(len(model.candidates))
 
     def reset(self) -> None:
         """Start of an episode (the agent keeps no state of its own between touches)."""
@@ -112,12 +134,18 @@ class NBTAgent:
         return self._scores.copy()
 
     def act(self, obs=None, info=None) -> int:
-        belief = self.env.belief
-        mask = self.env.action_masks()
+        """The env's next touch: :meth:`decide` on its belief and step."""
+        if self.env is None:
+            raise RuntimeError("an agent built on_model decides with decide(belief, context)")
+        return self.decide(self.env.belief, context_of(self.env, self.gamma))
+
+    def decide(self, belief, context: DecisionContext) -> int:
+        """The candidate of the highest expected information less its cost among those the
+        context allows (0 when it allows none: any step is then a flagged no-op)."""
+        mask, costs = context.mask, context.costs
         if not mask.any():
             self._scores = self._ig.scores(belief)
             return 0          # nothing is feasible: any step is a flagged no-op
-        costs = self.gamma * self.env.costs
         self._scores = self._ig.scores(belief)
         self.standard_errors = np.zeros(len(mask))
         if self.reading == "update":

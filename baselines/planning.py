@@ -47,21 +47,16 @@ import math
 
 import numpy as np
 
+from baselines.context import DecisionContext, context_of
+from nbt_envs._checks import check_int
 from nbt_envs._kernels import shifted_moments, shifted_moments_many
 from nbt_envs.envs.base import as_touch_env
-from nbt_envs.inference import MAX_BLOCKED
+from nbt_envs.inference import MAX_BLOCKED, InferenceModel
 from nbt_envs.information import InformationGain, live_rows
 
 _LN2 = math.log(2.0)
 N_STATS = 10
 """Columns of :func:`nbt_envs._kernels.shifted_moments` before the model masses."""
-
-
-def _check_int(name: str, value, lo: int, hi: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
-            or not lo <= int(value) <= hi:
-        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
-    return int(value)
 
 
 class PlannerAgent:
@@ -80,28 +75,47 @@ class PlannerAgent:
                  outcomes: int = 10, outcome_mass: float = 0.99,
                  second_width: int | None = None):
         base = as_touch_env(env)
-        self.env = base
+        self._setup(base.inference, seed, depth, width, outcomes, outcome_mass, second_width)
+        self.env, self.gamma = base, base.gamma
+
+    @classmethod
+    def on_model(cls, model: InferenceModel, seed: int | None = None, depth: int = 2,
+                 width: int | None = None, outcomes: int = 10, outcome_mass: float = 0.99,
+                 second_width: int | None = None) -> PlannerAgent:
+        """The planner on a task's model alone, without an env (the model from
+        :func:`nbt_envs.precompute.inference_model`, whose stopping rule it plans to): it
+        decides with :meth:`decide`, given the belief and the step's
+        :class:`~baselines.context.DecisionContext` (the mask, the weighted costs, the
+        touches left)."""
+        if not isinstance(model, InferenceModel) or model.spec is None:
+            raise ValueError("model must be a task's InferenceModel "
+                             "(nbt_envs.precompute.inference_model)")
+        agent = cls.__new__(cls)
+        agent._setup(model, seed, depth, width, outcomes, outcome_mass, second_width)
+        agent.env, agent.gamma = None, None
+        return agent
+
+    def _setup(self, model, seed, depth, width, outcomes, outcome_mass, second_width) -> None:
         self.seed = seed
-        K = len(base.candidates)
-        self.depth = _check_int("depth", depth, 1, 2)
-        self.width = min(6, K) if width is None else _check_int("width", width, 1, K)
-        self.outcomes = _check_int("outcomes", outcomes, 1, 10_000)
+        K = len(model.candidates)
+        self.depth = check_int("depth", depth, 1, 2)
+        self.width = min(6, K) if width is None else check_int("width", width, 1, K)
+        self.outcomes = check_int("outcomes", outcomes, 1, 10_000)
         self.second_width = (min(8, K) if second_width is None
-                             else _check_int("second_width", second_width, 1, K))
+                             else check_int("second_width", second_width, 1, K))
         if isinstance(outcome_mass, bool) or not isinstance(outcome_mass, (int, float)) \
                 or not 0 < outcome_mass <= 1:
             raise ValueError(f"outcome_mass must be a number in (0, 1], got {outcome_mass!r}")
         self.outcome_mass = float(outcome_mass)
-        model = base.inference
         self.model = model
         self._ig = InformationGain(model)
         ig = self._ig
         # P(outcome o | quantized travel q) per candidate: the step weights through Eq. 9.
         self._L = np.stack([model.step_weights(a) @ ig.M for a in range(K)])   # (K, Q, T+1)
-        par = base.spec_task.parameter
+        par = model.spec.parameter
         self._values_mm = None if par is None else 1000 * np.asarray(par.values, dtype=float)
         self._tol = None if par is None else par.tolerance_mm
-        self._accept = base.spec_task.accept_matrix().astype(float)
+        self._accept = model.spec.accept_matrix().astype(float)
         t = model.tables
         self._axes = [np.ascontiguousarray(a, dtype=float) for a in model.axes]
         self._stats = np.zeros((ig.n_bins, N_STATS + model.n_models))
@@ -135,7 +149,7 @@ class PlannerAgent:
     def _resolved_and_bits(self, Ost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per outcome row of ``Ost``: whether its posterior meets the stopping rule, and the
         bits it still wants (module docstring)."""
-        env = self.env
+        model = self.model
         P = Ost[:, 0]
         ok = P > 0
         Ps = np.where(ok, P, 1.0)
@@ -150,11 +164,12 @@ class PlannerAgent:
             centre = pm @ v
             near = np.abs(v[None, :] - centre[:, None]) <= self._tol + 1e-9
             conf = np.where(near, pm, 0.0).sum(axis=1)
-        thr2 = env.threshold ** 2
-        resolved = (np.sqrt(trace) <= env.threshold) & (conf >= env.model_threshold) & ok
+        thr2 = model.threshold ** 2
+        resolved = (np.sqrt(trace) <= model.threshold) & (conf >= model.model_threshold) & ok
         with np.errstate(divide="ignore"):
             pos = np.where(trace > thr2, 1.5 * np.log2(np.maximum(trace, 1e-300) / thr2), 0.0)
-            cls = np.where(conf < env.model_threshold, -np.log2(np.maximum(conf, 1e-300)), 0.0)
+            cls = np.where(conf < model.model_threshold, -np.log2(np.maximum(conf, 1e-300)),
+                           0.0)
         return resolved, pos + cls
 
     def _contact_ig(self, a: int, hist: np.ndarray) -> float:
@@ -221,32 +236,43 @@ class PlannerAgent:
             value += P[o] * self._second(post, mean, float(bits[o]), rate_root)
         return 1.0 + value / acc
 
-    def lookahead_values(self) -> dict[int, float]:
+    def lookahead_values(self, belief=None, context: DecisionContext | None = None
+                         ) -> dict[int, float]:
         """Q(a) (expected touches to the stopping rule; on the budget's last touch, minus
-        the probability of meeting it) of the root candidates searched at the env's current
-        belief, by candidate index."""
-        env = self.env
-        p = np.ascontiguousarray(env.belief.probs)
-        self._scores = self._ig.scores(env.belief)
-        mask = env.action_masks()
+        the probability of meeting it) of the root candidates searched, by candidate
+        index: at ``belief`` in ``context`` (default: the env's current belief and step)."""
+        if belief is None or context is None:
+            if self.env is None:
+                raise ValueError("an agent built on_model needs belief and context")
+            belief, context = self.env.belief, context_of(self.env, self.gamma)
+        p = np.ascontiguousarray(belief.probs)
+        self._scores = self._ig.scores(belief)
+        mask = context.mask
         ranked = np.argsort(-np.where(mask, self._scores, -np.inf), kind="stable")
         self._root_set = [int(a) for a in ranked[:self.width] if mask[a]]
         self._second_set = np.argsort(-self._scores, kind="stable")[:self.second_width]
-        last_touch = env.max_touches - env.steps <= 1
+        last_touch = context.touches_left <= 1
         live = live_rows(p)
         rate = float(self._scores[mask].max()) if mask.any() else 0.0
         return {a: self._root_value(a, p, live, last_touch, rate) for a in self._root_set}
 
     def act(self, obs=None, info=None) -> int:
-        env = self.env
-        mask = env.action_masks()
+        """The env's next touch: :meth:`decide` on its belief and step."""
+        if self.env is None:
+            raise RuntimeError("an agent built on_model decides with decide(belief, context)")
+        return self.decide(self.env.belief, context_of(self.env, self.gamma))
+
+    def decide(self, belief, context: DecisionContext) -> int:
+        """The root candidate of the least expected touches to the stopping rule among those
+        the context allows (0 when it allows none: any step is then a flagged no-op)."""
+        mask = context.mask
         if not mask.any():
             return 0          # nothing is feasible: any step is a flagged no-op
         if self.depth == 1:            # NBT's rule, Eq. 12
-            self._scores = self._ig.scores(env.belief)
+            self._scores = self._ig.scores(belief)
             self.last_values = {}
-            value = self._scores - env.gamma * env.costs
+            value = self._scores - context.costs
             return int(np.argmax(np.where(mask, value, -np.inf)))
-        self.last_values = self.lookahead_values()
+        self.last_values = self.lookahead_values(belief, context)
         # The least expected touches; ties to the higher IG (the root order), then index.
         return min(self._root_set, key=lambda a: (self.last_values[a], -self._scores[a], a))

@@ -273,3 +273,85 @@ def test_nbt_reading_arguments_are_checked():
         NBTAgent(env, shortlist=0)
     with pytest.raises(ValueError, match="seed must be"):
         NBTAgent(env, seed=-1)
+
+
+# --- model-based agents without an env --------------------------------------------------
+def _model_reading(model, a, m, cell):
+    """The reading the belief's own geometry predicts, noise-free, for candidate ``a`` at
+    its current aim with the object at ``cell`` of model ``m`` (no simulator)."""
+    from nbt_envs.geometry import first_contact_points, steps_from_travel
+    from nbt_envs.hand import HandModel
+    from nbt_envs.sensing import Measurement
+    cand = model.candidates[a]
+    u, P, N = first_contact_points(model.tables.prims[m], HandModel.shipped(), cand,
+                                   model.points[cell][None])
+    k = int(steps_from_travel(u, cand.T)[0])
+    if np.isfinite(u[0]) and 0 < k < cand.T:
+        return Measurement(k, True, P.reshape(1, 3), N.reshape(1, 3))
+    return Measurement(k, False, np.zeros((0, 3)), np.zeros((0, 3)))
+
+
+@pytest.mark.parametrize("which", ["nbt", "planner"])
+def test_nbt_and_the_planner_localize_the_door_on_the_model_alone(which):
+    """No env and no simulator: the task's model from the factory, readings from its own
+    geometry at a hidden cell, the agent deciding from the belief and the step's context;
+    the stopping rule is met near the truth within the budget."""
+    from baselines.context import DecisionContext
+    from baselines.planning import PlannerAgent
+    from nbt_envs import task
+    from nbt_envs.inference import BeliefConfig
+    from nbt_envs.precompute import inference_model
+    model = inference_model(task.get("door_handle"), BeliefConfig(grid_spacing=0.005))
+    agent = (NBTAgent.on_model(model, seed=0, reading="contact") if which == "nbt"
+             else PlannerAgent.on_model(model))
+    with pytest.raises(RuntimeError, match="decide"):
+        agent.act()
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        cell = int(rng.integers(model.n_cells // model.n_models))
+        belief = model.new_belief()
+        model.reaim(belief)
+        for t in range(10):
+            context = DecisionContext(model.masks(belief), np.zeros(len(model.candidates)),
+                                      10 - t)
+            a = agent.decide(belief, context)
+            assert context.mask[a]
+            if t > 0:
+                model.predict(belief)
+            model.update(belief, a, _model_reading(model, a, 0, cell))
+            model.reaim(belief)
+            if model.resolves(belief):
+                break
+        assert model.resolves(belief), (which, cell)
+        assert np.linalg.norm(belief.mean() - model.points[cell]) < 0.005
+
+
+def test_an_env_agent_decides_as_the_same_agent_on_the_env_s_model():
+    from baselines.context import context_of
+    from baselines.planning import PlannerAgent
+    env = gym.make("nbt_envs/MugCup-v0", grid_spacing=0.01, gamma=0.5).unwrapped
+    env.reset(seed=2)
+    pairs = [(NBTAgent(env, seed=1), NBTAgent.on_model(env.inference, seed=1)),
+             (PlannerAgent(env), PlannerAgent.on_model(env.inference))]
+    for _ in range(3):
+        ctx = context_of(env, 0.5)
+        assert ctx.touches_left == env.max_touches - env.steps
+        for on_env, on_model in pairs:
+            assert on_env.act() == on_model.decide(env.belief, ctx)
+        *_, term, trunc, _ = env.step(pairs[0][0].act())
+        if term or trunc:
+            break
+
+
+@pytest.mark.parametrize("bad, word", [
+    (dict(mask=np.ones(3), costs=np.zeros(3), touches_left=1), "mask"),
+    (dict(mask=np.ones(3, bool), costs=np.zeros(2), touches_left=1), "costs"),
+    (dict(mask=np.ones(3, bool), costs=[0, np.nan, 0], touches_left=1), "costs"),
+    (dict(mask=np.ones(3, bool), costs=np.zeros(3), touches_left=0), "touches_left"),
+    (dict(mask=np.ones(3, bool), costs=np.zeros(3), touches_left=True), "touches_left")])
+def test_a_bad_decision_context_is_refused_by_name(bad, word):
+    from baselines.context import DecisionContext
+    with pytest.raises(ValueError, match=word):
+        DecisionContext(**bad)
+    with pytest.raises(ValueError, match="InferenceModel"):
+        NBTAgent.on_model("a model")
