@@ -31,6 +31,7 @@ nav:
   - Design notes: design.md
   - Speed: speed.md
   - Layout: layout.md
+  - Architecture: architecture.md
   - API reference: api.md
 plugins:
   - search

@@ -10,19 +10,16 @@ import numpy as np
 
 SUCCESS_ERROR_MM = 5.0
 """Success needs the final position error of the posterior mean at most this."""
-RADIUS_TOLERANCE_MM = 1.0
-"""... and, on the screwdriver, the posterior mean radius within this of the truth."""
 
 
 def episode_success(info: dict, terminated: bool) -> bool:
     """The benchmark's success of an episode that ended with ``info``: terminated (the
     stopping rule met within the budget), the posterior mean within
-    :data:`SUCCESS_ERROR_MM` of where the object is, and the model identified (the class
-    by the task's rule; the radius within :data:`RADIUS_TOLERANCE_MM`)."""
-    radius_err = info.get("radius_error_mm")
-    identified = info["model_correct"] if radius_err is None else \
-        radius_err <= RADIUS_TOLERANCE_MM
-    return bool(terminated and info["error_mm"] <= SUCCESS_ERROR_MM and identified)
+    :data:`SUCCESS_ERROR_MM` of where the object is, and the model identified
+    (``info["model_identified"]``, by the task's own rule:
+    :meth:`nbt_envs.task.TaskSpec.identified`)."""
+    return bool(terminated and info["error_mm"] <= SUCCESS_ERROR_MM
+                and info["model_identified"])
 
 
 @dataclass

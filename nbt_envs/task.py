@@ -184,6 +184,18 @@ class TaskSpec:
             return float(pm[np.abs(v - pm @ v) <= self.parameter.tolerance_mm + 1e-9].sum())
         return float((self.accept_matrix().astype(float) @ pm).max())
 
+    def identified(self, pm, truth: int) -> bool:
+        """Whether model probabilities ``pm`` identify the true model ``truth`` by the
+        task's rule: with a ``parameter``, its posterior mean within ``tolerance_mm`` of the
+        truth's value; else :meth:`model_correct` of the :meth:`estimated_model`."""
+        import numpy as np
+
+        if self.parameter is None:
+            return self.model_correct(self.estimated_model(pm), truth)
+        values = np.array(self.parameter.values)
+        error_mm = float(1000 * abs(float(np.asarray(pm) @ values) - values[truth]))
+        return error_mm <= self.parameter.tolerance_mm
+
     def model_correct(self, estimate: int, truth: int) -> bool:
         """Whether reporting model ``estimate`` is right when the truth is ``truth``."""
         return bool(self.accept_matrix()[estimate, truth])

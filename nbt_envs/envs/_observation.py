@@ -87,6 +87,7 @@ def info(belief, spec, true_model: int, true_position: np.ndarray, touches: int,
         estimate[name] = value
         true_state[name] = values[true_model]
         out[f"{name}_error_mm"] = float(1000 * abs(value - values[true_model]))
+    out["model_identified"] = spec.identified(pm, true_model)
     if ended:
         out["is_success"] = episode_success(out, terminated)
     return out

@@ -84,8 +84,8 @@ class ScrewdriverEnv(TouchEnv):
     ## Arguments
     As ``DoorHandle-v0``: ``alpha``, ``beta``, ``sigma_p``, ``sigma_n``, ``grid_spacing``,
     ``max_touches``, ``gamma``, ``action_set``, ``render_mode``, ``threshold``,
-    ``model_threshold``, ``max_memory_gb``, ``physics``, ``diffusion``
-    (default (0.05, 0.45, 0.05) mm
+    ``model_threshold``, ``max_memory_gb``, ``physics``, ``path_share``, ``diffusion``
+    (default :data:`DIFFUSION`, (0.01, 0.15, 0.01) mm
     per touch: the screwdriver rolls when pushed sideways, and this is its measured RMS
     displacement per touch). ``info`` adds ``radius_error_mm`` and
     ``estimate["radius"]``
