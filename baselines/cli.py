@@ -521,6 +521,13 @@ def _share(text: str) -> float:
     return v
 
 
+def _action_set_argument(p, note: str = "") -> None:
+    from nbt_envs.tables import ACTION_SETS
+    p.add_argument("--action-set", choices=list(ACTION_SETS), default=ACTION_SETS[0],
+                   help="the candidates: generated from the model's normals, or the paper's "
+                        f"3{note}")
+
+
 def _path_share_argument(p) -> None:
     p.add_argument("--path-share", type=_share, default=None, metavar="SHARE",
                    help="also mask a candidate whose path meets something it does not aim "
@@ -742,8 +749,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--episodes", type=_positive_int, default=50, help="episodes to run")
     r.add_argument("--seed", type=_seed, default=0,
                    help="first episode's seed (episode i is reset with seed + i)")
-    r.add_argument("--action-set", choices=["generated", "paper"], default="generated",
-                   help="the candidates: generated from the model's normals, or the paper's 3")
+    _action_set_argument(r)
     r.add_argument("--max-touches", type=_positive_int, default=None,
                    help="touch budget per episode (default: the task's)")
     r.add_argument("--continuous", action="store_true",
@@ -773,8 +779,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="training steps (default: the shipped budget, n_timesteps in the "
                         "algorithm's RL Zoo file)")
     t.add_argument("--seed", type=_seed, default=0, help="training seed")
-    t.add_argument("--action-set", choices=["generated", "paper"], default="generated",
-                   help="the candidates: generated from the model's normals, or the paper's 3")
+    _action_set_argument(t)
     t.add_argument("--out", help="output folder (default results/train-<algo>-<env>)")
     t.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                    help="train as a Ray task on the cluster at ADDRESS (a local Ray when no "
@@ -808,8 +813,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "--continuous, of those of the continuous touches)")
     c.add_argument("--tasks", nargs="+", type=_env_id, default=None,
                    help="tasks to run (default: every benchmark task)")
-    c.add_argument("--action-set", choices=["generated", "paper"], default="generated",
-                   help="the candidates (the learned comparators need the generated ones)")
+    _action_set_argument(c, " (the learned comparators need the generated ones)")
     _reading_arguments(c)
     c.add_argument("--no-reaim", action="store_true",
                    help="keep the candidates aimed at the prior's mean (the env's "

@@ -121,8 +121,9 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                          "action_set or reaim")
     tasks = list(task_ids()) if tasks is None else _subset(
         "tasks", [task.get(t).id for t in tasks], task_ids())
-    if action_set not in ("generated", "paper"):
-        raise ValueError(f"action_set must be 'generated' or 'paper', got {action_set!r}")
+    from nbt_envs.tables import ACTION_SETS
+    if action_set not in ACTION_SETS:
+        raise ValueError(f"action_set must be one of {ACTION_SETS}, got {action_set!r}")
     from baselines.agents import READINGS
     if reading not in READINGS:
         raise ValueError(f"reading must be one of {READINGS}, got {reading!r}")
