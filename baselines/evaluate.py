@@ -127,11 +127,25 @@ def reference_episodes(tasks, seeds) -> list[EpisodeMetrics]:
     return [EpisodeMetrics(**r) for r in rows if r["env"] in names and r["seed"] in want]
 
 
+def cpu_class() -> str:
+    """What decides how this machine rounds the same float computation: the machine, and
+    the CPU features numpy dispatches its kernels on (OpenBLAS picks its kernels by the same
+    features). Two machines of one class give the reference's episodes bit for bit; on
+    another, the last bits differ, and a touch of a free object or a near-tie between two
+    candidates can make an episode diverge."""
+    import platform
+
+    import numpy as np
+    features = getattr(np._core._multiarray_umath, "__cpu_features__", {})
+    return f"{platform.machine()}: " + " ".join(sorted(k for k, v in features.items() if v))
+
+
 def write_reference(folder: str | Path, episodes: list[EpisodeMetrics], meta: dict) -> list:
     """Write the shipped reference (``nbt-bench compare --reference``): every episode of
-    the run and the protocol it ran on."""
+    the run and the protocol it ran on, with the :func:`cpu_class` that ran it."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    meta = {**meta, "cpu_class": cpu_class()}
     rows = [vars(e) for e in episodes]
     (folder / "episodes.json").write_text(json.dumps(rows, separators=(",", ":")) + "\n")
     (folder / "protocol.json").write_text(json.dumps(meta, indent=1) + "\n")

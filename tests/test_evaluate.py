@@ -96,6 +96,12 @@ def test_the_reference_is_what_the_shipped_agents_do_now():
     ref = {(e.env, e.agent, e.seed): e for e in ev.reference_episodes(ids, range(30))}
     assert len(ref) == 30 * len(ids) * len(meta["agents"])
     jobs = [(t, "nbt") for t in ids] + [(DOOR, "random"), (DOOR, "planner"), (DOOR, "ppo")]
+    if meta.get("cpu_class") != ev.cpu_class():
+        # Another CPU class rounds the last bits differently, and the screwdriver's rolling,
+        # the mug's rocking and a near-tie between two candidates amplify it: there only
+        # the door's episodes of this test are compared (they meet none: checked with
+        # numpy's and OpenBLAS's AVX-512 kernels off; the planner's seed 5 does).
+        jobs = [(t, n) for t, n in jobs if t == DOOR]
     for env_id, name in jobs:
         env = gym.make(env_id)
         model = None
