@@ -253,11 +253,22 @@ def test_nbt_on_the_update_takes_the_best_sampled_of_its_shortlist():
     assert agent.act() == a and np.array_equal(agent.scores(), s)
     again = NBTAgent(env, reading="update", samples=8, shortlist=2, seed=7)
     assert again.act() == a
-    import zlib
-    key = [7, zlib.crc32(np.ascontiguousarray(env.belief.probs).view(np.uint8))]
+    from baselines.nbt import belief_checksum
+    key = [7, belief_checksum(env.belief.probs)]
     got = SampledInformationGain(env.inference).estimate(env.belief, a, 8,
                                                          np.random.default_rng(key))
     assert s[a] == got[0]
+
+
+def test_the_belief_checksum_ignores_the_last_bits_of_the_floats():
+    # What another CPU's BLAS changes (relative 1e-15) leaves the draws alone; a belief
+    # that differs by more does not.
+    from baselines.nbt import belief_checksum
+    p = np.random.default_rng(0).dirichlet(np.ones(5000))
+    assert belief_checksum(p) == belief_checksum(p * (1 + 1e-15))
+    q = p.copy()
+    q[[10, 20]] += [1e-6, -1e-6]
+    assert belief_checksum(q) != belief_checksum(p)
 
 
 def test_nbt_reading_arguments_are_checked():
