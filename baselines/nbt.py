@@ -62,7 +62,7 @@ class NBTAgent:
     * ``"whole"``: the stop and the tactile reading's class, as the belief's geometry
       predicts it noise-free (paper Eq. 8). The classes can be sharper than the update
       resolves, so this IG can promise what the update does not deliver (on the
-      screwdriver 0.74 of it; ``nbt-bench diagnose calibration``);
+      screwdriver 0.73 of it; ``nbt-bench diagnose calibration``);
     * ``"update"``: what the env's update delivers in expectation, the stop and the
       reading as the update scores it (:class:`nbt_envs.sampled.SampledInformationGain`,
       ``samples`` readings per candidate). Sampling every candidate would cost seconds,

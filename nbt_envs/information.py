@@ -30,9 +30,10 @@ so the IG needs the belief's joint histogram over (q, f) instead: the same one p
 classes are as sharp as the geometry, which can be sharper than the belief's tactile
 update resolves (a feature thinner than about 2 sigma_p): on the screwdriver the
 whole-reading IG promises radius information from the blade tip's edges that the update
-never realizes (``nbt-bench diagnose calibration``: 0.74 of the promised bits arrive, 0.36
-of the radius's), which is why NBT's default there is the contact IG (README); on the
-door and the mug the whole reading's IG is the default, and it delivers within 15%.
+never realizes (``nbt-bench diagnose calibration``: 0.73 of the promised bits arrive, 0.35
+of the radius's), which is why NBT's default rescores its shortlist by what the update
+delivers (:class:`nbt_envs.sampled.SampledInformationGain`); on the door, the mug and
+the yaw the whole reading's IG delivers within 7%.
 
 Everything is computed on the belief's own model (:class:`nbt_envs.inference.
 InferenceModel`), never on the simulation. :func:`reference_information_gain` is the
