@@ -136,10 +136,8 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
         raise ValueError("the learned comparators are trained with re-aimed candidates: "
                          "leave them out of agents with reaim=False")
     if path_share is not None:
-        if isinstance(path_share, bool) or not isinstance(path_share, (int, float)) \
-                or not 0.0 <= path_share <= 1.0:
-            raise ValueError(f"path_share must be None or a number in [0, 1], got "
-                             f"{path_share!r}")
+        from nbt_envs._checks import check_number
+        path_share = check_number("path_share", path_share, 0.0, 1.0)
         if continuous or any(a in LEARNED for a in agents):
             raise ValueError("path_share masks the discrete candidates of the agents that "
                              "read the masks as they are: leave out continuous and the "

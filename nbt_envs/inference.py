@@ -155,9 +155,6 @@ class InferenceModel:
             config.diffusion if config.diffusion is not None
             else check_diffusion(spec.diffusion, tables.spacing))
         self.diffusion_shares = tuple(diffusion_share(d, tables.spacing) for d in self.diffusion)
-        self.threshold = None if config is None else config.threshold
-        self.model_threshold = None if config is None else config.model_threshold
-        self.path_share = None if config is None else config.path_share
         self._paths = None if self.path_share is None else path_flags(tables)
         self.tables = tables
         self.measurement = measurement
@@ -173,6 +170,14 @@ class InferenceModel:
         self._travel = None                # the re-aimed tables, materialized on demand
         self._readings = None
         self.shifts = np.zeros((K, 3), dtype=np.int64)
+
+    threshold = property(lambda self: None if self.config is None else self.config.threshold,
+                         doc="The position std (m) of the stopping rule (None: a bare model).")
+    model_threshold = property(
+        lambda self: None if self.config is None else self.config.model_threshold,
+        doc="The model confidence of the stopping rule (None: a bare model).")
+    path_share = property(lambda self: None if self.config is None else self.config.path_share,
+                          doc="Path pruning's share of the belief (None: off).")
 
     # --- the prediction step (Eq. 1) and the stopping rule ------------------------------------
     def predict(self, belief: Belief) -> None:

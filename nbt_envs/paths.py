@@ -34,6 +34,7 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco
 import numpy as np
 
+from nbt_envs._checks import check_number
 from nbt_envs._kernels import shifted_run_sums
 from nbt_envs.actions import TouchAction
 from nbt_envs.geometry import Primitive, first_contact_travel
@@ -127,9 +128,7 @@ class PathFlags:
     def clear(self, probs: np.ndarray, offsets: np.ndarray, share: float) -> np.ndarray:
         """Bool (K,): the candidates whose :meth:`mass` is at most ``share`` of the belief
         (within :data:`ROUNDING`)."""
-        if isinstance(share, bool) or not isinstance(share, (int, float)) \
-                or not 0.0 <= float(share) <= 1.0:
-            raise ValueError(f"share must be a number in [0, 1], got {share!r}")
+        share = check_number("share", share, 0.0, 1.0)
         return self.mass(probs, offsets) <= share + ROUNDING
 
 
