@@ -29,8 +29,8 @@ from baselines.agents import (
     LEARNED,
     make_agent,
 )
+from baselines.agents.learned import LOADABLE, TRAINABLE
 from baselines.io import StagedOutput, check_writable_file, write_file_atomically
-from baselines.rl import LOADABLE, TRAINABLE
 
 
 class _Help(argparse.HelpFormatter):
@@ -143,7 +143,7 @@ def cmd_cache(args) -> int:
     """List the precompute's disk cache (where, what, how much of the cap), or clear it."""
     import datetime
 
-    from nbt_envs import _cache
+    from nbt_envs.model import _cache
 
     where = _cache.cache_dir()
     if where is None:
@@ -167,8 +167,8 @@ def cmd_cache(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from baselines import bench
-    from nbt_envs import task
+    from baselines.jobs import bench
+    from nbt_envs.envs import task
 
     _check_record(args)
     if args.json:
@@ -213,7 +213,7 @@ def cmd_bench(args) -> int:
         rows = bench.bench_scenes()
         cols = [("composer", "composition", ""), ("ms_per_variant", "ms", ".1f")]
     goals = bench.against_targets(args.what, rows)
-    extra = [("Against the speed targets (baselines.bench.TARGETS):",
+    extra = [("Against the speed targets (baselines.jobs.bench.TARGETS):",
               _table(goals, [("row", "for", ""), ("metric", "metric", ""),
                              ("measured", "measured", ".2f"), ("target", "target", ".2f"),
                              ("verdict", "verdict", "")]))] if goals else []
@@ -221,7 +221,7 @@ def cmd_bench(args) -> int:
 
 
 def _env_id(text: str) -> str:
-    from nbt_envs import task
+    from nbt_envs.envs import task
 
     try:
         return task.get(text).id
@@ -231,7 +231,7 @@ def _env_id(text: str) -> str:
 
 
 def cmd_train(args) -> int:
-    from baselines.rl import train
+    from baselines.jobs.train import train
 
     out = StagedOutput(args.out or f"results/train-{args.algo}-{args.env.split('/')[1]}")
     with out as folder:
@@ -239,7 +239,7 @@ def cmd_train(args) -> int:
             res = train(args.algo, args.env, args.steps, args.seed, folder,
                         action_set=args.action_set)
         else:
-            from baselines.rl import train_on_ray
+            from baselines.jobs.train import train_on_ray
             res = train_on_ray(args.ray, args.algo, args.env, args.steps, args.seed, folder,
                                action_set=args.action_set)
     curve = res["curve"]
@@ -251,7 +251,7 @@ def cmd_train(args) -> int:
               f"{np.mean([c['touches'] for c in tail]):.2f}")
     p = res["record"]["plateau"]
     if p is not None:
-        from baselines.rl import verdict as _verdict
+        from baselines.jobs.train import verdict as _verdict
         verdict = _verdict(p)
         print(f"learning curve: last 20% of steps vs the 20% before: reward "
               f"{p['difference']:+.3f} bits [{p['ci95_low']:+.3f}, {p['ci95_high']:+.3f}] "
@@ -318,7 +318,7 @@ def _run_into(args, out: Path) -> None:
     from tqdm import tqdm
 
     from baselines.io import write_csv
-    from nbt_envs.metrics import run_episode, summarize
+    from nbt_envs.envs.metrics import run_episode, summarize
 
     kwargs = {} if args.max_touches is None else {"max_touches": args.max_touches}
     if args.no_reaim:
@@ -347,7 +347,7 @@ def _run_into(args, out: Path) -> None:
     model = args.model
     if model is None and name in (*LEARNED, *CONTINUOUS_LEARNED):
         # The shipped comparator (trained on the generated candidates, default settings).
-        from baselines.compare import model_path
+        from baselines.jobs.compare import model_path
         if args.action_set != "generated":
             raise ValueError(f"agent {args.agent!r} needs --model PATH: the shipped models "
                              "are for the generated action set")
@@ -391,7 +391,7 @@ def cmd_figures(args) -> int:
         raise ValueError("figures need matplotlib: pip install \".[plots]\"") from None
     from tqdm import tqdm
 
-    from baselines.figures import make_figures, tables
+    from baselines.jobs.figures import make_figures, tables
 
     _check_record(args)
     staged = StagedOutput(args.out)
@@ -411,7 +411,7 @@ def cmd_figures(args) -> int:
 def cmd_compare(args) -> int:
     from tqdm import tqdm
 
-    from baselines import compare as cmp
+    from baselines.jobs import compare as cmp
 
     _check_record(args)
     episodes = args.episodes if args.episodes is not None else (3 if args.quick else 30)
@@ -466,7 +466,7 @@ def cmd_compare(args) -> int:
 
 def _write_reference(args, res) -> None:
     from baselines import record
-    from baselines.evaluate import budgets, protocol_fields, write_reference
+    from baselines.jobs.evaluate import budgets, protocol_fields, write_reference
 
     meta = {**protocol_fields(budgets(res["tasks"]), res["episodes_n"], args.seed),
             "commit": record.commit(), "command": "nbt-bench " + " ".join(args.argv),
@@ -483,9 +483,10 @@ def _plan(agents, tasks, episodes: int, workers: int, action_set: str, ray,
     tasks whose precompute comes first, and how long the compare record's run took."""
     import inspect
 
-    from baselines.evaluate import protocol
-    from nbt_envs import precompute, task
+    from baselines.jobs.evaluate import protocol
+    from nbt_envs.envs import task
     from nbt_envs.envs.base import TouchEnv
+    from nbt_envs.model import precompute
 
     spacing = inspect.signature(TouchEnv.__init__).parameters["grid_spacing"].default
     jobs = len(agents) * len(tasks)
@@ -522,7 +523,7 @@ def _share(text: str) -> float:
 
 
 def _action_set_argument(p, note: str = "") -> None:
-    from nbt_envs.tables import ACTION_SETS
+    from nbt_envs.model.tables import ACTION_SETS
     p.add_argument("--action-set", choices=list(ACTION_SETS), default=ACTION_SETS[0],
                    help="the candidates: generated from the model's normals, or the paper's "
                         f"3{note}")
@@ -540,7 +541,7 @@ def _check_reference(args, episodes: int, max_touches) -> None:
     # The reference is the protocol's run: every agent and task at their defaults.
     if args.reference is None:
         return
-    from baselines.evaluate import PROTOCOL_EPISODES, PROTOCOL_SEED
+    from baselines.jobs.evaluate import PROTOCOL_EPISODES, PROTOCOL_SEED
     off = [flag for flag, bad in (
         ("--episodes", episodes != PROTOCOL_EPISODES), ("--seed", args.seed != PROTOCOL_SEED),
         ("--quick / --max-touches", max_touches is not None), ("--train", args.train),
@@ -557,8 +558,8 @@ def _check_reference(args, episodes: int, max_touches) -> None:
 def cmd_evaluate(args) -> int:
     from tqdm import tqdm
 
-    from baselines import compare as cmp
-    from baselines import evaluate as ev
+    from baselines.jobs import compare as cmp
+    from baselines.jobs import evaluate as ev
 
     _check_record(args)
     if (args.agent is None) == (args.model is None):
@@ -600,13 +601,13 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from baselines import sweep
-    from nbt_envs import task
+    from baselines.jobs import sweep
+    from nbt_envs.envs import task
 
     envs = args.envs or [t.id for t in task.benchmark_tasks()]
     if args.reevaluate:
         bar, tick = _progress(len(args.algos) * len(envs), "reevaluate", unit="model")
-        from baselines.compare import reevaluate_shipped
+        from baselines.jobs.compare import reevaluate_shipped
         rows = reevaluate_shipped(args.reevaluate, envs, args.algos, progress=tick)
         bar.close()
         print(f"re-recorded the evaluation of {len(rows)} shipped models in {args.reevaluate}")
@@ -641,7 +642,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_diagnose(args) -> int:
-    from baselines import diagnose
+    from baselines.jobs import diagnose
 
     _check_record(args)
     if args.json:
@@ -651,7 +652,7 @@ def cmd_diagnose(args) -> int:
     n = args.n or {"tactile": 400, "truth": 50, "motion": 30, "calibration": 50,
                    "physics": 1000}[args.what]
     desc = "touches" if args.what in ("tactile", "physics") else "episodes"
-    from baselines.calibration import KINDS
+    from baselines.jobs.calibration import KINDS
     per_task = {"motion": 2 * n, "calibration": len(KINDS) * n}.get(args.what, n)
     staged = StagedOutput(args.out or "results/calibration") \
         if args.what == "calibration" else None
@@ -722,7 +723,7 @@ def _reading(args) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from nbt_envs import task
+    from nbt_envs.envs import task
 
     ids = ", ".join(t.env_id for t in task.tasks())
     parser = _Parser(prog="nbt-bench", description="nbt-envs benchmark tools")

@@ -10,8 +10,8 @@ import gymnasium as gym
 import numpy as np
 
 import nbt_envs  # noqa: F401  (registers the ids)
-from nbt_envs.paths import path_flags
-from nbt_envs.task import benchmark_tasks
+from nbt_envs.envs.task import benchmark_tasks
+from nbt_envs.model.paths import path_flags
 
 SHARES = (0.01, 0.1, 0.5)
 

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 import nbt_envs  # noqa: F401  (registers the ids)
-from baselines.nbt import NBTAgent
+from baselines.agents.nbt import NBTAgent
 
 
 def main(path: str) -> None:

@@ -1,42 +1,48 @@
 """nbt-envs: MuJoCo benchmark environments for Next Best Touch.
 
-The physics: :mod:`~nbt_envs.scenes` (build the MJCF scenes), :mod:`~nbt_envs.hand`
-(the hand's surfaces, geometry and drive), :mod:`~nbt_envs.touch` (touching actions
-executed as guarded moves). The inference: :mod:`~nbt_envs.actions` (touching actions
-as data), :mod:`~nbt_envs.candidates` (the generated set), :mod:`~nbt_envs.geometry`
-(the belief's own object model), :mod:`~nbt_envs.sensing` (measurement and noise
-models), :mod:`~nbt_envs.belief` (histogram filter), :mod:`~nbt_envs.inference` (the
-belief's model of a task: grid, tables, masks, update), :mod:`~nbt_envs.information`
-(expected information gain). The tasks: :mod:`~nbt_envs.task` (the registry),
-:mod:`~nbt_envs.envs` (the Gymnasium envs, registered on import:
-``gym.make("nbt_envs/DoorHandle-v0")``), :mod:`~nbt_envs.wrappers`, :mod:`~nbt_envs.metrics`.
+Four folders, and only readings cross between the simulator and the agent's model:
+
+- :mod:`nbt_envs.world`: what the world is, which both sides read: the MJCF scenes, the
+  hand's surfaces and geometry, a touch as data (:class:`TouchAction`).
+- :mod:`nbt_envs.sim`: the simulator: the hand driven along a touch as a guarded move in
+  MuJoCo, and its readings (:class:`Toucher`, :class:`TouchReading`).
+- :mod:`nbt_envs.model`: the agent's own model, built from the same MJCF: geometry,
+  sensor model, tables, candidates, the histogram filter, the information gains. It never
+  imports the simulator, the envs or Gymnasium.
+- :mod:`nbt_envs.envs`: where the two meet: the Gymnasium envs (registered on import:
+  ``gym.make("nbt_envs/DoorHandle-v0")``), the task registry, the dm_env suite, the
+  wrappers and the metrics.
+
+The flat layout's module paths (``nbt_envs.geometry``, ...) still import, with a
+:class:`DeprecationWarning` (:mod:`nbt_envs._moved`).
 """
 
 import importlib
 
-from nbt_envs import _gym_fixes
+from nbt_envs import _gym_fixes, _moved
 from nbt_envs.envs import SHIPPED
 
 _gym_fixes.apply()                      # Gymnasium's checker after a refused first reset
+_moved.install("nbt_envs")              # the flat layout's module paths keep importing
 
 for _name in SHIPPED:                   # registers them, in the benchmark's order
     importlib.import_module(f"nbt_envs.envs.{_name}")
 
-from nbt_envs.actions import TouchAction  # noqa: E402
 from nbt_envs.envs.door_handle import DoorHandleEnv  # noqa: E402
 from nbt_envs.envs.mug_cup import MugCupEnv  # noqa: E402
 from nbt_envs.envs.mug_cup_yaw import MugCupYawEnv  # noqa: E402
 from nbt_envs.envs.screwdriver import RADIUS_RANGE, ScrewdriverEnv  # noqa: E402
-from nbt_envs.hand import SURFACES  # noqa: E402
-from nbt_envs.scenes import SCENES, Scene, build_model, load_model  # noqa: E402
-from nbt_envs.sensing import SensorNoise  # noqa: E402
-from nbt_envs.task import TaskSpec, env_ids  # noqa: E402
-from nbt_envs.touch import TouchConfig, Toucher, TouchReading, execute_touch  # noqa: E402
+from nbt_envs.envs.task import TaskSpec, env_ids  # noqa: E402
+from nbt_envs.sim.touch import TouchConfig, Toucher, TouchReading, execute_touch  # noqa: E402
+from nbt_envs.world.actions import TouchAction  # noqa: E402
+from nbt_envs.world.hand import SURFACES  # noqa: E402
+from nbt_envs.world.scenes import SCENES, Scene, build_model, load_model  # noqa: E402
+from nbt_envs.world.sensors import SensorNoise  # noqa: E402
 
 __version__ = "0.1.0"
 
 ENV_IDS: tuple[str, ...] = env_ids()
-"""The ids of the shipped tasks (``nbt_envs.task.env_ids()`` also lists tasks registered
+"""The ids of the shipped tasks (``nbt_envs.envs.task.env_ids()`` also lists tasks registered
 later)."""
 
 __all__ = [

@@ -7,8 +7,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 import numpy as np
 
-from nbt_envs.actions import TouchAction, level_roll
-from nbt_envs.hand import HandModel, orientation_for
+from nbt_envs.world.actions import TouchAction, level_roll
+from nbt_envs.world.hand import HandModel, orientation_for
 
 
 def surface_distance(model, data, geom, point):

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 import nbt_envs
-from baselines.nbt import NBTAgent
-from baselines.simple import RandomAgent, ScriptedAgent
-from nbt_envs.information import reference_information_gain
-from nbt_envs.metrics import run_episode
+from baselines.agents.nbt import NBTAgent
+from baselines.agents.simple import RandomAgent, ScriptedAgent
+from nbt_envs.envs.metrics import run_episode
+from nbt_envs.model.information import reference_information_gain
 
 
 @pytest.mark.parametrize("env_id", nbt_envs.ENV_IDS)
@@ -40,7 +40,7 @@ def test_nbt_scores_the_tasks_reading_unless_told():
     import dataclasses
 
     from baselines.agents import make_agent
-    from nbt_envs import task
+    from nbt_envs.envs import task
 
     for env_id, whole in (("nbt_envs/MugCup-v0", True), ("nbt_envs/Screwdriver-v0", False)):
         env = gym.make(env_id, action_set="paper")
@@ -86,7 +86,7 @@ def test_scripted_agent_follows_its_probe_sequence():
     env = gym.make("nbt_envs/DoorHandle-v0").unwrapped
     env.reset(seed=0)
     agent = ScriptedAgent(env)
-    for want in nbt_envs.task.get("door_handle").probes:
+    for want in nbt_envs.envs.task.get("door_handle").probes:
         a = agent.act()
         w = np.asarray(want, float) / np.linalg.norm(want)
         allowed = np.flatnonzero(env.action_masks())
@@ -99,7 +99,8 @@ def test_scripted_agent_follows_its_probe_sequence():
 @pytest.mark.parametrize("algo", ["ppo", "dqn", "maskable_ppo", "recurrent_ppo"])
 def test_a_short_training_saves_a_model_that_loads_and_evaluates(algo, tmp_path):
     pytest.importorskip("sb3_contrib")
-    from baselines.rl import RLAgent, train
+    from baselines.agents.learned import RLAgent
+    from baselines.jobs.train import train
     res = train(algo, "nbt_envs/DoorHandle-v0", 200, 0, tmp_path, progress=False,
                 action_set="paper", max_touches=3, validation_episodes=2, evaluations=2)
     assert (tmp_path / "model.zip").is_file() and (tmp_path / "learning_curve.csv").is_file()
@@ -119,7 +120,8 @@ def test_a_continuous_learner_trains_on_the_box_and_loads_weights_only(algo, tmp
     # SAC, TQC and CrossQ learn on the continuous touches (make_env makes the env so); the
     # weights-only loader acts as Stable-Baselines3's own loader does.
     pytest.importorskip("sb3_contrib")
-    from baselines.rl import RLAgent, make_env, train
+    from baselines.agents.learned import RLAgent
+    from baselines.jobs.train import make_env, train
     res = train(algo, "nbt_envs/DoorHandle-v0", 120, 0, tmp_path, progress=False,
                 max_touches=3, validation_episodes=2, evaluations=2)
     assert res["record"]["env_kwargs"] == {"max_touches": 3, "continuous": True}
@@ -149,7 +151,7 @@ def test_training_record_and_plateau_verdicts(tmp_path):
     pytest.importorskip("sb3_contrib")
     import json
 
-    from baselines.rl import config, plateau, train, verdict
+    from baselines.jobs.train import config, plateau, train, verdict
     from baselines.zoo import TRAINER_KEYS
     train("ppo", "nbt_envs/DoorHandle-v0", 200, 0, tmp_path, progress=False,
           action_set="paper", max_touches=3, validation_episodes=2, evaluations=2)
@@ -192,7 +194,7 @@ def test_training_as_a_ray_task_trains_the_same_policy(tmp_path):
 
     import torch
 
-    from baselines.rl import train, train_on_ray
+    from baselines.jobs.train import train, train_on_ray
 
     def weights(path):
         blob = zipfile.ZipFile(path).read("policy.pth")
@@ -227,8 +229,8 @@ def test_random_agent_is_uniform_over_the_unmasked_and_seeded():
 
 
 def test_nbt_on_the_update_takes_the_best_sampled_of_its_shortlist():
-    from nbt_envs.information import InformationGain
-    from nbt_envs.sampled import SampledInformationGain
+    from nbt_envs.model.information import InformationGain
+    from nbt_envs.model.sampled import SampledInformationGain
 
     env = gym.make("nbt_envs/DoorHandle-v0", grid_spacing=0.005).unwrapped
     env.reset(seed=2)
@@ -253,7 +255,7 @@ def test_nbt_on_the_update_takes_the_best_sampled_of_its_shortlist():
     assert agent.act() == a and np.array_equal(agent.scores(), s)
     again = NBTAgent(env, reading="update", samples=8, shortlist=2, seed=7)
     assert again.act() == a
-    from baselines.nbt import belief_checksum
+    from baselines.agents.nbt import belief_checksum
     key = [7, belief_checksum(env.belief.probs)]
     got = SampledInformationGain(env.inference).estimate(env.belief, a, 8,
                                                          np.random.default_rng(key))
@@ -263,7 +265,7 @@ def test_nbt_on_the_update_takes_the_best_sampled_of_its_shortlist():
 def test_the_belief_checksum_ignores_the_last_bits_of_the_floats():
     # What another CPU's BLAS changes (relative 1e-15) leaves the draws alone; a belief
     # that differs by more does not.
-    from baselines.nbt import belief_checksum
+    from baselines.agents.nbt import belief_checksum
     p = np.random.default_rng(0).dirichlet(np.ones(5000))
     assert belief_checksum(p) == belief_checksum(p * (1 + 1e-15))
     q = p.copy()
@@ -290,9 +292,9 @@ def test_nbt_reading_arguments_are_checked():
 def _model_reading(model, a, m, cell):
     """The reading the belief's own geometry predicts, noise-free, for candidate ``a`` at
     its current aim with the object at ``cell`` of model ``m`` (no simulator)."""
-    from nbt_envs.geometry import first_contact_points, steps_from_travel
-    from nbt_envs.hand import HandModel
-    from nbt_envs.sensing import Measurement
+    from nbt_envs.model.geometry import first_contact_points, steps_from_travel
+    from nbt_envs.world.hand import HandModel
+    from nbt_envs.world.sensors import Measurement
     cand = model.candidates[a]
     u, P, N = first_contact_points(model.tables.prims[m], HandModel.shipped(), cand,
                                    model.points[cell][None])
@@ -307,11 +309,11 @@ def test_nbt_and_the_planner_localize_the_door_on_the_model_alone(which):
     """No env and no simulator: the task's model from the factory, readings from its own
     geometry at a hidden cell, the agent deciding from the belief and the step's context;
     the stopping rule is met near the truth within the budget."""
-    from baselines.context import DecisionContext
-    from baselines.planning import PlannerAgent
-    from nbt_envs import task
-    from nbt_envs.inference import BeliefConfig
-    from nbt_envs.precompute import inference_model
+    from baselines.agents.context import DecisionContext
+    from baselines.agents.planning import PlannerAgent
+    from nbt_envs.envs import task
+    from nbt_envs.model.inference import BeliefConfig
+    from nbt_envs.model.precompute import inference_model
     model = inference_model(task.get("door_handle"), BeliefConfig(grid_spacing=0.005))
     agent = (NBTAgent.on_model(model, seed=0, reading="contact") if which == "nbt"
              else PlannerAgent.on_model(model))
@@ -338,8 +340,8 @@ def test_nbt_and_the_planner_localize_the_door_on_the_model_alone(which):
 
 
 def test_an_env_agent_decides_as_the_same_agent_on_the_env_s_model():
-    from baselines.context import context_of
-    from baselines.planning import PlannerAgent
+    from baselines.agents.context import context_of
+    from baselines.agents.planning import PlannerAgent
     env = gym.make("nbt_envs/MugCup-v0", grid_spacing=0.01, gamma=0.5).unwrapped
     env.reset(seed=2)
     pairs = [(NBTAgent(env, seed=1), NBTAgent.on_model(env.inference, seed=1)),
@@ -361,7 +363,7 @@ def test_an_env_agent_decides_as_the_same_agent_on_the_env_s_model():
     (dict(mask=np.ones(3, bool), costs=np.zeros(3), touches_left=0), "touches_left"),
     (dict(mask=np.ones(3, bool), costs=np.zeros(3), touches_left=True), "touches_left")])
 def test_a_bad_decision_context_is_refused_by_name(bad, word):
-    from baselines.context import DecisionContext
+    from baselines.agents.context import DecisionContext
     with pytest.raises(ValueError, match=word):
         DecisionContext(**bad)
     with pytest.raises(ValueError, match="InferenceModel"):

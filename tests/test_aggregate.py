@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("rliable")
 
-from baselines import aggregate as agg
+from baselines.jobs import aggregate as agg
 
 
 def _episodes(rng, agents, tasks, runs):

@@ -1,6 +1,7 @@
 """The package's shape: no import cycles, inference apart from the simulator, a thin env."""
 
 import ast
+import sys
 from pathlib import Path
 
 import pytest
@@ -74,15 +75,27 @@ def _closure(m: str) -> set[str]:
     return seen - {m}
 
 
-@pytest.mark.parametrize("module", ["nbt_envs.belief", "nbt_envs.information",
-                                    "nbt_envs.geometry", "nbt_envs.sensing",
-                                    "nbt_envs.inference", "nbt_envs.sampled",
-                                    "nbt_envs.tables", "nbt_envs.paths"])
-def test_the_inference_side_never_reaches_the_simulator_or_gymnasium(module):
+PLUMBING = {"nbt_envs._checks", "nbt_envs._jit"}
+"""The package's helpers any folder may use (argument checks, the numba switch)."""
+FOLDERS = {
+    "nbt_envs.world": {"nbt_envs.world"},
+    "nbt_envs.sim": {"nbt_envs.sim", "nbt_envs.world"},
+    "nbt_envs.model": {"nbt_envs.model", "nbt_envs.world"},
+}
+"""What each folder's modules may reach (at any depth, besides the plumbing): the world's
+description reaches nothing else; the simulator the world; the agent's model the world,
+never the simulator, the envs, the package's root (which registers the envs) or Gymnasium."""
+
+
+def _folder(m: str) -> str:
+    return ".".join(m.split(".")[:2])
+
+
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if _folder(m) in FOLDERS))
+def test_each_folder_reaches_only_what_it_may(module):
+    allowed = FOLDERS[_folder(module)]
     reached = _closure(module)
-    banned = {m for m in reached if m.startswith("nbt_envs.envs") or m in (
-        "nbt_envs.touch", "nbt_envs.scenes", "nbt_envs.task", "nbt_envs",
-        "nbt_envs.precompute")}
+    banned = {m for m in reached if m not in PLUMBING and _folder(m) not in allowed}
     assert not banned, f"{module} reaches {sorted(banned)}"
     for m in reached | {module}:
         tree = ast.parse(MODULES[m].read_text())
@@ -90,7 +103,73 @@ def test_the_inference_side_never_reaches_the_simulator_or_gymnasium(module):
                  if isinstance(node, ast.Import) for a in node.names}
         names |= {node.module.split(".")[0] for node in ast.walk(tree)
                   if isinstance(node, ast.ImportFrom) and node.module}
-        assert "gymnasium" not in names, f"{m} imports gymnasium"
+        assert not names & {"gymnasium", "dm_env", "baselines"}, \
+            f"{m} imports {sorted(names & {'gymnasium', 'dm_env', 'baselines'})}"
+
+
+def test_the_folders_hold_every_module_of_their_side():
+    # The modules of each side, by what they are: a model module moved back to the root
+    # (or a simulator module into the model) fails here before it can leak.
+    assert {m for m in MODULES if m.startswith("nbt_envs.") and _folder(m) == m
+            and not m.split(".")[1].startswith("_")} == {
+        "nbt_envs.world", "nbt_envs.sim", "nbt_envs.model", "nbt_envs.envs"}
+    for side, members in {
+            "nbt_envs.model": ("belief", "geometry", "sensing", "tables", "precompute",
+                               "inference", "information", "sampled", "paths", "priors",
+                               "candidates"),
+            "nbt_envs.sim": ("touch", "drive"),
+            "nbt_envs.world": ("scenes", "hand", "actions")}.items():
+        assert {f"{side}.{m}" for m in members} <= set(MODULES), side
+
+
+def test_nothing_under_the_model_takes_an_env():
+    # The model is the agent's own: it is given a belief, a table, a configuration, never
+    # the env it may run in.
+    for name, f in MODULES.items():
+        if _folder(name) != "nbt_envs.model":
+            continue
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                a = node.args
+                args = [x.arg for x in (*a.posonlyargs, *a.args, *a.kwonlyargs)]
+                assert "env" not in args, f"{name}.{node.name} takes an env"
+
+
+def test_the_agents_need_no_job_and_the_package_no_agent():
+    for name in MODULES:
+        reached = _closure(name)
+        if name.startswith("nbt_envs"):
+            assert not {m for m in reached if m.startswith("baselines")}, name
+        if name.startswith("baselines.agents"):
+            jobs = {m for m in reached if m.startswith(("baselines.jobs", "baselines.cli"))}
+            assert not jobs, f"{name} reaches {sorted(jobs)}"
+
+
+def test_the_old_flat_paths_still_import_the_same_objects():
+    import importlib
+    import warnings
+
+    from nbt_envs import _moved
+    for old, homes in _moved.MOVED.items():
+        assert old not in MODULES, old
+        fresh = old not in sys.modules
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            mod = importlib.import_module(old)
+            names = [n for n in dir(mod) if not n.startswith("_")]
+        assert names, old
+        for n in names:
+            assert any(getattr(importlib.import_module(h), n, None) is getattr(mod, n)
+                       for h in homes), (old, n)
+        if fresh:
+            assert any(issubclass(w.category, DeprecationWarning) and homes[0] in str(w.message)
+                       for w in caught), old
+    from baselines.nbt import NBTAgent
+
+    from baselines.agents.nbt import NBTAgent as New
+    assert NBTAgent is New
+    with pytest.raises(AttributeError, match="nbt_envs.model.geometry"):
+        _ = importlib.import_module("nbt_envs.geometry").no_such_name
 
 
 def test_no_private_names_of_other_modules_are_used():
@@ -98,7 +177,7 @@ def test_no_private_names_of_other_modules_are_used():
     for name, f in MODULES.items():
         for node in ast.walk(ast.parse(f.read_text())):
             if isinstance(node, ast.ImportFrom) and node.module in MODULES \
-                    and node.module != "nbt_envs._kernels":
+                    and node.module != "nbt_envs.model._kernels":
                 private = [a.name for a in node.names if a.name.startswith("_")
                            and f"{node.module}.{a.name}" not in MODULES]
                 assert not private, f"{name} imports {private} from {node.module}"
@@ -114,20 +193,21 @@ def test_env_modules_stay_short():
 def test_the_cache_fingerprint_covers_every_module_the_precompute_imports():
     # By path within the package: the installed copy (CI) or this tree.
     import nbt_envs
-    from nbt_envs import _cache
+    from nbt_envs.model import _cache
     installed = Path(nbt_envs.__file__).resolve().parent
     files = {str(Path(p).resolve().relative_to(installed))
-             for p in _cache.module_closure("nbt_envs.precompute")}
+             for p in _cache.module_closure("nbt_envs.model.precompute")}
     want = {str(MODULES[m].relative_to(ROOT / "nbt_envs"))
-            for m in _closure("nbt_envs.precompute") | {"nbt_envs.precompute"}}
+            for m in _closure("nbt_envs.model.precompute") | {"nbt_envs.model.precompute"}}
     assert want <= files, want - files
-    assert {"_kernels.py", "geometry.py", "sensing.py", "candidates.py"} <= files
+    assert {"model/_kernels.py", "model/geometry.py", "model/sensing.py",
+            "model/candidates.py", "world/hand.py"} <= files
 
 
 def test_the_cache_reads_each_modules_package_imports_as_a_parse_does():
     # Oracle: the syntax tree (the cache reads the text with a regular expression, for a
     # first env's speed). Every module of both packages, nbt_envs imports only.
-    from nbt_envs import _cache
+    from nbt_envs.model import _cache
     for name, f in MODULES.items():
         want = set()
         for node in ast.walk(ast.parse(f.read_text())):

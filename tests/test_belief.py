@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from nbt_envs.belief import Belief
-from nbt_envs.sensing import SensorNoise, contact_log_likelihood
+from nbt_envs.model.belief import Belief
+from nbt_envs.model.sensing import contact_log_likelihood
+from nbt_envs.world.sensors import SensorNoise
 
 
 def brute_likelihood(k, stop, stopped, T, alpha, beta):
@@ -135,7 +136,7 @@ def test_bad_likelihood_arguments_raise():
 @pytest.mark.parametrize("spread", [0.0, 0.3, 0.8, 1.7])
 def test_cell_likelihood_is_the_average_of_the_point_likelihood_over_the_cell(spread):
     # Oracle: average the point likelihood over many points spread uniformly in the cell.
-    from nbt_envs.sensing import cell_contact_log_likelihood
+    from nbt_envs.model.sensing import cell_contact_log_likelihood
     T, alpha, beta = 10, 0.03, 0.1
     rng = np.random.default_rng(5)
     u = np.concatenate([rng.uniform(-2, T + 1, 40), [np.inf]])
@@ -154,7 +155,7 @@ def test_cell_likelihood_is_the_average_of_the_point_likelihood_over_the_cell(sp
 def test_diffusion_spreads_a_point_mass_by_its_closed_form_variance():
     # Eq. 1 on the grid: a share p to each neighbour per axis adds 2 p h^2 of variance
     # per axis and conserves the mass; a mass at the edge is reflected, not lost.
-    from nbt_envs.belief import diffusion_share
+    from nbt_envs.model.belief import diffusion_share
     h = 0.0025
     axes = [np.arange(-5, 6) * h] * 3
     prior = np.full((1, 11, 11, 11), -np.inf)

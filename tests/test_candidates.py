@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 import nbt_envs  # noqa: F401  (registers the tasks)
-from nbt_envs import task
-from nbt_envs.candidates import CLEARANCE, backed_off, generated
-from nbt_envs.geometry import leading_clearance, object_primitives
-from nbt_envs.hand import Hand, HandModel
-from nbt_envs.scenes import Scene
+from nbt_envs.envs import task
+from nbt_envs.model.candidates import CLEARANCE, backed_off, generated
+from nbt_envs.model.geometry import leading_clearance, object_primitives
+from nbt_envs.sim.drive import Hand
+from nbt_envs.world.hand import HandModel
+from nbt_envs.world.scenes import Scene
 
 
 def _setup(name):

@@ -24,7 +24,7 @@ def test_bench_touch_prints_a_table_and_writes_json(tmp_path, capsys):
 
 
 def test_the_benchmarks_are_read_against_their_targets(capsys):
-    from baselines.bench import TARGETS, against_targets
+    from baselines.jobs.bench import TARGETS, against_targets
     rows = [{"scene": "door_handle", "touches_per_s": 2500.0},
             {"scene": "mug", "touches_per_s": 500.0}]
     got = against_targets("touch", rows)
@@ -123,7 +123,7 @@ def test_run_without_reaiming_keeps_the_prior_aim(tmp_path, capsys):
 def test_run_with_the_whole_reading_scores_it(tmp_path, capsys):
     import gymnasium as gym
 
-    from nbt_envs.information import InformationGain
+    from nbt_envs.model.information import InformationGain
     env = gym.make("nbt_envs/MugCup-v0", action_set="paper").unwrapped
     env.reset(seed=2)
     first = {}
@@ -158,7 +158,7 @@ def test_run_with_the_whole_reading_scores_it(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_bench_decide_times_every_decision_on_every_task(tmp_path):
-    from baselines import bench
+    from baselines.jobs import bench
     rows = bench.bench_decide(repeats=1)
     assert [r["env"].split("/")[1] for r in rows] == ["DoorHandle-v0", "Screwdriver-v0",
                                                       "MugCup-v0", "MugCupYaw-v0"]

@@ -1,6 +1,6 @@
 """The RL stacks users train with, as their users write them (issue 28, item 4): Gymnasium's
 own tools, TorchRL, Tianshou (the `clients` extra), with the package's
-:class:`nbt_envs.wrappers.MaskedObservation` where a library reads the action mask from
+:class:`nbt_envs.envs.wrappers.MaskedObservation` where a library reads the action mask from
 the observation. Shimmy's dm_control conversion is in tests/test_suite.py."""
 
 import gymnasium as gym
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import nbt_envs  # noqa: F401
-from nbt_envs.wrappers import MASK_KEYS, BeliefFeatures, MaskedObservation
+from nbt_envs.envs.wrappers import MASK_KEYS, BeliefFeatures, MaskedObservation
 
 DOOR = "nbt_envs/DoorHandle-v0"
 

@@ -6,14 +6,14 @@ import json
 import numpy as np
 import pytest
 
-from baselines import compare as cmp
 from baselines.agents import SIMPLE
+from baselines.jobs import compare as cmp
 
 
 def test_compare_writes_the_summary_files_and_plots(tmp_path):
     pytest.importorskip("matplotlib")
     pytest.importorskip("sb3_contrib")
-    from baselines.rl import train
+    from baselines.jobs.train import train
     models = tmp_path / "models"
     # One learned comparator, trained a few steps, stands for the shipped ones.
     train("ppo", "nbt_envs/DoorHandle-v0", 200, 0, cmp.model_path("ppo", "nbt_envs/DoorHandle-v0",
@@ -64,10 +64,10 @@ def test_shipped_comparators_match_their_documented_training():
     pytest.importorskip("sb3_contrib")
     import gymnasium as gym
 
-    from baselines import sweep
-    from baselines.rl import RLAgent
-    from nbt_envs.metrics import run_episode
-    from nbt_envs.task import ENV_REVISION
+    from baselines.agents.learned import RLAgent
+    from baselines.jobs import sweep
+    from nbt_envs.envs.metrics import run_episode
+    from nbt_envs.envs.task import ENV_REVISION
     for env_id in cmp.task_ids():
         env = gym.make(env_id)
         for algo in cmp.LEARNED:
@@ -148,7 +148,7 @@ def test_compare_on_a_local_ray_gives_the_in_process_results(tmp_path):
 
 def test_a_bad_ray_address_is_a_clear_error(tmp_path):
     pytest.importorskip("ray")
-    from baselines.cluster import ray_session
+    from baselines.jobs.cluster import ray_session
     with pytest.raises(ValueError, match="non-empty string"):
         with ray_session(""):
             pass
@@ -165,7 +165,7 @@ SWEEP_ARGS = (["ppo"], ["DoorHandle-v0"], [0, 1], 64, 2)
 def test_a_sweep_trains_and_evaluates_each_run(tmp_path):
     # issue 14: seeds x algorithms x tasks, each run trained then evaluated.
     pytest.importorskip("sb3_contrib")
-    from baselines import sweep
+    from baselines.jobs import sweep
 
     rows, args = _sweep_rows, SWEEP_ARGS
     sweep.sweep(*args, tmp_path / "here", workers=1, validation_episodes=1)
@@ -190,7 +190,7 @@ def test_an_interrupted_sweep_goes_on_where_it_stopped(tmp_path, monkeypatch):
     # Each job's folder is written as it finishes; a rerun runs only the jobs whose
     # job.json is missing or of other arguments, and writes the same sweep.csv.
     pytest.importorskip("sb3_contrib")
-    from baselines import sweep
+    from baselines.jobs import sweep
 
     out = tmp_path / "s"
     sweep.sweep(*SWEEP_ARGS, out, workers=1, validation_episodes=1)
@@ -209,7 +209,7 @@ def test_an_interrupted_sweep_goes_on_where_it_stopped(tmp_path, monkeypatch):
 
 def test_a_sweep_of_a_continuous_learner_evaluates_it_on_the_continuous_touches(tmp_path):
     pytest.importorskip("sb3_contrib")
-    from baselines import sweep
+    from baselines.jobs import sweep
     rows = sweep.sweep(["sac"], ["DoorHandle-v0"], [0], 40, 2, tmp_path, validation_episodes=1)
     assert rows[0]["algo"] == "sac" and rows[0]["episodes"] == 2
     rec = json.loads((tmp_path / "sac-DoorHandle-v0-seed0" / "training.json").read_text())
@@ -222,7 +222,7 @@ def test_a_sweep_on_ray_gives_the_in_process_rows(tmp_path):
     # wall-clock columns (slow: a local Ray; compare's Ray test runs by default).
     pytest.importorskip("sb3_contrib")
     pytest.importorskip("ray")
-    from baselines import sweep
+    from baselines.jobs import sweep
 
     sweep.sweep(*SWEEP_ARGS, tmp_path / "here", workers=1, validation_episodes=1)
     sweep.sweep(*SWEEP_ARGS, tmp_path / "ray", workers=2, ray="local", validation_episodes=1)
@@ -233,8 +233,8 @@ def test_a_sweep_on_ray_gives_the_in_process_rows(tmp_path):
 def test_compare_without_reaiming_runs_the_env_with_reaim_false(tmp_path):
     import gymnasium as gym
 
-    from baselines.nbt import NBTAgent
-    from nbt_envs.metrics import run_episode
+    from baselines.agents.nbt import NBTAgent
+    from nbt_envs.envs.metrics import run_episode
 
     # NBT on the stop alone: what is tested is the un-aimed env, not the IG (and the
     # sampled one would cost 20 s here).
@@ -261,7 +261,7 @@ def test_compare_without_reaiming_runs_the_env_with_reaim_false(tmp_path):
 def test_the_bar_moves_per_episode_in_every_process_and_the_results_stay():
     # issue 28, item 3: the workers report each episode as it ends, not each job.
     from baselines.agents import run_job
-    from baselines.cluster import map_jobs
+    from baselines.jobs.cluster import map_jobs
     jobs = [("nbt_envs/DoorHandle-v0", "random", None, 3, 0, 2, None, "task"),
             ("nbt_envs/DoorHandle-v0", "scripted", None, 3, 5, 2, None, "task")]
     serial = [run_job(*job) for job in jobs]
@@ -282,9 +282,9 @@ def test_compare_says_what_it_will_do_before_it_starts(tmp_path, capsys, monkeyp
     # issue 28, item 3: the plan, the tasks whose precompute comes first, the reference
     # run's time; then the table.
     from baselines.cli import main
-    from baselines.evaluate import protocol
+    from baselines.jobs.evaluate import protocol
     monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path / "cache"))
-    from nbt_envs import precompute
+    from nbt_envs.model import precompute
     precompute.clear_tables()
     try:
         assert main(["compare", "--quick", "--agents", "random", "scripted", "--tasks",
@@ -312,10 +312,10 @@ def test_shipped_continuous_learners_match_their_documented_training(env_id):
     pytest.importorskip("sb3_contrib")
     import gymnasium as gym
 
-    from baselines import sweep
-    from baselines.rl import CONTINUOUS_ALGOS, RLAgent
-    from nbt_envs.metrics import run_episode
-    from nbt_envs.task import ENV_REVISION
+    from baselines.agents.learned import CONTINUOUS_ALGOS, RLAgent
+    from baselines.jobs import sweep
+    from nbt_envs.envs.metrics import run_episode
+    from nbt_envs.envs.task import ENV_REVISION
     env = gym.make(env_id, continuous=True)
     for algo in CONTINUOUS_ALGOS:
         folder = cmp.model_path(algo, env_id).parent
@@ -351,7 +351,7 @@ def test_compare_on_the_continuous_touches_runs_their_agents_and_learners(tmp_pa
     # NBT over the Box, uniform pokes, and a SAC trained here: every one on envs made with
     # continuous=True (a SAC model refuses any other); learners without a model skipped.
     pytest.importorskip("sb3_contrib")
-    from baselines.rl import train
+    from baselines.jobs.train import train
     models = tmp_path / "models"
     train("sac", "DoorHandle-v0", 60, 0, models / "sac-DoorHandle-v0", progress=False,
           validation_episodes=1, evaluations=1)

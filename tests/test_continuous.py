@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import nbt_envs  # noqa: F401
-from nbt_envs.belief import Belief
+from nbt_envs.model.belief import Belief
 
 DOOR, SCREWDRIVER, MUG, YAW = ("nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
                                "nbt_envs/MugCup-v0", "nbt_envs/MugCupYaw-v0")
@@ -151,7 +151,7 @@ def test_the_palm_touches_too_and_the_dm_interface_takes_the_box():
     pytest.importorskip("dm_control")
     from dm_env import specs
 
-    from nbt_envs import suite
+    from nbt_envs.envs import suite
     env = suite.load("door_handle", seed=0, continuous=True, touch_surface="palm")
     spec = env.action_spec()
     assert isinstance(spec, specs.BoundedArray) and spec.shape == (5,)
@@ -162,8 +162,8 @@ def test_the_palm_touches_too_and_the_dm_interface_takes_the_box():
 
 @pytest.mark.parametrize("tactile", [False, True])
 def test_continuous_nbt_scores_a_touch_by_its_information_gain_by_definition(tactile):
-    from baselines.nbt import ContinuousNBTAgent
-    from nbt_envs.information import reference_information_gain
+    from baselines.agents.nbt import ContinuousNBTAgent
+    from nbt_envs.model.information import reference_information_gain
     env = gym.make(DOOR, continuous=True, grid_spacing=0.01)
     base = env.unwrapped
     env.reset(seed=2)
@@ -193,7 +193,7 @@ def test_continuous_nbt_scores_a_touch_by_its_information_gain_by_definition(tac
 
 
 def test_continuous_nbt_is_deterministic_and_picks_its_best_scored_touch():
-    from baselines.nbt import ContinuousNBTAgent
+    from baselines.agents.nbt import ContinuousNBTAgent
     picks = []
     for _ in range(2):
         env = gym.make(DOOR, continuous=True)

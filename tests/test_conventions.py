@@ -101,7 +101,8 @@ def test_the_first_precompute_shows_each_of_its_steps(monkeypatch):
     # issue 15, item 5: the two long steps of a first env (the clear starts, then the
     # first contacts) each show a bar, with a description short enough to leave the
     # count visible in an 80-column terminal.
-    from nbt_envs import precompute, task
+    from nbt_envs.envs import task
+    from nbt_envs.model import precompute
 
     seen = []
 

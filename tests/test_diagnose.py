@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from baselines import diagnose
+from baselines.jobs import diagnose
 
 
 @pytest.mark.parametrize("env_id, touches", [("nbt_envs/MugCup-v0", 80),
@@ -51,9 +51,9 @@ def test_calibration_rows_are_the_agents_promise_and_the_envs_kl():
     the env's KL; later touches start from the diffused belief, which only Eq. 1 moves."""
     import copy
 
-    from baselines import calibration
-    from baselines.nbt import NBTAgent
-    from nbt_envs.information import reading_likelihood
+    from baselines.agents.nbt import NBTAgent
+    from baselines.jobs import calibration
+    from nbt_envs.model.information import reading_likelihood
 
     rows = calibration.touches_of("nbt_envs/MugCup-v0", "whole", episodes=2, seed=4)
     env = gym.make("nbt_envs/MugCup-v0")
@@ -97,7 +97,7 @@ def test_calibration_rows_are_the_agents_promise_and_the_envs_kl():
 
 
 def test_calibration_summary_is_the_ratio_of_the_means():
-    from baselines import calibration
+    from baselines.jobs import calibration
 
     rows = [{"seed": s, "predicted": p, "delivered": d}
             for s, p, d in [(0, 1.0, 0.5), (0, 2.0, 2.5), (1, 1.0, 0.0), (2, 4.0, 5.0),
@@ -112,8 +112,8 @@ def test_calibration_summary_is_the_ratio_of_the_means():
 
 
 def test_calibration_writes_touches_and_the_reliability_plot(tmp_path, capsys):
-    from baselines import calibration
     from baselines.cli import main
+    from baselines.jobs import calibration
     out = tmp_path / "cal"
     rows = calibration.calibration(1, out=out, env_ids=["DoorHandle-v0", "MugCup-v0"])
     assert [(r["env"], r["ig"]) for r in rows] == [

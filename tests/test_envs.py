@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import nbt_envs
-from nbt_envs.wrappers import BeliefFeatures, ReadingAndAction, reading_history
+from nbt_envs.envs.wrappers import BeliefFeatures, ReadingAndAction, reading_history
 
 IDS = nbt_envs.ENV_IDS
 DOOR = "nbt_envs/DoorHandle-v0"
@@ -321,7 +321,7 @@ def test_tactile_contact_concentrates_the_belief_on_the_truth():
 def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id):
     # The env's compiled one-pass update against the numpy reference: the contact and
     # tactile terms of InferenceModel.log_likelihood, Bayes' rule in log space.
-    from nbt_envs.belief import Belief, bayes_reference
+    from nbt_envs.model.belief import Belief, bayes_reference
     env = gym.make(env_id, action_set="paper", diffusion=0.0).unwrapped     # the update alone
     env.reset(seed=4)
     for a in (0, 2, 1, 0):
@@ -342,7 +342,7 @@ def test_the_fused_update_equals_the_reference_likelihood_and_bayes_rule(env_id)
 
 
 def test_the_precompute_is_kept_on_disk_and_read_back_identically(tmp_path, monkeypatch):
-    from nbt_envs import _cache, precompute
+    from nbt_envs.model import _cache, precompute
     monkeypatch.setenv("NBT_ENVS_CACHE", str(tmp_path))
     monkeypatch.setattr(precompute, "_TABLES", {})
     first = precompute.tables_for(nbt_envs.DoorHandleEnv.spec_task, 0.0025, "paper")
@@ -361,7 +361,7 @@ def test_the_precompute_is_kept_on_disk_and_read_back_identically(tmp_path, monk
 
 
 def test_entropy_reward_telescopes_to_the_entropy_reduction():
-    from nbt_envs.wrappers import EntropyReward
+    from nbt_envs.envs.wrappers import EntropyReward
     env = EntropyReward(gym.make(DOOR, action_set="paper", max_touches=4), touch_cost=0.5)
     check_env(env, skip_render_check=True)
     _obs, info = env.reset(seed=3)
@@ -472,9 +472,9 @@ def test_reading_history_is_gymnasiums_frame_stack_of_readings_and_actions():
 
 def test_is_success_comes_on_the_last_step_by_the_benchmarks_rule():
     # Gymnasium's / SB3's key, on an episode's last step only, equal to what
-    # nbt_envs.metrics.run_episode scores (terminated, truncated, and a masked no-op end).
-    from baselines.nbt import NBTAgent
-    from nbt_envs.metrics import run_episode
+    # nbt_envs.envs.metrics.run_episode scores (terminated, truncated, and a masked no-op end).
+    from baselines.agents.nbt import NBTAgent
+    from nbt_envs.envs.metrics import run_episode
 
     for env_id, seeds, kwargs in (("nbt_envs/DoorHandle-v0", (0, 1, 2), {}),
                                   ("nbt_envs/MugCup-v0", (0, 1), {"max_touches": 2})):

@@ -9,11 +9,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from baselines import evaluate as ev
 from baselines.agents import make_agent
 from baselines.cli import main
-from nbt_envs import task
-from nbt_envs.metrics import run_episode
+from baselines.jobs import evaluate as ev
+from nbt_envs.envs import task
+from nbt_envs.envs.metrics import run_episode
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "spread_agent.py"
@@ -24,7 +24,7 @@ def _same(a, b):
     """The same episode: the counts and flags exactly, the floats to 1e-9 relative (bit for
     bit on the CPU that recorded the reference; another CPU's BLAS and SIMD kernels round
     the last bits differently, and NBT's draws do not depend on them:
-    :func:`baselines.nbt.belief_checksum`)."""
+    :func:`baselines.agents.nbt.belief_checksum`)."""
     exact = ("touches", "steps", "terminated", "success", "model_correct")
     floats = ("error_mm", "position_std_mm", "radius_error_mm", "entropy_bits", "ig_bits")
     if any(getattr(a, k) != getattr(b, k) for k in exact):
@@ -106,7 +106,7 @@ def test_the_reference_is_what_the_shipped_agents_do_now():
         env = gym.make(env_id)
         model = None
         if name == "ppo":
-            from baselines.compare import model_path
+            from baselines.jobs.compare import model_path
             pytest.importorskip("sb3_contrib")
             model = str(model_path("ppo", env_id))
         agent = make_agent(name, env, 0, model)
@@ -119,7 +119,7 @@ def test_the_reference_is_what_the_shipped_agents_do_now():
 
 def test_your_nbt_is_the_shipped_nbt_beside_it(tmp_path):
     # A user's factory that builds NBT gets NBT's reference rows: the same summary.
-    from baselines.nbt import NBTAgent
+    from baselines.agents.nbt import NBTAgent
     res = ev.evaluate(lambda env, seed: NBTAgent(env, seed=seed), "my-nbt", [DOOR, MUG], 2,
                       out=tmp_path, spec="inline")
     rows = {(r["task"], r["agent"], r["metric"]): r for r in res["summary"]}
@@ -187,7 +187,7 @@ def test_the_reference_is_the_compare_records_run():
 def test_a_model_zip_is_scored_as_the_shipped_comparator_it_is(tmp_path, capsys):
     # The shipped PPO's zip, evaluated as a user's model: the reference PPO's numbers.
     pytest.importorskip("sb3_contrib")
-    from baselines.compare import model_path
+    from baselines.jobs.compare import model_path
     zip_path = str(model_path("ppo", DOOR))
     assert main(["evaluate", "--model", zip_path, "--algo", "ppo", "--name", "my-ppo",
                  "--tasks", "DoorHandle-v0", "--episodes", "3", "--out",
@@ -213,8 +213,8 @@ def test_other_sb3_algorithms_load_weights_only_and_act_as_their_own_loader(algo
     import sb3_contrib
     import stable_baselines3 as sb3
 
-    from baselines.rl import RLAgent
-    from nbt_envs.wrappers import BeliefFeatures
+    from baselines.agents.learned import RLAgent
+    from nbt_envs.envs.wrappers import BeliefFeatures
     cls, kwargs = {"a2c": (sb3.A2C, {"n_steps": 8}),
                    "trpo": (sb3_contrib.TRPO, {"n_steps": 32, "batch_size": 32}),
                    "qrdqn": (sb3_contrib.QRDQN, {"learning_starts": 0, "train_freq": 4,

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 import nbt_envs  # noqa: F401  (registers the tasks)
-from nbt_envs import _cache, precompute, task
+from nbt_envs.envs import task
+from nbt_envs.model import _cache, precompute
 
 TRIALS = 20
 CTX = multiprocessing.get_context("fork")     # the children start warm, in milliseconds

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from baselines import figures
+from baselines.jobs import figures
 
 
 def test_mug_cup_handle_action_wins_and_moves_the_class():

@@ -7,17 +7,17 @@ import numpy as np
 import pytest
 from conftest import poke, simulated_stops, surface_distance
 
-from nbt_envs.actions import TouchAction
-from nbt_envs.geometry import (
+from nbt_envs.model.geometry import (
     Primitive,
     first_contact_steps,
     object_primitives,
     ray_interval,
     signed_distance,
 )
-from nbt_envs.hand import HandModel, orientation_for
-from nbt_envs.scenes import Scene
-from nbt_envs.touch import Toucher
+from nbt_envs.sim.touch import Toucher
+from nbt_envs.world.actions import TouchAction
+from nbt_envs.world.hand import HandModel, orientation_for
+from nbt_envs.world.scenes import Scene
 
 G = mujoco.mjtGeom
 TABLE = 0.75
@@ -137,8 +137,8 @@ def test_an_action_the_model_cannot_represent_is_refused():
 
 def near_surface_distance_fast(prims, z, axes, cutoff):
     # The compiled distance of the belief update (its scratch array), for one model.
-    from nbt_envs._kernels import tactile_factor_all
-    from nbt_envs.geometry import PackedPrimitives
+    from nbt_envs.model._kernels import tactile_factor_all
+    from nbt_envs.model.geometry import PackedPrimitives
     pk = PackedPrimitives.of([prims])
     shape = (1, *(len(a) for a in axes))
     best, nterm, out = np.empty(shape), np.empty(shape), np.ones(int(np.prod(shape)))
@@ -150,7 +150,7 @@ def near_surface_distance_fast(prims, z, axes, cutoff):
 
 @pytest.mark.parametrize("name", ["door_handle", "mug", "screwdriver"])
 def test_near_surface_distance_equals_the_full_evaluation_within_the_cutoff(name):
-    from nbt_envs.geometry import near_surface_distance
+    from nbt_envs.model.geometry import near_surface_distance
     scene = Scene.build(name)
     prims = object_primitives(scene.model, scene.data)
     axes = [np.linspace(-0.03, 0.03, 13)] * 3
@@ -183,10 +183,10 @@ def test_a_hypothesis_first_contact_does_not_depend_on_the_other_hypotheses():
     table is exactly the translated template's geometry at the default 2.5 mm too. The
     door's faces sit at round millimetres on the lattice, where a lattice anchored at a
     batch's own minimum hit or missed a face by ulps (175 cells of this template)."""
-    from nbt_envs import task
-    from nbt_envs.geometry import first_contact_reading, first_contact_travel
-    from nbt_envs.precompute import tables_for
-    from nbt_envs.sensing import quantize_travel
+    from nbt_envs.envs import task
+    from nbt_envs.model.geometry import first_contact_reading, first_contact_travel
+    from nbt_envs.model.precompute import tables_for
+    from nbt_envs.model.sensing import quantize_travel
 
     spec = task.get("door_handle")
     t = tables_for(spec, 0.0025, "generated")
@@ -210,8 +210,8 @@ def test_reading_classes_are_the_ranks_of_the_codes():
     """Local class ids: a touched cell's id is the rank of its code among the template's
     distinct codes (by sorting, the oracle), position bins dropped past 255 classes,
     untouched cells 0."""
-    from nbt_envs.geometry import strip_position
-    from nbt_envs.tables import MAX_READINGS, reading_classes
+    from nbt_envs.model.geometry import strip_position
+    from nbt_envs.model.tables import MAX_READINGS, reading_classes
 
     rng = np.random.default_rng(0)
     for n_codes in (1, 5, 255, 256, 400):

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 import nbt_envs
-from nbt_envs.information import (
+from nbt_envs.model.information import (
     InformationGain,
     null_matrix,
     outcome_matrix,
     reference_information_gain,
 )
-from nbt_envs.sensing import contact_log_likelihood, travel_range
+from nbt_envs.model.sensing import contact_log_likelihood, travel_range
 
 
 @pytest.mark.parametrize("tactile", [True, False])
@@ -55,7 +55,7 @@ def _monte_carlo_ig(model, belief, a, n, rng):
     real contact from the belief's geometry (any class for a false positive), then Bayes'
     rule on the sampled outcome (:func:`reading_likelihood`) and its KL from the prior.
     Returns (mean, standard error) in bits."""
-    from nbt_envs.information import reading_likelihood
+    from nbt_envs.model.information import reading_likelihood
 
     T = model.candidates[a].T
     mm = model.measurement

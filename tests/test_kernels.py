@@ -1,4 +1,4 @@
-"""Every compiled kernel against its plain numpy reference (nbt_envs._kernels' docstring)."""
+"""Every compiled kernel against its plain numpy reference (nbt_envs.model._kernels' docstring)."""
 
 import math
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import nbt_envs  # noqa: F401
-from nbt_envs import _kernels as K
-from nbt_envs.belief import Belief, bayes_reference, entropy_reference
-from nbt_envs.geometry import (
+from nbt_envs.model import _kernels as K
+from nbt_envs.model.belief import Belief, bayes_reference, entropy_reference
+from nbt_envs.model.geometry import (
     _KERNEL_KIND,
     PackedPrimitives,
     Primitive,
@@ -25,9 +25,10 @@ from nbt_envs.geometry import (
     surface_alignment,
     surface_terms,
 )
-from nbt_envs.inference import blocked_mass_reference
-from nbt_envs.scenes import Scene
-from nbt_envs.sensing import MeasurementModel, SensorNoise, tactile_log_density
+from nbt_envs.model.inference import blocked_mass_reference
+from nbt_envs.model.sensing import MeasurementModel, tactile_log_density
+from nbt_envs.world.scenes import Scene
+from nbt_envs.world.sensors import SensorNoise
 
 G = mujoco.mjtGeom
 KINDS = [(G.mjGEOM_BOX, [0.02, 0.01, 0.03]), (G.mjGEOM_CYLINDER, [0.015, 0.03, 0.0]),

@@ -7,8 +7,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from nbt_envs.metrics import EpisodeMetrics, bootstrap_ci, summarize
-from nbt_envs.wrappers import BeliefFeatures
+from nbt_envs.envs.metrics import EpisodeMetrics, bootstrap_ci, summarize
+from nbt_envs.envs.wrappers import BeliefFeatures
 
 
 def _episode(seed, touches, success, error, radius=None):

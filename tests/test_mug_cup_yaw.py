@@ -12,13 +12,13 @@ import pytest
 from conftest import simulated_stops
 
 import nbt_envs
-from nbt_envs import task
+from nbt_envs.envs import task
 from nbt_envs.envs.mug_cup_yaw import RING, YAW_BINS, YAWS
-from nbt_envs.geometry import first_contact_steps
-from nbt_envs.hand import HandModel
-from nbt_envs.precompute import tables_for
-from nbt_envs.scenes import Scene, build_model
-from nbt_envs.touch import Toucher
+from nbt_envs.model.geometry import first_contact_steps
+from nbt_envs.model.precompute import tables_for
+from nbt_envs.sim.touch import Toucher
+from nbt_envs.world.hand import HandModel
+from nbt_envs.world.scenes import Scene, build_model
 
 SPEC = task.get("mug_cup_yaw")
 
@@ -95,8 +95,8 @@ def test_the_ring_finds_the_handle_where_the_geometry_says(k):
 
 
 def test_nbt_finds_the_class_and_the_yaw():
-    from baselines.nbt import NBTAgent
-    from nbt_envs.metrics import run_episode
+    from baselines.agents.nbt import NBTAgent
+    from nbt_envs.envs.metrics import run_episode
 
     env = gym.make("nbt_envs/MugCupYaw-v0")
     agent = NBTAgent(env)

@@ -1,4 +1,4 @@
-"""The belief's model of any touch, on demand (nbt_envs.ondemand). Oracles: a template's
+"""The belief's model of any touch, on demand (nbt_envs.model.ondemand). Oracles: a template's
 precomputed table and update (its own pose must give them exactly), and MuJoCo's simulated
 stop for touches no template has (within one step for >= 98%)."""
 
@@ -7,17 +7,18 @@ import pytest
 from conftest import simulated_stops
 
 import nbt_envs  # noqa: F401
-from nbt_envs import task
-from nbt_envs.actions import POKE_SURFACES, poke
-from nbt_envs.belief import Belief
-from nbt_envs.geometry import first_contact_steps, steps_from_travel
-from nbt_envs.hand import HandModel
-from nbt_envs.inference import InferenceModel
-from nbt_envs.ondemand import TouchModels, pose_key, touch_tables
-from nbt_envs.precompute import tables_for
-from nbt_envs.scenes import Scene
-from nbt_envs.sensing import TRAVEL_QUANTUM, MeasurementModel, SensorNoise, travel_range
-from nbt_envs.touch import Toucher
+from nbt_envs.envs import task
+from nbt_envs.model.belief import Belief
+from nbt_envs.model.geometry import first_contact_steps, steps_from_travel
+from nbt_envs.model.inference import InferenceModel
+from nbt_envs.model.ondemand import TouchModels, pose_key, touch_tables
+from nbt_envs.model.precompute import tables_for
+from nbt_envs.model.sensing import TRAVEL_QUANTUM, MeasurementModel, travel_range
+from nbt_envs.sim.touch import Toucher
+from nbt_envs.world.actions import POKE_SURFACES, poke
+from nbt_envs.world.hand import HandModel
+from nbt_envs.world.scenes import Scene
+from nbt_envs.world.sensors import SensorNoise
 
 NOISE = SensorNoise(alpha=0.005, beta=0.02, sigma_p=0.001, sigma_n=0.05)   # the envs' own
 

@@ -1,4 +1,4 @@
-"""Path pruning (paper Section III-C, :mod:`nbt_envs.paths`).
+"""Path pruning (paper Section III-C, :mod:`nbt_envs.model.paths`).
 
 Two oracles: the belief's geometry per primitive (the first contact of every primitive
 alone, the earliest one's part against the template's aim), and MuJoCo (which geoms the
@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 import nbt_envs  # noqa: F401
-from nbt_envs import task
-from nbt_envs.geometry import first_contact_travel
-from nbt_envs.hand import HandModel
-from nbt_envs.paths import TABLE_PART, aimed_parts, aimed_primitives, part_of, path_flags
-from nbt_envs.scenes import Scene
-from nbt_envs.sensing import quantize_travel
-from nbt_envs.touch import Toucher
+from nbt_envs.envs import task
+from nbt_envs.model.geometry import first_contact_travel
+from nbt_envs.model.paths import TABLE_PART, aimed_parts, aimed_primitives, part_of, path_flags
+from nbt_envs.model.sensing import quantize_travel
+from nbt_envs.sim.touch import Toucher
+from nbt_envs.world.hand import HandModel
+from nbt_envs.world.scenes import Scene
 
 SPACING = 0.01            # a coarse grid: the same code paths, quick tables
 
@@ -44,7 +44,7 @@ def test_a_template_aims_at_the_part_its_name_names():
     assert part_of("table_top") == TABLE_PART and part_of("tip") == "tip"
 
     def aim(name, kind="poke"):
-        from nbt_envs.actions import poke
+        from nbt_envs.world.actions import poke
         a = poke(name, "tips", [0.5, 0.0, 0.8], [0.0, 1.0, 0.0], [0.02, 0.02, 0.02], 0.0)
         if kind != "poke":
             return aimed_parts(type(a)(name, kind, a.surface, a.positions, a.openings,

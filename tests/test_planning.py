@@ -10,11 +10,11 @@ import pytest
 
 import nbt_envs
 from baselines.agents import make_agent
-from baselines.nbt import NBTAgent
-from baselines.planning import PlannerAgent
-from nbt_envs.belief import Belief
-from nbt_envs.information import reading_likelihood, reference_information_gain
-from nbt_envs.metrics import run_episode
+from baselines.agents.nbt import NBTAgent
+from baselines.agents.planning import PlannerAgent
+from nbt_envs.envs.metrics import run_episode
+from nbt_envs.model.belief import Belief
+from nbt_envs.model.information import reading_likelihood, reference_information_gain
 
 
 @pytest.mark.parametrize("env_id", ["nbt_envs/DoorHandle-v0", "nbt_envs/MugCup-v0"])

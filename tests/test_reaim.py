@@ -12,9 +12,9 @@ import pytest
 from conftest import simulated_stops
 
 import nbt_envs  # noqa: F401
-from nbt_envs import task
-from nbt_envs.candidates import reaim_extent, reaim_projection, reaim_shift
-from nbt_envs.geometry import (
+from nbt_envs.envs import task
+from nbt_envs.model.candidates import reaim_extent, reaim_projection, reaim_shift
+from nbt_envs.model.geometry import (
     NORMAL_DIRECTIONS,
     READING_BIN,
     decode_reading,
@@ -23,11 +23,11 @@ from nbt_envs.geometry import (
     first_contact_travel,
     steps_from_travel,
 )
-from nbt_envs.hand import HandModel
-from nbt_envs.precompute import tables_for
-from nbt_envs.scenes import Scene
-from nbt_envs.sensing import quantize_travel
-from nbt_envs.touch import Toucher
+from nbt_envs.model.precompute import tables_for
+from nbt_envs.model.sensing import quantize_travel
+from nbt_envs.sim.touch import Toucher
+from nbt_envs.world.hand import HandModel
+from nbt_envs.world.scenes import Scene
 
 TASKS = ["door_handle", "screwdriver", "mug_cup"]
 
@@ -215,7 +215,7 @@ def test_a_pinch_closes_above_the_highest_table_the_belief_holds():
 @pytest.mark.parametrize("action_set", ["generated", "paper"])
 @pytest.mark.parametrize("name", TASKS)
 def test_the_memory_estimate_bounds_the_extended_tables(name, action_set):
-    from nbt_envs.tables import BYTES_PER_CELL, memory_estimate
+    from nbt_envs.model.tables import BYTES_PER_CELL, memory_estimate
     spec = task.get(name)
     t = tables_for(spec, 0.01, action_set)
     cells, estimate = memory_estimate(spec, 0.01, action_set)

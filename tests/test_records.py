@@ -94,7 +94,7 @@ def test_compare_quick_writes_its_committed_record_again(tmp_path):
     # paths, byte for byte.
     def body(text):
         return record.without_provenance(text).split("\n", 1)[1]
-    from baselines import evaluate
+    from baselines.jobs import evaluate
     if evaluate.protocol().get("cpu_class") != evaluate.cpu_class():
         # The records were made on another CPU class (the shipped reference's, made in the
         # same run of regenerate.sh): its rounding moves the screwdriver's and the mugs'

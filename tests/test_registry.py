@@ -9,8 +9,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import nbt_envs
-from nbt_envs import task
-from nbt_envs.actions import level_roll, poke
+from nbt_envs.envs import task
+from nbt_envs.world.actions import level_roll, poke
 
 BOX_XML = Path(__file__).resolve().parent / "fixtures" / "box.xml"
 

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 import nbt_envs
-from nbt_envs import _cache, precompute, task
+from nbt_envs.envs import task
+from nbt_envs.model import _cache, precompute
 
 DOOR = "nbt_envs/DoorHandle-v0"
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,7 +36,7 @@ class _Marker:
 
 
 def _evil_zip(tmp_path, marker) -> Path:
-    from baselines.compare import model_path
+    from baselines.jobs.compare import model_path
     src = zipfile.ZipFile(model_path("ppo", DOOR))
     out = tmp_path / "evil.zip"
     payload = base64.b64encode(pickle.dumps(_Marker(marker))).decode()
@@ -51,7 +52,7 @@ def _evil_zip(tmp_path, marker) -> Path:
 
 
 def _evil_weights_zip(tmp_path, marker) -> Path:
-    from baselines.compare import model_path
+    from baselines.jobs.compare import model_path
     src = zipfile.ZipFile(model_path("ppo", DOOR))
     out = tmp_path / "evil_weights.zip"
     with zipfile.ZipFile(out, "w") as z:
@@ -67,7 +68,7 @@ def _evil_weights_zip(tmp_path, marker) -> Path:
                               "(loaded by the API and the command line)")
 def test_a_crafted_model_file_runs_no_code(tmp_path, tally):
     pytest.importorskip("sb3_contrib")
-    from baselines.rl import RLAgent
+    from baselines.agents.learned import RLAgent
     tally(3)                    # three loads: the data, the weights, the command line
     marker = tmp_path / "pwned"
     env = gym.make(DOOR)
@@ -86,9 +87,9 @@ def test_a_crafted_model_file_runs_no_code(tmp_path, tally):
 
 def test_the_safe_loader_gives_the_same_policy_as_sb3s_loader():
     pytest.importorskip("sb3_contrib")
-    from baselines.compare import model_path
-    from baselines.rl import ALGOS, RLAgent
-    from nbt_envs.metrics import run_episode
+    from baselines.agents.learned import ALGOS, RLAgent
+    from baselines.jobs.compare import model_path
+    from nbt_envs.envs.metrics import run_episode
     env = gym.make("nbt_envs/MugCup-v0", max_touches=5)
     for algo in ALGOS:
         path = model_path(algo, "nbt_envs/MugCup-v0")
@@ -412,7 +413,7 @@ def test_every_reset_option_is_valid_or_a_clear_error(tally):
 ])
 @pytest.mark.tried("inputs", "bad command lines")
 def test_bad_command_lines_fail_fast_with_one_line(argv, needle, tmp_path):
-    from baselines.compare import model_path
+    from baselines.jobs.compare import model_path
     afile = tmp_path / "afile"
     afile.write_text("")
     argv = [a.format(file=afile, dir=tmp_path, dqn=model_path("dqn", DOOR)) for a in argv]
@@ -430,15 +431,15 @@ def test_bad_command_lines_fail_fast_with_one_line(argv, needle, tmp_path):
 @pytest.mark.slow                  # a compare run per interrupt point: half a minute
 @pytest.mark.tried("faults", "KeyboardInterrupt while `compare` writes its files")
 def test_an_interrupted_compare_leaves_the_previous_results_whole(tmp_path, monkeypatch):
-    from baselines import compare as cmp
     from baselines import io
     from baselines.cli import main
+    from baselines.jobs import compare as cmp
     out = tmp_path / "results"
     assert main(["compare", "--quick", "--episodes", "1", "--max-touches", "1", "--tasks",
                  "DoorHandle-v0", "--out", str(out)]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     # Learned comparators trained on another env revision are marked, not silently scored.
-    from nbt_envs.task import ENV_REVISION
+    from nbt_envs.envs.task import ENV_REVISION
     for row in csv.DictReader(open(out / "summary.csv")):
         if row["agent"] in cmp.LEARNED:
             model = cmp.model_path(row["agent"], f"nbt_envs/{row['task']}")
@@ -491,8 +492,8 @@ def test_compare_train_writes_models_under_the_output_folder(tmp_path, monkeypat
     # --train sweeps the comparators (each run trains into a temporary folder) and ships
     # them into <out>/models: never into the package.
     pytest.importorskip("sb3_contrib")
-    from baselines import compare as cmp
-    from baselines import sweep
+    from baselines.jobs import compare as cmp
+    from baselines.jobs import sweep
     seen = []
 
     def fake_sweep(algos, env_ids, seeds, steps, episodes, out, **kw):
@@ -532,7 +533,7 @@ def test_dm_env_step_refuses_what_the_gym_env_refuses_and_keeps_its_state(tally)
     from hypothesis import given, settings
     from hypothesis import strategies as st
 
-    from nbt_envs import suite
+    from nbt_envs.envs import suite
 
     env = suite.load("door_handle", seed=0)
     env.reset()
@@ -590,7 +591,7 @@ def test_cache_settings_mean_what_they_say(monkeypatch, tmp_path):
     import sys
     from pathlib import Path
 
-    from nbt_envs import _cache
+    from nbt_envs.model import _cache
 
     for off in ("off", "OFF", " Off "):
         monkeypatch.setenv("NBT_ENVS_CACHE", off)
@@ -668,7 +669,7 @@ def test_sigterm_stops_compare_and_its_workers_and_leaves_nothing(tmp_path):
 def _model_zip(tmp_path, name, data_edit=None, member=None, member_bytes=0) -> Path:
     """The shipped door PPO zip with its data's JSON edited, or one entry replaced by
     ``member_bytes`` zero bytes (deflated: a few MB on disk for hundreds unpacked)."""
-    from baselines.compare import model_path
+    from baselines.jobs.compare import model_path
     src = zipfile.ZipFile(model_path("ppo", DOOR))
     out = tmp_path / f"{name}.zip"
     with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as z:
@@ -719,7 +720,7 @@ def test_a_model_file_cannot_exhaust_the_machine(tmp_path, tally):
     want["policy_300m"] = "policy.pth entry is 301,989,888 bytes"
     # One process loads them all, with the door's spaces and no env (its tables are not
     # the model files' memory): its peak is what loading these files costs.
-    from baselines.rl import features
+    from baselines.agents.learned import features
     base = gym.make(DOOR).unwrapped
     n_in = int(np.prod(features("ppo", base).observation_space.shape))
     k = int(base.action_space.n)
@@ -728,7 +729,7 @@ import json
 import numpy as np
 from gymnasium import spaces
 import torch, stable_baselines3, sb3_contrib.common.maskable.policies  # noqa: F401
-from baselines.rl import load_policy
+from baselines.agents.learned import load_policy
 
 def status(key):
     for line in open("/proc/self/status"):
@@ -765,7 +766,7 @@ print(json.dumps(out))
     from hypothesis import given, settings
     from hypothesis import strategies as st
 
-    from baselines.rl import _check_policy_kwargs
+    from baselines.agents.learned import _check_policy_kwargs
 
     widths = st.one_of(st.integers(-10, 10_000), st.text(max_size=2), st.none(), st.booleans())
     value = st.one_of(st.lists(widths, max_size=10), widths,
@@ -798,7 +799,7 @@ def test_overflowing_weights_normalize_and_a_folder_is_named(tmp_path):
     env.reset(seed=0, options={
         "prior": {"kind": "uniform", "model_probabilities": [1e308] * n},
         "true_state": {"position": [0.0, 0.0, 0.0], "model": 3}})
-    from baselines.rl import RLAgent
+    from baselines.agents.learned import RLAgent
     pytest.importorskip("sb3_contrib")
     with pytest.raises(ValueError, match="is a folder, not a model zip"):
         RLAgent(gym.make(DOOR), "ppo", tmp_path)

@@ -7,12 +7,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from nbt_envs.belief import Belief
-from nbt_envs.geometry import first_contact_points, first_contact_travel, signed_distance
-from nbt_envs.hand import HandModel
-from nbt_envs.information import InformationGain
-from nbt_envs.sampled import SampledInformationGain
-from nbt_envs.sensing import Measurement, travel_range
+from nbt_envs.model.belief import Belief
+from nbt_envs.model.geometry import first_contact_points, first_contact_travel, signed_distance
+from nbt_envs.model.information import InformationGain
+from nbt_envs.model.sampled import SampledInformationGain
+from nbt_envs.model.sensing import travel_range
+from nbt_envs.world.hand import HandModel
+from nbt_envs.world.sensors import Measurement
 
 
 @pytest.mark.parametrize("env_id", ["nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
@@ -145,8 +146,8 @@ def test_estimate_is_deterministic_and_validates():
 
 
 def test_posterior_kl_kernel_equals_its_definition():
-    from nbt_envs._kernels import posterior_kl
-    from nbt_envs.sampled import _kl
+    from nbt_envs.model._kernels import posterior_kl
+    from nbt_envs.model.sampled import _kl
 
     rng = np.random.default_rng(4)
     n, Q = 3000, 40

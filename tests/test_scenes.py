@@ -9,8 +9,8 @@ import pytest
 
 import nbt_envs
 from nbt_envs.envs.screwdriver import RADIUS_RANGE
-from nbt_envs.hand import Hand
-from nbt_envs.scenes import (
+from nbt_envs.sim.drive import Hand
+from nbt_envs.world.scenes import (
     SCENES,
     Scene,
     build_model,
@@ -218,7 +218,7 @@ def test_every_hand_geom_pairs_with_every_geom_it_can_touch():
     got = {frozenset(p) for p in zip(m.pair_geom1.tolist(), m.pair_geom2.tolist(), strict=True)}
     assert got == want and m.npair == len(want)
     # Idempotent: a spec made explicit twice has the same pairs.
-    from nbt_envs.scenes import build_spec, explicit_hand_contacts
+    from nbt_envs.world.scenes import build_spec, explicit_hand_contacts
 
     spec = build_spec("mug")
     assert explicit_hand_contacts(spec) == 0

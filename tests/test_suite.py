@@ -9,7 +9,7 @@ dm_env = pytest.importorskip("dm_env")
 pytest.importorskip("dm_control")
 from dm_env import test_utils  # noqa: E402
 
-from nbt_envs import suite  # noqa: E402
+from nbt_envs.envs import suite  # noqa: E402
 
 
 class _Conformance(test_utils.EnvironmentTestMixin):

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from conftest import poke, surface_distance
 
-from nbt_envs.hand import SURFACES, orientation_for
-from nbt_envs.scenes import Scene
-from nbt_envs.sensing import SensorNoise
-from nbt_envs.touch import TouchAction, TouchConfig, Toucher, execute_touch
+from nbt_envs.sim.touch import TouchAction, TouchConfig, Toucher, execute_touch
+from nbt_envs.world.hand import SURFACES, orientation_for
+from nbt_envs.world.scenes import Scene
+from nbt_envs.world.sensors import SensorNoise
 
 R_SD = 0.012          # screwdriver radius used below
 TABLE = 0.75          # nominal table-top height
@@ -349,7 +349,7 @@ def test_bad_execution_arguments_raise():
         execute_touch(scene, a, SensorNoise(alpha=0.1), rng=np.random.RandomState(0))
     with pytest.raises(ValueError, match="action must be a TouchAction"):
         execute_touch(scene, "poke")
-    with pytest.raises(ValueError, match="scene must be an nbt_envs.scenes.Scene"):
+    with pytest.raises(ValueError, match="scene must be an nbt_envs.world.scenes.Scene"):
         execute_touch("door_handle", a)
     for field in ("force_threshold", "speed", "finger_speed"):
         for bad in (0.0, -1.0, float("nan"), float("inf")):
@@ -364,7 +364,7 @@ def test_bad_execution_arguments_raise():
 def test_fast_touch_agrees_with_the_fully_stepped_one(env_id, tally):
     # MuJoCo stepping every step is the oracle: the env's candidates at random offsets,
     # in runs of 5 (the object left moving, as in an episode), same noise draws.
-    from baselines.diagnose import physics_agreement
+    from baselines.jobs.diagnose import physics_agreement
 
     n = 120
     row = physics_agreement(env_id, touches=n, seed=11)
@@ -382,7 +382,7 @@ def test_fast_touch_agrees_with_the_fully_stepped_one(env_id, tally):
 @pytest.mark.parametrize("env_id", ["nbt_envs/DoorHandle-v0", "nbt_envs/Screwdriver-v0",
                                     "nbt_envs/MugCup-v0", "nbt_envs/MugCupYaw-v0"])
 def test_fast_touch_agrees_over_a_thousand_touches(env_id):
-    from baselines.diagnose import physics_agreement
+    from baselines.jobs.diagnose import physics_agreement
 
     row = physics_agreement(env_id, touches=1000, seed=0)
     assert row["same_stop_fast"] >= 0.99, row

@@ -15,25 +15,28 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("yaml")
 
-from baselines import rl, sweep, zoo
-from nbt_envs import task
-from nbt_envs.wrappers import EntropyReward
+from baselines import zoo
+from baselines.agents import learned
+from baselines.jobs import sweep
+from baselines.jobs import train as training
+from nbt_envs.envs import task
+from nbt_envs.envs.wrappers import EntropyReward
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("algo", rl.TRAINABLE)
+@pytest.mark.parametrize("algo", learned.TRAINABLE)
 def test_every_task_has_hyperparameters_that_match_the_evaluation_features(algo):
     base = gym.make("nbt_envs/DoorHandle-v0").unwrapped
     for t in task.benchmark_tasks():
         cfg = zoo.hyperparameters(algo, t.id)
         assert cfg["n_timesteps"] >= 1 and cfg["policy"] in ("MlpPolicy", "MlpLstmPolicy")
         reward, feats = cfg["env_wrapper"]
-        assert reward == {"nbt_envs.wrappers.EntropyReward": {"touch_cost": rl.TOUCH_COST}}
-        assert feats.rsplit(".", 1)[1] == type(rl.features(algo, base)).__name__
-        env = rl.make_env(algo, t.id)
+        assert reward == {"nbt_envs.envs.wrappers.EntropyReward": {"touch_cost": training.TOUCH_COST}}
+        assert feats.rsplit(".", 1)[1] == type(learned.features(algo, base)).__name__
+        env = training.make_env(algo, t.id)
         assert isinstance(env.unwrapped, gym.Env)
-        assert env.get_wrapper_attr("touch_cost") == rl.TOUCH_COST
+        assert env.get_wrapper_attr("touch_cost") == training.TOUCH_COST
         assert any(isinstance(w, EntropyReward) for w in _chain(env))
     with pytest.raises(ValueError, match="unknown algo"):
         zoo.config_path("a2c")
@@ -52,7 +55,7 @@ def test_the_kept_checkpoint_is_the_best_on_the_validation_episodes(tmp_path):
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    res = rl.train("ppo", "DoorHandle-v0", 512, 0, tmp_path, progress=False,
+    res = training.train("ppo", "DoorHandle-v0", 512, 0, tmp_path, progress=False,
                    validation_episodes=4, evaluations=4)
     rec = res["record"]["validation"]
     with open(tmp_path / "evaluations.csv", newline="") as f:
@@ -60,9 +63,9 @@ def test_the_kept_checkpoint_is_the_best_on_the_validation_episodes(tmp_path):
     assert [int(e["timesteps"]) for e in evals] == [128, 256, 384, 512]
     assert rec["best_mean_return"] == max(float(e["mean_return"]) for e in evals)
     model = PPO.load(tmp_path / "model.zip", device="cpu")
-    venv = make_vec_env(lambda: rl.make_env("ppo", "DoorHandle-v0"), n_envs=1)
-    venv.seed(rl.VALIDATION_SEED)
-    venv.action_space.seed(rl.VALIDATION_SEED)
+    venv = make_vec_env(lambda: training.make_env("ppo", "DoorHandle-v0"), n_envs=1)
+    venv.seed(training.VALIDATION_SEED)
+    venv.action_space.seed(training.VALIDATION_SEED)
     successes = []
 
     def on_step(loc, _glob):
@@ -78,7 +81,7 @@ def test_the_kept_checkpoint_is_the_best_on_the_validation_episodes(tmp_path):
     assert json.loads((tmp_path / "training.json").read_text())["config"] == \
         "baselines/zoo/ppo.yml"
     with pytest.raises(ValueError, match="evaluations must be"):
-        rl.train("ppo", "DoorHandle-v0", 2, 0, tmp_path / "x", evaluations=3)
+        training.train("ppo", "DoorHandle-v0", 2, 0, tmp_path / "x", evaluations=3)
 
 
 @pytest.mark.parametrize("module, algo", [
@@ -93,7 +96,7 @@ def test_rl_zoo_trains_from_the_files(tmp_path, module, algo):
            "--gym-packages", "nbt_envs", "-conf", str(ROOT / "baselines" / "zoo" / f"{algo}.yml"),
            "-n", "128", "--seed", "0", "--eval-freq", "64", "--eval-episodes", "2",
            "-f", str(tmp_path)]
-    if rl.is_continuous(algo):                 # the file's header: the env's keyword
+    if learned.is_continuous(algo):                 # the file's header: the env's keyword
         cmd += ["--env-kwargs", "continuous:True"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-2000:]

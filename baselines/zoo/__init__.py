@@ -1,7 +1,7 @@
 """The learned comparators' hyperparameters, in RL Zoo's format: one YAML file per
 algorithm (``ppo.yml``, ``dqn.yml``, ``ppo_lstm.yml``, ``ppo_mask.yml``, and for the
 continuous touches ``sac.yml``, ``tqc.yml``, ``crossq.yml``; RL Zoo's names),
-one entry per task, read by :func:`baselines.rl.train` and by RL Zoo itself
+one entry per task, read by :func:`baselines.agents.learned.train` and by RL Zoo itself
 (``python -m rl_zoo3.train -conf baselines/zoo/ppo.yml ...``; MaskablePPO, which rl_zoo3
 does not list, through ``python -m baselines.zoo``, which registers it first).
 """

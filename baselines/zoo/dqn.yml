@@ -15,9 +15,9 @@ nbt_envs/DoorHandle-v0: &dqn
   train_freq: 4
   batch_size: 64
   env_wrapper:
-    - nbt_envs.wrappers.EntropyReward:
+    - nbt_envs.envs.wrappers.EntropyReward:
         touch_cost: 0.5
-    - nbt_envs.wrappers.BeliefFeatures
+    - nbt_envs.envs.wrappers.BeliefFeatures
 nbt_envs/Screwdriver-v0: *dqn
 nbt_envs/MugCup-v0: *dqn
 nbt_envs/MugCupYaw-v0: *dqn

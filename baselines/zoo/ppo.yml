@@ -12,9 +12,9 @@ nbt_envs/DoorHandle-v0: &ppo
   batch_size: 64
   ent_coef: 0.01
   env_wrapper:
-    - nbt_envs.wrappers.EntropyReward:
+    - nbt_envs.envs.wrappers.EntropyReward:
         touch_cost: 0.5
-    - nbt_envs.wrappers.BeliefFeatures
+    - nbt_envs.envs.wrappers.BeliefFeatures
 nbt_envs/Screwdriver-v0: *ppo
 nbt_envs/MugCup-v0: *ppo
 nbt_envs/MugCupYaw-v0: *ppo

@@ -16,9 +16,9 @@ nbt_envs/DoorHandle-v0: &ppo_lstm
   policy_kwargs:
     lstm_hidden_size: 64
   env_wrapper:
-    - nbt_envs.wrappers.EntropyReward:
+    - nbt_envs.envs.wrappers.EntropyReward:
         touch_cost: 0.5
-    - nbt_envs.wrappers.ReadingAndAction
+    - nbt_envs.envs.wrappers.ReadingAndAction
 nbt_envs/Screwdriver-v0: *ppo_lstm
 nbt_envs/MugCup-v0: *ppo_lstm
 nbt_envs/MugCupYaw-v0: *ppo_lstm

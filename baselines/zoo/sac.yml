@@ -19,9 +19,9 @@ nbt_envs/DoorHandle-v0: &sac
     net_arch: [64, 64]
   buffer_size: 50000
   env_wrapper:
-    - nbt_envs.wrappers.EntropyReward:
+    - nbt_envs.envs.wrappers.EntropyReward:
         touch_cost: 0.5
-    - nbt_envs.wrappers.BeliefFeatures
+    - nbt_envs.envs.wrappers.BeliefFeatures
 nbt_envs/Screwdriver-v0: *sac
 nbt_envs/MugCup-v0: *sac
 nbt_envs/MugCupYaw-v0: *sac

@@ -16,10 +16,10 @@ The action is a ``Box(-1, 1, (5,))`` that parameterises one poke relative to the
 * ``a[4]``: the hand's roll about the motion, ``pi a[4]``.
 
 The touching surface is the env's ``surface`` ("tips" or "palm"). The move sweeps the
-prior box (:func:`nbt_envs.actions.poke`) and its start is backed off along the motion
+prior box (:func:`nbt_envs.world.actions.poke`) and its start is backed off along the motion
 until it is clear of every model for the belief's support (the corners and centre of the
 box that holds its mass), so nothing is masked; a touch that meets nothing reads so. The
-belief's model of the touch is computed on demand (:class:`nbt_envs.ondemand.TouchModels`).
+belief's model of the touch is computed on demand (:class:`nbt_envs.model.ondemand.TouchModels`).
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from nbt_envs.actions import POKE_SURFACES, TouchAction, poke
-from nbt_envs.candidates import backed_off
-from nbt_envs.geometry import projected_extent
-from nbt_envs.ondemand import TouchModels
+from nbt_envs.model.candidates import backed_off
+from nbt_envs.model.geometry import projected_extent
+from nbt_envs.model.ondemand import TouchModels
+from nbt_envs.world.actions import POKE_SURFACES, TouchAction, poke
 
 ACTION_DIM = 5
 PART_LIMIT = 0.25
@@ -68,7 +68,7 @@ def _frame(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 class ContinuousTouches:
     """The continuous touches of one env: :meth:`touch` maps an action to the executed
-    :class:`~nbt_envs.actions.TouchAction` and the belief's model of it."""
+    :class:`~nbt_envs.world.actions.TouchAction` and the belief's model of it."""
 
     def __init__(self, spec, inference, hand, surface: str):
         if surface not in POKE_SURFACES:
@@ -94,7 +94,7 @@ class ContinuousTouches:
     def touch(self, action, belief, cells=None) -> tuple[TouchAction, object]:
         """The poke of ``action`` at ``belief`` (module docstring), backed off clear of the
         belief's support, and its on-demand model (candidate 0 of it; with ``cells``, its
-        tables at those cells only, :func:`nbt_envs.ondemand.touch_tables`)."""
+        tables at those cells only, :func:`nbt_envs.model.ondemand.touch_tables`)."""
         a = check_continuous_action(action)
         d = self.direction(a)
         u, v = _frame(d)

@@ -8,8 +8,8 @@ import math
 import numpy as np
 from gymnasium import spaces
 
-from nbt_envs.hand import SURFACES, TAXEL_PADS, TAXEL_SHAPE
-from nbt_envs.metrics import episode_success
+from nbt_envs.envs.metrics import episode_success
+from nbt_envs.world.hand import SURFACES, TAXEL_PADS, TAXEL_SHAPE
 
 _N = len(SURFACES)
 _TAXELS = (len(TAXEL_PADS), TAXEL_SHAPE[0] * TAXEL_SHAPE[1])
@@ -40,7 +40,7 @@ def before_touching(palm_pos: np.ndarray, palm_quat: np.ndarray) -> dict:
 
 
 def of_reading(r) -> dict:
-    """The observation of a :class:`nbt_envs.touch.TouchReading`."""
+    """The observation of a :class:`nbt_envs.sim.touch.TouchReading`."""
     return {
         "contact": r.contact.astype(np.int8),
         "force": np.maximum(r.force, 0.0).astype(np.float32),
@@ -58,7 +58,7 @@ def info(belief, spec, true_model: int, true_position: np.ndarray, touches: int,
     entropy, the touch's information gain, the mask, whether the action ran, its cost;
     on an episode's last step (``ended``) also ``is_success``, Gymnasium's and SB3's key
     (``EvalCallback`` and ``Monitor`` read it), by the benchmark's rule
-    (:func:`nbt_envs.metrics.episode_success`)."""
+    (:func:`nbt_envs.envs.metrics.episode_success`)."""
     mean = belief.mean()
     _, x_map = belief.map()
     pm = belief.model_probabilities()

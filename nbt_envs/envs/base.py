@@ -1,10 +1,11 @@
 """The shared base of the touch tasks: the Gymnasium API over a simulation and a belief.
 
-The env simulates the touches in MuJoCo (:mod:`nbt_envs.touch`) and keeps the histogram
-belief (:mod:`nbt_envs.belief`) as its referee, updated through the task's
-:class:`~nbt_envs.inference.InferenceModel` (the belief's own model, built from the same
+The env simulates the touches in MuJoCo (:mod:`nbt_envs.sim.touch`) and keeps the histogram
+belief (:mod:`nbt_envs.model.belief`) as its referee, updated through the task's
+:class:`~nbt_envs.model.inference.InferenceModel` (the belief's own model, built from the same
 MJCF), never with the simulation's state. What a task is comes from its
-:class:`~nbt_envs.task.TaskSpec`; the prior and the true state from :mod:`nbt_envs.priors`.
+:class:`~nbt_envs.envs.task.TaskSpec`; the prior and the true state from
+:mod:`nbt_envs.model.priors`.
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from nbt_envs import priors
 from nbt_envs._checks import (
     check_action,
     check_bool,
@@ -25,20 +25,21 @@ from nbt_envs._checks import (
     check_int,
     check_number,
 )
-from nbt_envs.belief import Belief
 from nbt_envs.envs import _observation
 from nbt_envs.envs._continuous import ContinuousTouches
 from nbt_envs.envs._continuous import action_space as continuous_space
 from nbt_envs.envs._render import Frames
 from nbt_envs.envs._state import Pickling
-from nbt_envs.hand import HandModel
-from nbt_envs.inference import BeliefConfig
-from nbt_envs.precompute import inference_model
-from nbt_envs.scenes import Scene
-from nbt_envs.sensing import SensorNoise
-from nbt_envs.tables import ACTION_SETS  # noqa: F401  (the candidate sets, importable here)
-from nbt_envs.task import TaskSpec, get
-from nbt_envs.touch import PHYSICS, TouchConfig, Toucher, TouchReading
+from nbt_envs.envs.task import TaskSpec, get
+from nbt_envs.model import priors
+from nbt_envs.model.belief import Belief
+from nbt_envs.model.inference import BeliefConfig
+from nbt_envs.model.precompute import inference_model
+from nbt_envs.model.tables import ACTION_SETS  # noqa: F401  (the candidate sets, importable here)
+from nbt_envs.sim.touch import PHYSICS, TouchConfig, Toucher, TouchReading
+from nbt_envs.world.hand import HandModel
+from nbt_envs.world.scenes import Scene
+from nbt_envs.world.sensors import SensorNoise
 
 REWARDS = ("entropy", "kl")
 
@@ -54,7 +55,7 @@ def as_touch_env(env) -> TouchEnv:
 
 class TouchEnv(Pickling, gym.Env):
     """Base class of the touch tasks; see the task classes for the full documentation.
-    ``task`` names a registered task (:mod:`nbt_envs.task`) for an env without a class."""
+    ``task`` names a registered task (:mod:`nbt_envs.envs.task`) for an env without a class."""
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "rgb_array_list"], "render_fps": 4}
     spec_task: TaskSpec | None = None
@@ -74,7 +75,7 @@ class TouchEnv(Pickling, gym.Env):
             self._kwargs["task"] = task
             self.spec_task = get(task)
         elif self.spec_task is None:
-            raise ValueError("task must name a registered task (nbt_envs.task.tasks())")
+            raise ValueError("task must name a registered task (nbt_envs.envs.task.tasks())")
         self.noise = SensorNoise(alpha=alpha, beta=beta, sigma_p=sigma_p, sigma_n=sigma_n)
         self.max_touches = check_int("max_touches", max_touches, 1, 1000)
         self.gamma = check_number("gamma", gamma, 0.0, 1e6)
@@ -128,7 +129,8 @@ class TouchEnv(Pickling, gym.Env):
                           doc="The candidates (TouchActions) at their current aim: slot k is "
                               "template k re-aimed at the belief after every touch.")
     touch_config = property(lambda self: self._touch_config,
-                            doc="How a touch is executed (:class:`nbt_envs.touch.TouchConfig`).")
+                            doc="How a touch is executed "
+                            "(:class:`nbt_envs.sim.touch.TouchConfig`).")
     last_reading = property(lambda self: self._last_reading,
                             doc="The readings of the last executed touch (None before one).")
 
@@ -223,8 +225,8 @@ class TouchEnv(Pickling, gym.Env):
 
     def continuous_touch(self, action, cells=None):
         """``(touch, model)`` of a continuous action at the current belief, as :meth:`step`
-        would execute it (the :class:`~nbt_envs.actions.TouchAction`, and the belief's
-        :class:`~nbt_envs.inference.InferenceModel` of it, its candidate 0); nothing
+        would execute it (the :class:`~nbt_envs.world.actions.TouchAction`, and the belief's
+        :class:`~nbt_envs.model.inference.InferenceModel` of it, its candidate 0); nothing
         changes. ``cells`` (bool, ``(models, points)``): the model's tables at those cells
         only, the rest read as never touched (for scoring a belief without mass there).
         ``continuous=True`` only."""
@@ -250,7 +252,7 @@ class TouchEnv(Pickling, gym.Env):
         return mask
 
     def model_confidence(self, belief=None) -> float:
-        """P(the reported model is right) (:meth:`nbt_envs.task.TaskSpec.model_confidence`)
+        """P(the reported model is right) (:meth:`nbt_envs.envs.task.TaskSpec.model_confidence`)
         of ``belief`` (default: the env's own), so a resolved episode meets the success
         criterion with that chance."""
         return self.inference.model_confidence(self.belief if belief is None else belief)
@@ -259,7 +261,7 @@ class TouchEnv(Pickling, gym.Env):
         return self.inference.resolves(self.belief)
 
     def resolves(self, belief) -> bool:
-        """The stopping rule (:meth:`nbt_envs.inference.InferenceModel.resolves`): whether
+        """The stopping rule (:meth:`nbt_envs.model.inference.InferenceModel.resolves`): whether
         ``belief`` has its position std within ``threshold`` and its
         :meth:`model_confidence` at least ``model_threshold``."""
         return self.inference.resolves(belief)

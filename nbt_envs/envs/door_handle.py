@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from nbt_envs import task
-from nbt_envs.actions import poke
+from nbt_envs.envs import task
 from nbt_envs.envs.base import TouchEnv
+from nbt_envs.world.actions import poke
 
 HALF_WIDTH = (0.04, 0.04, 0.04)
 
@@ -89,7 +89,7 @@ class DoorHandleEnv(TouchEnv):
     * ``action_set`` ("generated" or "paper"); ``render_mode`` (None or "rgb_array").
     * ``reaim`` (True): re-aim the candidates at the belief after every touch.
     * ``path_share`` (None: off): the paper's path pruning (Section III-C,
-      :mod:`nbt_envs.paths`): also mask a candidate whose path meets something it does
+      :mod:`nbt_envs.model.paths`): also mask a candidate whose path meets something it does
       not aim at (the table, another part of the object) for more than this share of the
       belief, in [0, 1].
     * ``reward`` ("entropy" or "kl", see Rewards).
@@ -117,7 +117,7 @@ class DoorHandleEnv(TouchEnv):
     free object); ``error_mm`` and success use it.
 
     The belief uses the same noise, with alpha and beta at least 1e-3 and sigma_p,
-    sigma_n widened by the cell's extent (:class:`nbt_envs.sensing.MeasurementModel`); a
+    sigma_n widened by the cell's extent (:class:`nbt_envs.model.sensing.MeasurementModel`); a
     measured normal is scored against the best-aligned normal of the surfaces near the
     contact (faces, the edges between them, a curved side over the cell's extent).
 

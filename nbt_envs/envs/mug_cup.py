@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from nbt_envs import task
-from nbt_envs.actions import level_roll, poke
+from nbt_envs.envs import task
 from nbt_envs.envs.base import TouchEnv
+from nbt_envs.world.actions import level_roll, poke
 
 HALF_WIDTH = (0.03, 0.03, 0.03)
 

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from nbt_envs import task
-from nbt_envs.actions import level_roll, poke
+from nbt_envs.envs import task
 from nbt_envs.envs.base import TouchEnv
 from nbt_envs.envs.mug_cup import paper_actions
-from nbt_envs.scenes import SceneParameter, register_scene_parameter
+from nbt_envs.world.actions import level_roll, poke
+from nbt_envs.world.scenes import SceneParameter, register_scene_parameter
 
 YAW_BINS = 12
 """Bins of the handle's yaw over 360 degrees (30 degrees each)."""
@@ -103,7 +103,7 @@ class MugCupYawEnv(TouchEnv):
     Terminated when sqrt(trace(cov)) < ``threshold`` and the reported model is right with
     probability ``model_threshold``: the cup, or the mug with its yaw within one bin of
     the reported one (the mass of that bin and its two neighbours); truncated after
-    ``max_touches``. Success (``nbt_envs.metrics``) needs the class right and, for the
+    ``max_touches``. Success (``nbt_envs.envs.metrics``) needs the class right and, for the
     mug, the yaw within one bin (``info["model_correct"]``).
 
     ## Arguments

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from nbt_envs import task
-from nbt_envs.actions import cage, pinch, poke
+from nbt_envs.envs import task
 from nbt_envs.envs.base import TouchEnv
-from nbt_envs.scenes import SceneParameter, register_scene_parameter
+from nbt_envs.world.actions import cage, pinch, poke
+from nbt_envs.world.scenes import SceneParameter, register_scene_parameter
 
 HALF_WIDTH = (0.03, 0.03, 0.03)
 RADIUS_RANGE: tuple[float, float] = (0.008, 0.020)

@@ -1,0 +1,356 @@
+"""Training the learned comparators: a thin layer over Stable-Baselines3 that keeps the
+checkpoint best on held-out validation seeds (SB3's ``EvalCallback``), its hyperparameters,
+wrappers and budgets from the RL Zoo files (:mod:`baselines.zoo`); the plateau rule that
+says whether a curve has flattened; the same training as a Ray task.
+
+The algorithms and the features they act on are :mod:`baselines.agents.learned`'s.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import nbt_envs  # registers the ids
+from baselines.agents.learned import algo_class, is_continuous, require_rl
+from baselines.io import moving_mean, save_figure, write_csv
+from nbt_envs.envs.task import ENV_REVISION
+
+TOUCH_COST = 0.5
+"""Bits charged per touch in the training reward (:class:`EntropyReward`; the files in
+:mod:`baselines.zoo` set it, tested to agree)."""
+PLATEAU_BATCH = 100
+"""Bootstrap resamples :func:`plateau` draws at a time (bounds its memory)."""
+VALIDATION_SEED = 20_000
+"""The validation episodes' first seed: every evaluation of a training run resets its
+validation env to ``VALIDATION_SEED`` (the same episodes each time), held out from the
+training episodes and from the sweep's and compare's evaluation seeds."""
+VALIDATION_EPISODES = 20
+EVALUATIONS = 8
+"""Validation evaluations per training run (every ``steps // EVALUATIONS`` steps)."""
+
+
+def config(algo: str, env_id: str) -> dict:
+    """``algo``'s RL Zoo entry for ``env_id`` (:func:`baselines.zoo.hyperparameters`)."""
+    from baselines.zoo import hyperparameters
+
+    algo_class(algo)
+    return hyperparameters(algo, task_id(env_id))
+
+
+def task_id(env_id: str) -> str:
+    """The registered id of a task given by id or short name."""
+    from nbt_envs.envs import task
+    return task.get(env_id).id
+
+
+def make_env(algo: str, env_id: str, **env_kwargs) -> gym.Env:
+    """The training env of ``algo``: the task, the wrappers of its hyperparameter file
+    (the training reward, :class:`~nbt_envs.envs.wrappers.EntropyReward`, and the features),
+    then SB3's Monitor. MaskablePPO reads the masks through the wrappers
+    (``env.get_wrapper_attr("action_masks")``), as RL Zoo's env would give them. The
+    continuous learners get the continuous touches (``continuous=True``), the others the
+    discrete ones."""
+    require_rl()
+    from stable_baselines3.common.monitor import Monitor
+
+    from baselines.zoo import wrap
+    return Monitor(wrap(gym.make(task_id(env_id), **env_keywords(algo, env_kwargs)),
+                        config(algo, env_id).get("env_wrapper")))
+
+
+def env_keywords(algo: str, env_kwargs: dict) -> dict:
+    """``env_kwargs`` with the action space ``algo`` acts on (``continuous``), or a
+    ``ValueError`` where they ask for the other one."""
+    want = is_continuous(algo)
+    if "continuous" in env_kwargs and env_kwargs["continuous"] is not want:
+        raise ValueError(f"{algo} acts on the {'continuous' if want else 'discrete'} "
+                         f"touches, got continuous={env_kwargs['continuous']!r}")
+    return {**env_kwargs, "continuous": True} if want else dict(env_kwargs)
+
+
+def plateau(curve: list[dict], window: float = 0.2, tolerance: float | None = None,
+            seed: int = 0) -> dict:
+    """Is the learning curve flat at its end? Compares the mean episode reward of the
+    last ``window`` of the training steps with the ``window`` before it: the difference
+    (last - previous, bits) with a 95% bootstrap interval (``scipy.stats.bootstrap``).
+
+    ``flat``: the whole interval is below ``tolerance`` (default half a touch's cost,
+    :data:`TOUCH_COST` / 2 bits per episode), so any further gain is worth less than
+    half a touch. ``still_improving``: the whole interval is above 0. ``declining``: the
+    whole interval is below 0 (the learner got worse: the final policy is not its best).
+    A noisy curve can be none of these (the interval is too wide to tell).
+
+    Hand-written because neither SB3 nor RL Zoo judges a curve's end: SB3's
+    ``StopTrainingOnNoModelImprovement`` stops after a count of evaluations without a new
+    best, with no interval, and says nothing about a finished run."""
+    if not 0 < window <= 0.5:
+        raise ValueError(f"window must be in (0, 0.5], got {window!r}")
+    tolerance = TOUCH_COST / 2 if tolerance is None else tolerance
+    if not tolerance > 0:
+        raise ValueError(f"tolerance must be > 0 bits, got {tolerance!r}")
+    if not curve:
+        raise ValueError("curve is empty: no episode finished during training")
+    from scipy import stats
+
+    t = np.array([c["timesteps"] for c in curve], dtype=float)
+    r = np.array([c["reward"] for c in curve], dtype=float)
+    end = t.max()
+    last = r[t > end * (1 - window)]
+    prev = r[(t > end * (1 - 2 * window)) & (t <= end * (1 - window))]
+    if len(last) < 2 or len(prev) < 2:
+        raise ValueError(f"too few episodes to judge the curve ({len(prev)} and {len(last)} "
+                         "in the last two windows)")
+    # In batches: all 2000 resamples (and BCa's jackknife) of ~8,000 episodes at once took
+    # gigabytes.
+    res = stats.bootstrap((last, prev), lambda a, b, axis=-1: a.mean(axis) - b.mean(axis),
+                          n_resamples=2000, confidence_level=0.95, vectorized=True,
+                          batch=PLATEAU_BATCH, rng=np.random.default_rng(seed))
+    lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    return {"window": window, "previous_mean": float(prev.mean()),
+            "last_mean": float(last.mean()), "difference": float(last.mean() - prev.mean()),
+            "ci95_low": lo, "ci95_high": hi,
+            "episodes": [len(prev), len(last)], "tolerance": tolerance,
+            "flat": bool(hi < tolerance), "still_improving": bool(lo > 0),
+            "declining": bool(hi < 0)}
+
+
+def verdict(p: dict) -> str:
+    """One word for a :func:`plateau` result: declining, flat, still improving, undecided."""
+    if p["declining"]:
+        return "declining"
+    if p["flat"]:
+        return "flat"
+    return "still improving" if p["still_improving"] else "undecided"
+
+
+def _try_plateau(curve, seed):
+    try:
+        return plateau(curve, seed=seed)
+    except ValueError:
+        return None      # too short a training to judge
+
+
+def _evaluation_callback(algo: str, eval_env, every: int, episodes: int, folder: Path):
+    """SB3's ``EvalCallback`` (sb3-contrib's ``MaskableEvalCallback`` for MaskablePPO,
+    which evaluates with the masks) saving the best checkpoint to ``folder``, with the
+    validation env reset to :data:`VALIDATION_SEED` before each evaluation, so every
+    checkpoint is judged on the same episodes."""
+    if algo == "maskable_ppo":
+        from sb3_contrib.common.maskable.callbacks import MaskableEvalCallback as Base
+    else:
+        from stable_baselines3.common.callbacks import EvalCallback as Base
+
+    class SameEpisodes(Base):
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(VALIDATION_SEED)
+                self.eval_env.action_space.seed(VALIDATION_SEED)
+            return super()._on_step()
+
+    return SameEpisodes(eval_env, n_eval_episodes=episodes, eval_freq=every,
+                        best_model_save_path=str(folder), log_path=str(folder / "evaluations"),
+                        deterministic=True, verbose=0, warn=False)
+
+
+def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
+          out: str | Path = "results/train", progress: bool = True,
+          validation_episodes: int = VALIDATION_EPISODES, evaluations: int = EVALUATIONS,
+          **env_kwargs) -> dict:
+    """Train ``algo`` on ``env_id`` for ``steps`` env steps (None: the shipped budget,
+    ``n_timesteps`` of its RL Zoo file), seeded, with the file's hyperparameters and
+    wrappers. ``evaluations`` times during training the policy is evaluated
+    (deterministic) on ``validation_episodes`` held-out episodes (seeds from
+    :data:`VALIDATION_SEED`, the same ones each time), and the best checkpoint is kept.
+
+    Writes into ``out``: ``model.zip`` (the best checkpoint on validation),
+    ``evaluations.csv`` (per evaluation: steps, mean and std of the validation return,
+    mean episode length, success rate by the env's ``info["is_success"]``),
+    ``learning_curve.csv`` (per training episode: steps so far, reward, touches),
+    ``learning_curve.png`` (with matplotlib) and ``training.json`` (the arguments,
+    hyperparameters, versions, wall time, the validation record and :func:`plateau`'s
+    verdict on the learning curve). Returns the paths, the curve and
+    the record."""
+    cls = algo_class(algo)
+    env_id = task_id(env_id)
+    cfg = config(algo, env_id)
+    env_kwargs = env_keywords(algo, env_kwargs)
+    steps = int(cfg["n_timesteps"]) if steps is None else steps
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+    for name, v in (("validation_episodes", validation_episodes),
+                    ("evaluations", evaluations)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    if evaluations > steps:
+        raise ValueError(f"evaluations must be <= steps ({steps}), got {evaluations}")
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+    # One thread: the policies are small, and training runs side by side on few cores.
+    torch.set_num_threads(1)
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = make_env(algo, env_id, **env_kwargs)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    curve: list[dict] = []
+
+    class Curve(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.bar = None
+
+        def _on_training_start(self):
+            if progress:
+                from tqdm import tqdm
+                self.bar = tqdm(total=steps, desc=f"train {algo}", unit="step", leave=False)
+
+        def _on_step(self):
+            if self.bar is not None:
+                self.bar.update(1)
+            for info in self.locals.get("infos", []):
+                ep = info.get("episode")
+                if ep is not None:
+                    curve.append({"timesteps": int(self.num_timesteps), "reward": float(ep["r"]),
+                                  "touches": int(info.get("touches", ep["l"]))})
+            return True
+
+        def _on_training_end(self):
+            if self.bar is not None:
+                self.bar.close()
+
+    hyper = {k: v for k, v in cfg.items() if k not in ("n_timesteps", "policy", "env_wrapper")}
+    every = max(steps // evaluations, 1)
+    with _quiet_eval_warnings():
+        evaluator = _evaluation_callback(algo, make_env(algo, env_id, **env_kwargs), every,
+                                         validation_episodes, out)
+        model = cls(cfg["policy"], env, seed=seed, verbose=0, device="cpu", **hyper)
+        start = time.perf_counter()
+        model.learn(total_timesteps=steps, callback=CallbackList([Curve(), evaluator]))
+        wall = time.perf_counter() - start
+    model_path = out / "model.zip"
+    (out / "best_model.zip").replace(model_path)
+    (out / "evaluations.npz").unlink(missing_ok=True)      # its content is evaluations.csv
+    evals = [{"timesteps": int(t), "mean_return": round(float(np.mean(r)), 4),
+              "std_return": round(float(np.std(r)), 4),
+              "mean_length": round(float(np.mean(n)), 3)}
+             for t, r, n in zip(evaluator.evaluations_timesteps, evaluator.evaluations_results,
+                                evaluator.evaluations_length, strict=True)]
+    # The env's info["is_success"] on each validation episode's last step (SB3 logs it).
+    successes = evaluator.evaluations_successes
+    if len(successes) != len(evals):
+        raise RuntimeError(f"{len(successes)} success records for {len(evals)} evaluations")
+    for e, s in zip(evals, successes, strict=True):
+        e["success_rate"] = round(float(np.mean(s)), 4)
+    best = max(evals, key=lambda e: e["mean_return"])       # the first of equals, as SB3
+    write_csv(out / "learning_curve.csv", curve, ["timesteps", "reward", "touches"])
+    write_csv(out / "evaluations.csv", evals, ["timesteps", "mean_return", "std_return",
+                                               "mean_length", "success_rate"])
+    files = [str(model_path), str(out / "learning_curve.csv"), str(out / "evaluations.csv")]
+    import sb3_contrib
+    import stable_baselines3
+    record = {"algo": algo, "env": env_id, "steps": int(steps),
+              "trained_timesteps": int(model.num_timesteps), "seed": int(seed),
+              "env_kwargs": env_kwargs, "policy": cfg["policy"], "hyperparameters": hyper,
+              "env_wrapper": cfg.get("env_wrapper"),
+              "config": f"baselines/zoo/{Path(_zoo_file(algo)).name}",
+              "env_revision": ENV_REVISION,
+              "touch_cost": TOUCH_COST, "episodes": len(curve), "wall_s": round(wall, 1),
+              "steps_per_s": round(steps / wall, 1),
+              "validation": {"seed": VALIDATION_SEED, "episodes": int(validation_episodes),
+                             "every": every, "best_timesteps": best["timesteps"],
+                             "best_mean_return": best["mean_return"],
+                             "best_success_rate": best["success_rate"],
+                             "final_mean_return": evals[-1]["mean_return"]},
+              "versions": {"stable_baselines3": stable_baselines3.__version__,
+                           "sb3_contrib": sb3_contrib.__version__,
+                           "torch": torch.__version__, "nbt_envs": nbt_envs.__version__},
+              "plateau": _try_plateau(curve, seed)}
+    with open(out / "training.json", "w") as f:
+        json.dump(record, f, indent=2)
+    files.append(str(out / "training.json"))
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        if curve:
+            t = np.array([c["timesteps"] for c in curve])
+            fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
+            for a, key, label in zip(ax, ("reward", "touches"),
+                                     ("episode return [bits]", "touches per episode"),
+                                     strict=True):
+                v = np.array([c[key] for c in curve], dtype=float)
+                a.plot(t, v, ".", alpha=0.25, color="0.6", label="training episode")
+                a.plot(*moving_mean(t, v, 20), "-", color="C0", label="moving mean (20)")
+                a.set_xlabel("training steps")
+                a.set_ylabel(label)
+            et = [e["timesteps"] for e in evals]
+            ax[0].plot(et, [e["mean_return"] for e in evals], "s--", color="C1",
+                       label=f"validation mean ({validation_episodes} episodes)")
+            ax[0].axvline(best["timesteps"], color="C1", ls=":", label="kept checkpoint")
+            ax[1].plot(et, [e["mean_length"] for e in evals], "s--", color="C1")
+            ax[0].legend(fontsize=7)
+            fig.suptitle(f"{algo} on {env_id}, seed {seed}")
+            fig.tight_layout()
+            save_figure(fig, out / "learning_curve.png")
+            plt.close(fig)
+            files.append(str(out / "learning_curve.png"))
+    except ImportError:
+        pass
+    return {"files": files, "curve": curve, "record": record}
+
+
+def _zoo_file(algo: str) -> Path:
+    from baselines.zoo import config_path
+    return config_path(algo)
+
+
+class _quiet_eval_warnings:
+    # EvalCallback warns when the train and eval envs' wrappers differ by type; they are
+    # built by the same function here.
+    def __enter__(self):
+        import warnings
+        self._ctx = warnings.catch_warnings()
+        self._ctx.__enter__()
+        warnings.filterwarnings("ignore", message=".*Training and eval env are not of the same")
+
+    def __exit__(self, *exc):
+        return self._ctx.__exit__(*exc)
+
+
+def _train_files(algo: str, env_id: str, steps: int, seed: int, env_kwargs: dict) -> tuple:
+    # A Ray task: train into a temporary folder on whichever node runs it, and send the
+    # files back (the nodes need not share a file system).
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        res = train(algo, env_id, steps, seed, tmp, progress=False, **env_kwargs)
+        files = {Path(f).name: Path(f).read_bytes() for f in res["files"]}
+    return files, res["curve"], res["record"]
+
+
+def train_on_ray(address: str, algo: str, env_id: str, steps: int, seed: int,
+                 out: str | Path, **env_kwargs) -> dict:
+    """:func:`train` as a Ray task on the cluster at ``address`` (``"local"``: a Ray on
+    this machine; :func:`baselines.jobs.cluster.ray_session`); the files are written into
+    ``out`` here. Seeded and on one torch thread, it trains the same policy as in-process
+    (tested)."""
+    from baselines.jobs.cluster import ray_session
+
+    algo_class(algo)                       # a clear error before any cluster starts
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with ray_session(address, 1) as ray:
+        task = ray.remote(num_cpus=1)(_train_files)
+        files, curve, record = ray.get(task.remote(algo, env_id, steps, seed, env_kwargs))
+    paths = []
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+        paths.append(str(out / name))
+    return {"files": paths, "curve": curve, "record": record}
