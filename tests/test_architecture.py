@@ -177,7 +177,7 @@ def test_no_private_names_of_other_modules_are_used():
     for name, f in MODULES.items():
         for node in ast.walk(ast.parse(f.read_text())):
             if isinstance(node, ast.ImportFrom) and node.module in MODULES \
-                    and node.module != "nbt_envs.model._kernels":
+                    and not node.module.startswith("nbt_envs.model._kernels"):
                 private = [a.name for a in node.names if a.name.startswith("_")
                            and f"{node.module}.{a.name}" not in MODULES]
                 assert not private, f"{name} imports {private} from {node.module}"
@@ -200,8 +200,8 @@ def test_the_cache_fingerprint_covers_every_module_the_precompute_imports():
     want = {str(MODULES[m].relative_to(ROOT / "nbt_envs"))
             for m in _closure("nbt_envs.model.precompute") | {"nbt_envs.model.precompute"}}
     assert want <= files, want - files
-    assert {"model/_kernels.py", "model/geometry.py", "model/sensing.py",
-            "model/candidates.py", "world/hand.py"} <= files
+    assert {"model/_kernels/__init__.py", "model/_kernels/update.py", "model/geometry.py",
+            "model/sensing.py", "model/candidates.py", "world/hand.py"} <= files
 
 
 def test_the_cache_reads_each_modules_package_imports_as_a_parse_does():
@@ -219,3 +219,30 @@ def test_the_cache_reads_each_modules_package_imports_as_a_parse_does():
                 want.update(f"{node.module}.{a.name}" for a in node.names
                             if f"{node.module}.{a.name}" in MODULES)
         assert _cache.package_imports(f) == want, name
+
+
+SENSOR_PARAMETERS = {"alpha", "beta", "sigma_p", "sigma_n", "log_norm", "tactile_floor"}
+
+
+def test_the_sensor_model_is_read_through_its_class_alone():
+    # A new sensor rule (say, another false-positive model) is MeasurementModel's methods
+    # and the tactile kernel: nothing else in the model or the agents reads its rates or
+    # spreads. The world's SensorNoise (the simulator's side) is its own class.
+    homes = {"nbt_envs.model.sensing", "nbt_envs.world.sensors"}
+    for name, f in MODULES.items():
+        if name in homes or not name.startswith(("nbt_envs.model", "baselines.agents")):
+            continue
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Attribute) and node.attr in SENSOR_PARAMETERS:
+                raise AssertionError(f"{name}:{node.lineno} reads .{node.attr}")
+
+
+def test_modules_and_functions_stay_readable():
+    # The layout's size limits: no module over 500 lines, no function over 80.
+    for name, f in MODULES.items():
+        text = f.read_text()
+        assert len(text.splitlines()) < 500, f"{name}: {len(text.splitlines())} lines"
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                assert n <= 80, f"{name}.{node.name}: {n} lines"

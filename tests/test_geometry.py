@@ -142,9 +142,9 @@ def near_surface_distance_fast(prims, z, axes, cutoff):
     pk = PackedPrimitives.of([prims])
     shape = (1, *(len(a) for a in axes))
     best, nterm, out = np.empty(shape), np.empty(shape), np.ones(int(np.prod(shape)))
-    tactile_factor_all(pk.kinds, pk.pos, pk.rot, pk.size, pk.ext, pk.plane_axis, pk.owner,
-                       np.asarray(z, float), np.array([0.0, 0.0, 1.0]), *axes, cutoff, 1e-3,
-                       0.05, 0.0, -9.0, 2e-3, 1.8e-3, best, nterm, out)
+    sensor = np.array([cutoff, 1e-3, 0.05, 0.0, -9.0, 2e-3, 1.8e-3])  # kernel_params' order
+    tactile_factor_all(pk.arrays, np.asarray(z, float), np.array([0.0, 0.0, 1.0]),
+                       tuple(axes), sensor, best, nterm, out)
     return best[0]
 
 

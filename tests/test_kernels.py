@@ -10,22 +10,20 @@ import pytest
 import nbt_envs  # noqa: F401
 from nbt_envs.model import _kernels as K
 from nbt_envs.model.belief import Belief, bayes_reference, entropy_reference
-from nbt_envs.model.geometry import (
-    _KERNEL_KIND,
+from nbt_envs.model.geometry import _entry_lattice_reference, _ray_primitives
+from nbt_envs.model.inference import blocked_mass_reference
+from nbt_envs.model.primitives import (
+    KERNEL_KIND,
     PackedPrimitives,
     Primitive,
-    _entry_lattice_reference,
-    _entry_reading,
-    _entry_reading_reference,
-    _ray_primitives,
-    _sdf_local,
+    local_sdf,
     near_blocks,
     object_primitives,
     ray_interval,
     surface_alignment,
     surface_terms,
 )
-from nbt_envs.model.inference import blocked_mass_reference
+from nbt_envs.model.readings import _entry_reading_reference, entry_reading_of
 from nbt_envs.model.sensing import MeasurementModel, tactile_log_density
 from nbt_envs.world.scenes import Scene
 from nbt_envs.world.sensors import SensorNoise
@@ -41,9 +39,9 @@ def test_sdf_kernel_equals_the_closed_forms(kind, size):
     rng = np.random.default_rng(int(kind))
     p = rng.normal(0.0, 0.03, (300, 3))
     s = np.array(size, float)
-    want_d, want_g = _sdf_local(kind, p, s)
+    want_d, want_g = local_sdf(kind, p, s)
     for i in range(len(p)):
-        d, gx, gy, gz = K._sdf(_KERNEL_KIND[kind], *p[i], *s)
+        d, gx, gy, gz = K._sdf(KERNEL_KIND[kind], *p[i], *s)
         assert d == pytest.approx(want_d[i], abs=1e-15)
         np.testing.assert_allclose([gx, gy, gz], want_g[i], atol=1e-12)
 
@@ -137,7 +135,7 @@ def test_entry_reading_kernel_equals_its_numpy_reference():
                 t, owner = np.where(better, lo, t), np.where(better, g, owner)
             assert (owner >= 0).sum() > 50
             want = _entry_reading_reference(prims, owner, pu, pv, t, e, a)
-            got = _entry_reading(rays, owner, pu, pv, t, e, a)
+            got = entry_reading_of(rays, owner, pu, pv, t, e, a)
             np.testing.assert_array_equal(got[0], want[0])
             np.testing.assert_array_equal(got[1], want[1])
 
@@ -160,14 +158,14 @@ def test_alignment_kernel_equals_its_numpy_reference(kind, size):
     rng = np.random.default_rng(10 + int(kind))
     p = rng.normal(0.0, 0.02, (400, 3))
     s = np.array(size, float)
-    d, grad = _sdf_local(kind, p, s)
+    d, grad = local_sdf(kind, p, s)
     for _ in range(3):
         n = rng.normal(size=3)
         n /= np.linalg.norm(n)
         want = surface_alignment(kind, p, s, grad, n, d, 0.002, 0.0018)
         for i in range(len(p)):
-            got = K._alignment(_KERNEL_KIND[kind], *p[i], *s, *grad[i], *n, d[i], 0.002,
-                               K._arc(_KERNEL_KIND[kind], s[0], 0.0018))
+            got = K._alignment(KERNEL_KIND[kind], *p[i], *s, *grad[i], *n, d[i], 0.002,
+                               K._arc(KERNEL_KIND[kind], s[0], 0.0018))
             assert got == pytest.approx(want[i], abs=1e-12)
         assert np.all(want <= 1 + 1e-12) and np.all(want >= -1 - 1e-12)
 
@@ -177,28 +175,28 @@ def test_the_best_aligned_normal_covers_edges_and_thin_parts():
     # (alignment 1); the nearest face's normal alone would be 45 degrees off.
     box = np.array([0.02, 0.01, 0.03])
     p = np.array([[0.0201, 0.0101, 0.0]])                    # just outside the +x/+y edge
-    d, grad = _sdf_local(G.mjGEOM_BOX, p, box)
+    d, grad = local_sdf(G.mjGEOM_BOX, p, box)
     n = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)
     assert surface_alignment(G.mjGEOM_BOX, p, box, grad, n, d, 0.002, 0.0)[0] == \
         pytest.approx(1.0)
     # The far face of a 4 mm wall, 2 mm away from a point on its mid-plane, is near.
     wall = np.array([0.002, 0.03, 0.03])
     p = np.array([[0.0002, 0.0, 0.0]])
-    d, grad = _sdf_local(G.mjGEOM_BOX, p, wall)
+    d, grad = local_sdf(G.mjGEOM_BOX, p, wall)
     for nx in (1.0, -1.0):
         n = np.array([nx, 0.0, 0.0])
         assert surface_alignment(G.mjGEOM_BOX, p, wall, grad, n, d, 0.0025, 0.0)[0] == \
             pytest.approx(1.0)
     # A face far from the point offers nothing: a flat face's normal stays sharp.
     p = np.array([[0.0, 0.0, 0.0301]])
-    d, grad = _sdf_local(G.mjGEOM_BOX, p, box)
+    d, grad = local_sdf(G.mjGEOM_BOX, p, box)
     n = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)
     assert surface_alignment(G.mjGEOM_BOX, p, box, grad, n, d, 0.002, 0.0)[0] == \
         pytest.approx(n[2])
     # A thin cylinder's normals vary over the cell: within the window they all count.
     cyl = np.array([0.003, 0.05, 0.0])
     p = np.array([[0.0031, 0.0, 0.0]])
-    d, grad = _sdf_local(G.mjGEOM_CYLINDER, p, cyl)
+    d, grad = local_sdf(G.mjGEOM_CYLINDER, p, cyl)
     n = np.array([np.cos(0.5), np.sin(0.5), 0.0])            # 29 degrees round the axis
     window = 0.003 * np.sin(0.6)
     assert surface_alignment(G.mjGEOM_CYLINDER, p, cyl, grad, n, d, 0.002, window)[0] == \
@@ -231,10 +229,7 @@ def test_block_bounds_and_tactile_factor_equal_the_numpy_path(name):
         assert not want_blocks
         shape = (1, 13, 13, 13)
         best, nterm, out = np.empty(shape), np.empty(shape), np.ones(13 ** 3)
-        K.tactile_factor_all(pk.kinds, pk.pos, pk.rot, pk.size, pk.ext, pk.plane_axis,
-                             pk.owner, z, n, *axes, mm.cutoff, mm.sigma_p, mm.sigma_n,
-                             mm.log_norm, mm.tactile_floor, mm.surface_reach,
-                             mm.normal_window, best, nterm, out)
+        K.tactile_factor_all(pk.arrays, z, n, tuple(axes), mm.kernel_params, best, nterm, out)
         d, t = surface_terms(prims, z, n, axes, mm.cutoff, mm.surface_reach, mm.normal_window)
         want = np.exp(tactile_log_density(d, t, mm)).ravel()
         np.testing.assert_allclose(out, want, rtol=1e-9, atol=0.0)

@@ -15,15 +15,13 @@ import nbt_envs  # noqa: F401
 from nbt_envs.envs import task
 from nbt_envs.model.candidates import reaim_extent, reaim_projection, reaim_shift
 from nbt_envs.model.geometry import (
-    NORMAL_DIRECTIONS,
-    READING_BIN,
-    decode_reading,
     first_contact_reading,
     first_contact_steps,
     first_contact_travel,
     steps_from_travel,
 )
 from nbt_envs.model.precompute import tables_for
+from nbt_envs.model.readings import NORMAL_DIRECTIONS, READING_BIN, decode_reading
 from nbt_envs.model.sensing import quantize_travel
 from nbt_envs.sim.touch import Toucher
 from nbt_envs.world.hand import HandModel

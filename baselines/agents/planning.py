@@ -50,9 +50,9 @@ import numpy as np
 from baselines.agents.context import DecisionContext, context_of
 from nbt_envs._checks import check_int
 from nbt_envs.envs.base import as_touch_env
-from nbt_envs.model._kernels import shifted_moments, shifted_moments_many
+from nbt_envs.model._kernels import live_rows, shifted_moments, shifted_moments_many
 from nbt_envs.model.inference import MAX_BLOCKED, InferenceModel
-from nbt_envs.model.information import InformationGain, live_rows
+from nbt_envs.model.information import InformationGain
 
 _LN2 = math.log(2.0)
 N_STATS = 10
@@ -112,10 +112,6 @@ class PlannerAgent:
         ig = self._ig
         # P(outcome o | quantized travel q) per candidate: the step weights through Eq. 9.
         self._L = np.stack([model.step_weights(a) @ ig.M for a in range(K)])   # (K, Q, T+1)
-        par = model.spec.parameter
-        self._values_mm = None if par is None else 1000 * np.asarray(par.values, dtype=float)
-        self._tol = None if par is None else par.tolerance_mm
-        self._accept = model.spec.accept_matrix().astype(float)
         t = model.tables
         self._axes = [np.ascontiguousarray(a, dtype=float) for a in model.axes]
         self._stats = np.zeros((ig.n_bins, N_STATS + model.n_models))
@@ -156,16 +152,9 @@ class PlannerAgent:
         mean = Ost[:, 1:4] / Ps[:, None]
         trace = (Ost[:, 4] + Ost[:, 7] + Ost[:, 9]) / Ps - (mean * mean).sum(axis=1)
         trace = np.maximum(trace, 0.0)
-        pm = Ost[:, N_STATS:] / Ps[:, None]
-        if self._values_mm is None:
-            conf = (pm @ self._accept.T).max(axis=1)   # the task's rule (the mug's yaw bins)
-        else:
-            v = self._values_mm
-            centre = pm @ v
-            near = np.abs(v[None, :] - centre[:, None]) <= self._tol + 1e-9
-            conf = np.where(near, pm, 0.0).sum(axis=1)
+        conf = model.model_confidences(Ost[:, N_STATS:] / Ps[:, None])   # the task's rule
         thr2 = model.threshold ** 2
-        resolved = (np.sqrt(trace) <= model.threshold) & (conf >= model.model_threshold) & ok
+        resolved = model.meets_rule(np.sqrt(trace), conf) & ok
         with np.errstate(divide="ignore"):
             pos = np.where(trace > thr2, 1.5 * np.log2(np.maximum(trace, 1e-300) / thr2), 0.0)
             cls = np.where(conf < model.model_threshold, -np.log2(np.maximum(conf, 1e-300)),

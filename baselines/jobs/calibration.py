@@ -46,7 +46,7 @@ from nbt_envs.envs import task
 from nbt_envs.model.belief import Belief
 from nbt_envs.model.information import InformationGain
 from nbt_envs.model.sampled import SampledInformationGain
-from nbt_envs.model.sensing import contact_log_likelihood, travel_range
+from nbt_envs.model.sensing import travel_range
 
 KINDS = ("contact", "whole", "update")
 """The IGs NBT offers (:data:`baselines.agents.nbt.SCORED`): the stop alone, the stop and the
@@ -139,8 +139,7 @@ def _bound_stop_kl(model, a: int, start: Belief):
     p = start.probs.reshape(-1)
 
     def kl(z) -> tuple[float, np.ndarray]:
-        lik = np.exp(contact_log_likelihood(np.arange(T + 1), z.stop_index, z.stopped, T,
-                                            mm.alpha, mm.beta))
+        lik = np.exp(mm.stop_log_likelihood(np.arange(T + 1), z.stop_index, z.stopped, T))
         w = p * (W @ lik)[rows]
         post = w / w.sum()
         on = post > 0

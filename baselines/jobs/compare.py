@@ -21,46 +21,34 @@ import gymnasium as gym
 import numpy as np
 
 from baselines.agents import LEARNED, run_job
-from baselines.io import moving_mean, save_figure, write_csv
+from baselines.io import write_csv
+from baselines.jobs.report import (
+    MARKERS,  # noqa: F401  (importable here, as before)
+    SEED_COLUMNS,
+    STYLES,  # noqa: F401  (importable here, as before)
+    TRAINING_COLUMNS,
+    aggregate_table,  # noqa: F401  (importable here, as before)
+    curves_plot,
+    episode_plots,
+    seed_records,
+    seeds_table,  # noqa: F401  (importable here, as before)
+    table,  # noqa: F401  (importable here, as before)
+    training_summary,
+    training_table,  # noqa: F401  (importable here, as before)
+)
+from baselines.jobs.shipped import (
+    MODELS,
+    TRAINING_SEEDS,
+    model_path,
+    shipped_steps,  # noqa: F401  (importable here, as before)
+    task_ids,
+    trained_revision,
+)
 from nbt_envs.envs import task
 from nbt_envs.envs.metrics import summarize
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
-
-
-def task_ids() -> tuple[str, ...]:
-    """The ids of the tasks ``compare`` runs (the registry's benchmark tasks)."""
-    return tuple(t.id for t in task.benchmark_tasks())
-
-
-def shipped_steps(algo: str, env_id: str) -> int:
-    """The training steps of the shipped ``algo`` model on ``env_id``: ``n_timesteps`` of
-    its RL Zoo file (``baselines/zoo/<algo>.yml``), trained by ``nbt-bench sweep --seeds
-    0 1 2 --ship baselines/models`` (``nbt-bench train --algo A --env E --seed K`` trains
-    one seed of it)."""
-    from baselines.jobs.train import config
-    return int(config(algo, env_id)["n_timesteps"])
-
-
-TRAINING_SEEDS = (0, 1, 2)
-"""The training seeds of every shipped comparator (and of ``compare --train``)."""
-
-
 SUMMARY_COLUMNS = ("task", "agent", "metric", "mean", "median", "ci95_low", "ci95_high", "n",
                    "stale")
-
-
-def trained_revision(model: Path) -> int:
-    """The env revision a model was trained on (its ``training.json``; 1 if it has none)."""
-    record = model.parent / "training.json"
-    if record.is_file():
-        return int(json.loads(record.read_text()).get("env_revision", 1))
-    return 1
-
-
-def model_path(algo: str, env_id: str, root: Path = MODELS) -> Path:
-    """Where the shipped model of ``algo`` on ``env_id`` lives."""
-    return root / f"{algo}-{env_id.split('/')[1]}" / "model.zip"
 
 
 def run_jobs(jobs, episodes: int, seed: int, max_touches, workers: int = 1,
@@ -111,10 +99,59 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     candidate whose path meets something it does not aim at for more than this share of
     the belief (the env's ``path_share``, :mod:`nbt_envs.model.paths`; not for the learned
     comparators, trained without it)."""
+    agents, tasks, path_share = _checked_arguments(agents, tasks, train, action_set, reading,
+                                                   reaim, continuous, path_share)
+    env_kwargs = _env_keywords(action_set, path_share, reaim, continuous)
+    allowed, learners = _agent_sets(continuous)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if train:
+        models = _retrain(agents, tasks, train_steps, episodes, seed, out, workers, ray)
+    jobs, skipped = _plan_jobs(tasks, [a for a in allowed if a in agents], learners, models,
+                               episodes, progress)
+    stale, stale_models = _staleness(jobs)
+    results = run_jobs(jobs, episodes, seed, max_touches, workers, progress, ray=ray,
+                       env_kwargs=env_kwargs, reading=reading)
+    episodes_all, summary = _summaries(jobs, results, seed, stale)
+    for s in skipped:
+        log(f"skipped {s} (train it with nbt-bench train"
+            f"{')' if continuous else ' or compare --train)'}")
+    for s in stale_models:
+        log(f"STALE: {s}; its rows are marked stale (retrain with compare --train)")
+    settings = {"episodes": episodes, "seed": seed, "max_touches": max_touches,
+                "skipped": skipped, "agents": agents, "tasks": tasks, "action_set": action_set,
+                "reading": reading, "reaim": reaim, "continuous": continuous,
+                "path_share": path_share}
+    files = _write_results(out, settings, summary, episodes_all, stale_models)
+    learned = [a for a in learners if a in agents]
+    training, seeds, seed_episodes, written = _write_learned(
+        models, out, learners, learned, tasks, seed, episodes, max_touches)
+    files.extend(written)
+    written, aggregate = _write_aggregates([e.row() for e in episodes_all] + seed_episodes,
+                                           tasks, out, log)
+    files.extend(written)
+    return {"summary": summary, "files": files, "skipped": skipped, "training": training,
+            "stale": stale_models, "seeds": seeds, "aggregate": aggregate,
+            "episodes": episodes_all}
+
+
+def _agent_sets(continuous: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The agents compared, in the table's order, and the learners among them: those of
+    the continuous touches or of the discrete ones."""
     from baselines.agents import COMPARED, CONTINUOUS, CONTINUOUS_LEARNED
+    return (CONTINUOUS, CONTINUOUS_LEARNED) if continuous else (COMPARED, LEARNED)
+
+
+def _checked_arguments(agents, tasks, train: bool, action_set: str, reading: str,
+                       reaim: bool, continuous: bool,
+                       path_share: float | None) -> tuple[list, list, float | None]:
+    """:func:`compare`'s arguments checked: the agents and the task ids compared (in the
+    table's order) and ``path_share`` as a number, or a ``ValueError`` / ``TypeError``
+    saying which argument does not fit (the learned comparators exist for the generated,
+    re-aimed candidates without a path mask only)."""
     if not isinstance(continuous, bool):
         raise TypeError(f"continuous must be True or False, got {continuous!r}")
-    allowed = CONTINUOUS if continuous else COMPARED
+    allowed, _ = _agent_sets(continuous)
     agents = list(allowed) if agents is None else _subset("agents", agents, allowed)
     if continuous and (train or action_set != "generated" or not reaim):
         raise ValueError("continuous=True compares the continuous touches: no train, "
@@ -142,6 +179,12 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             raise ValueError("path_share masks the discrete candidates of the agents that "
                              "read the masks as they are: leave out continuous and the "
                              "learned comparators (trained without it)")
+    return agents, tasks, path_share
+
+
+def _env_keywords(action_set: str, path_share: float | None, reaim: bool,
+                  continuous: bool) -> dict:
+    """The keywords every env of the comparison is made with (none for the defaults)."""
     env_kwargs = {} if action_set == "generated" else {"action_set": action_set}
     if path_share is not None:
         env_kwargs["path_share"] = float(path_share)
@@ -149,19 +192,29 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
         env_kwargs["reaim"] = False
     if continuous:
         env_kwargs["continuous"] = True
-    learners = CONTINUOUS_LEARNED if continuous else LEARNED
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    if train:
-        from baselines.jobs import sweep
-        models = out / "models"
-        sweep.sweep([a for a in LEARNED if a in agents], tasks, TRAINING_SEEDS, train_steps,
-                    episodes, out / "sweep", workers=workers, ray=ray, eval_seed=seed)
-        sweep.ship(out / "sweep", models)
-    episodes_all, summary, skipped, stale_models = [], [], [], []
-    jobs = []                            # (env_id, agent, model), in the table's order
+    return env_kwargs
+
+
+def _retrain(agents: list, tasks: list, train_steps: int | None, episodes: int, seed: int,
+             out: Path, workers: int, ray: str | None) -> Path:
+    """Retrain the learned comparators of ``agents`` as they were shipped (a sweep of
+    :data:`TRAINING_SEEDS` into ``out/sweep``, the median seed shipped); their folder,
+    ``out/models``."""
+    from baselines.jobs import sweep
+    models = out / "models"
+    sweep.sweep([a for a in LEARNED if a in agents], tasks, TRAINING_SEEDS, train_steps,
+                episodes, out / "sweep", workers=workers, ray=ray, eval_seed=seed)
+    sweep.ship(out / "sweep", models)
+    return models
+
+
+def _plan_jobs(tasks: list, agents: list, learners, models: Path, episodes: int,
+               progress) -> tuple[list, list]:
+    """The ``(env_id, agent, model)`` jobs, in the table's order, and the learners left
+    out for want of a model in ``models`` (their episodes counted done on ``progress``)."""
+    jobs, skipped = [], []
     for env_id in tasks:
-        for name in [a for a in allowed if a in agents]:
+        for name in agents:
             model = None
             if name in learners:
                 model = model_path(name, env_id, models)
@@ -171,53 +224,78 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
                         progress(episodes)
                     continue
             jobs.append((env_id, name, None if model is None else str(model)))
-    stale = {}
+    return jobs, skipped
+
+
+def _staleness(jobs: list) -> tuple[dict, list]:
+    """The jobs whose model was trained on another env revision than the env's: ``"yes"``
+    per ``(env_id, agent)``, and a line saying so for each."""
+    stale, lines = {}, []
     for env_id, name, model in jobs:
         revision = None if model is None else trained_revision(Path(model))
         if revision is not None and revision != task.ENV_REVISION:
             stale[(env_id, name)] = "yes"
-            stale_models.append(f"{name} on {env_id}: trained on env revision "
-                                f"{revision}, the env is at {task.ENV_REVISION}")
-    results = run_jobs(jobs, episodes, seed, max_touches, workers, progress, ray=ray,
-                       env_kwargs=env_kwargs, reading=reading)
+            lines.append(f"{name} on {env_id}: trained on env revision "
+                         f"{revision}, the env is at {task.ENV_REVISION}")
+    return stale, lines
+
+
+def _summaries(jobs: list, results: list, seed: int, stale: dict) -> tuple[list, list]:
+    """Every job's episodes, one list, and the summary rows of each job (its metrics'
+    means and intervals, marked where its model is stale)."""
+    episodes_all, summary = [], []
     for (env_id, name, _), eps in zip(jobs, results, strict=True):
         episodes_all.extend(eps)
         for row in summarize(eps, seed):
             summary.append({"task": env_id.split("/")[1], "agent": name, **row,
                             "stale": stale.get((env_id, name), "")})
-    for s in skipped:
-        log(f"skipped {s} (train it with nbt-bench train"
-            f"{')' if continuous else ' or compare --train)'}")
-    for s in stale_models:
-        log(f"STALE: {s}; its rows are marked stale (retrain with compare --train)")
+    return episodes_all, summary
+
+
+def _write_results(out: Path, settings: dict, summary: list, episodes_all: list,
+                   stale_models: list) -> list[str]:
+    """``summary.csv``, ``episodes.csv``, ``summary.json`` (the ``settings``, the rows and
+    every episode's entropy trace) and the episodes' plots into ``out``; the file names."""
     write_csv(out / "summary.csv", summary, SUMMARY_COLUMNS)
     write_csv(out / "episodes.csv", [e.row() for e in episodes_all])
+    reading = settings["reading"]
     (out / "summary.json").write_text(json.dumps({
-        "episodes": episodes, "seed": seed, "max_touches": max_touches, "skipped": skipped,
-        "agents": agents, "tasks": tasks, "action_set": action_set,
-        "reading": reading, "reaim": reaim, "continuous": continuous,
-        "path_share": path_share,
+        **settings,
         "nbt_scores": {t: task.get(t).nbt_reading if reading == "task" else reading
-                       for t in tasks},
+                       for t in settings["tasks"]},
         "stale": stale_models, "env_revision": task.ENV_REVISION,
         "summary": summary, "entropy_bits": [
             {"task": e.env, "agent": e.agent, "seed": e.seed, "entropy_bits": e.entropy_bits}
             for e in episodes_all]}, indent=1))
-    files = ["summary.csv", "summary.json", "episodes.csv",
-             *episode_plots(episodes_all, summary, out)]
-    learned = [a for a in learners if a in agents]
+    return ["summary.csv", "summary.json", "episodes.csv",
+            *episode_plots(episodes_all, summary, out)]
+
+
+def _write_learned(models: Path, out: Path, learners, learned: list, tasks: list, seed: int,
+                   episodes: int, max_touches) -> tuple[list, list, list, list[str]]:
+    """The records of the ``learned`` comparators' training in ``models`` on ``tasks``:
+    ``training.csv`` with ``learning_curves.png`` (of every one of ``learners``) and
+    ``seeds.csv`` into ``out``. Returns their training rows, their seeds' rows, the seeds'
+    episodes for the aggregates (:func:`seed_records`) and the file names."""
+    files = []
     training = [r for r in training_summary(models, learners)
                 if r["agent"] in learned and f"nbt_envs/{r['task']}" in tasks]
     if training:
         write_csv(out / "training.csv", training, TRAINING_COLUMNS)
         files.append("training.csv")
-        files.extend(_curves_plot(models, out, learners))
+        files.extend(curves_plot(models, out, learners))
     seeds, seed_episodes = seed_records(models, seed, episodes, max_touches, learned, tasks)
     if seeds:
         write_csv(out / "seeds.csv", seeds, SEED_COLUMNS)
         files.append("seeds.csv")
-    rows = [e.row() for e in episodes_all] + seed_episodes
-    aggregate = []
+    return training, seeds, seed_episodes, files
+
+
+def _write_aggregates(rows: list[dict], tasks: list, out: Path, log) -> tuple[list[str], list]:
+    """rliable's aggregates across ``tasks`` of the episode ``rows`` (``aggregate.csv`` and
+    its plots into ``out``, :mod:`baselines.jobs.aggregate`); the file names and the
+    aggregate rows (none, said on ``log``, without rliable)."""
+    files, aggregate = [], []
     try:
         from baselines.jobs import aggregate as agg
         matrices = agg.score_matrices(rows, tasks)
@@ -226,9 +304,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
             aggregate = agg.aggregates(matrices)
     except ValueError as err:        # rliable missing: the rest stands
         log(f"no aggregates: {err}")
-    return {"summary": summary, "files": files, "skipped": skipped, "training": training,
-            "stale": stale_models, "seeds": seeds, "aggregate": aggregate,
-            "episodes": episodes_all}
+    return files, aggregate
 
 
 def _subset(name: str, values, allowed) -> list:
@@ -238,285 +314,6 @@ def _subset(name: str, values, allowed) -> list:
         raise ValueError(f"{name} must be a non-empty subset of {', '.join(allowed)}, got "
                          f"{values!r}")
     return [v for v in allowed if v in values]          # in the table's order
-
-
-SEED_COLUMNS = ("task", "agent", "seed", "shipped", "steps", "validation_return",
-                "best_timesteps", "curve", "episodes", "success", "touches", "error_mm",
-                "model_correct")
-"""The columns of ``seeds.csv``: one row per learned comparator, task and training seed."""
-
-
-def seed_records(models: Path, seed: int, episodes: int, max_touches, algos=LEARNED,
-                 tasks=None) -> tuple[list, list]:
-    """Every training seed of every learned comparator in ``models``: the rows of its
-    ``seeds.csv`` (validation, curve, and the evaluation on held-out episodes), and, where
-    that evaluation ran on exactly this comparison's episodes (the same seeds and count,
-    the task's own budget), its episodes under the agent ``<algo> (N seeds)`` for the
-    aggregates."""
-    rows, eps = [], []
-    for env_id in task_ids() if tasks is None else tasks:
-        name = env_id.split("/")[1]
-        for algo in algos:
-            folder = model_path(algo, env_id, models).parent
-            if not (folder / "seeds.csv").is_file():
-                continue
-            with open(folder / "seeds.csv", newline="") as f:
-                recs = list(csv.DictReader(f))
-            for r in recs:
-                rows.append({"task": name, "agent": algo, **{k: r[k] for k in SEED_COLUMNS
-                                                               if k in r and k != "task"}})
-            if max_touches is not None:
-                continue
-            runs = []
-            for r in recs:
-                path = folder / "seeds" / f"seed{r['seed']}" / "episodes.csv"
-                if not path.is_file():
-                    runs = []
-                    break
-                with open(path, newline="") as f:
-                    runs.append(list(csv.DictReader(f)))
-            want = list(range(seed, seed + episodes))
-            if runs and all(sorted(int(e["seed"]) for e in run) == want for run in runs):
-                label = f"{algo} ({len(runs)} seeds)"
-                for k, run in enumerate(runs):
-                    for e in run:
-                        eps.append({"agent": label, "env": env_id,
-                                    "seed": k * episodes + int(e["seed"]) - seed,
-                                    "success": e["success"], "touches": e["touches"]})
-    return rows, eps
-
-
-TRAINING_COLUMNS = ("task", "agent", "steps", "episodes", "wall_s", "last_reward",
-                    "difference", "ci95_low", "ci95_high", "verdict")
-
-
-def _curve(path: Path) -> list[dict]:
-    with open(path, newline="") as f:
-        return [{"timesteps": int(r["timesteps"]), "reward": float(r["reward"]),
-                 "touches": int(r["touches"])} for r in csv.DictReader(f)]
-
-
-def training_summary(models: Path = MODELS, algos=LEARNED) -> list[dict]:
-    """Per learned comparator (of ``algos``) in ``models``: its training budget and whether
-    its learning curve had flattened (:func:`baselines.agents.learned.plateau` on
-    ``learning_curve.csv``)."""
-    from baselines.jobs.train import plateau, verdict
-
-    rows = []
-    for env_id in task_ids():
-        for algo in algos:
-            folder = model_path(algo, env_id, models).parent
-            if not (folder / "learning_curve.csv").is_file():
-                continue
-            curve = _curve(folder / "learning_curve.csv")
-            rec = {}
-            if (folder / "training.json").is_file():
-                rec = json.loads((folder / "training.json").read_text())
-            try:
-                p = plateau(curve)
-            except ValueError:
-                continue
-            rows.append({"task": env_id.split("/")[1], "agent": algo,
-                         "steps": rec.get("steps", max(c["timesteps"] for c in curve)),
-                         "episodes": len(curve), "wall_s": rec.get("wall_s", ""),
-                         "last_reward": round(p["last_mean"], 3),
-                         "difference": round(p["difference"], 3),
-                         "ci95_low": round(p["ci95_low"], 3),
-                         "ci95_high": round(p["ci95_high"], 3), "verdict": verdict(p)})
-    return rows
-
-
-def training_table(rows: list[dict]) -> str:
-    """The terminal table of :func:`training_summary`."""
-    lines = ["| task | agent | steps | episodes | reward, last 20% of steps | change from the "
-             "20% before [95% CI] | curve |", "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['task']} | {r['agent']} | {r['steps']:,} | {r['episodes']:,} | "
-                     f"{r['last_reward']:.2f} | {r['difference']:+.2f} [{r['ci95_low']:+.2f}, "
-                     f"{r['ci95_high']:+.2f}] | {r['verdict']} |")
-    return "\n".join(lines)
-
-
-def seeds_table(rows: list[dict]) -> str:
-    """The terminal table of :func:`seed_records`: per learned comparator and task, every
-    training seed's success and mean touches on its evaluation episodes (* the shipped
-    seed), their mean across seeds, and the curves' verdicts."""
-    groups: dict = {}
-    for r in rows:
-        groups.setdefault((r["task"], r["agent"]), []).append(r)
-    lines = ["| task | agent | success per seed | mean success | touches per seed | "
-             "mean touches | curves |", "|---|---|---|---|---|---|---|"]
-    for (name, agent), rs in groups.items():
-        rs = sorted(rs, key=lambda r: int(r["seed"]))
-        mark = ["*" if str(r.get("shipped")) == "1" else "" for r in rs]
-        succ = [100 * float(r["success"]) for r in rs]
-        touch = [float(r["touches"]) for r in rs]
-        lines.append(
-            f"| {name} | {agent} | "
-            + " / ".join(f"{v:.0f}%{m}" for v, m in zip(succ, mark, strict=True))
-            + f" | {np.mean(succ):.0f}% | "
-            + " / ".join(f"{v:.2f}{m}" for v, m in zip(touch, mark, strict=True))
-            + f" | {np.mean(touch):.2f} | " + ", ".join(r["curve"] or "-" for r in rs) + " |")
-    return "\n".join(lines)
-
-
-def aggregate_table(rows: list[dict]) -> str:
-    """The terminal table of :func:`baselines.jobs.aggregate.aggregates`."""
-    by: dict = {}
-    for r in rows:
-        by.setdefault(r["agent"], {})[r["metric"]] = r
-    lines = ["| agent | success mean | success IQM | optimality gap | touches mean | "
-             "touches IQM |", "|---|---|---|---|---|---|"]
-    for agent, m in by.items():
-        cells = []
-        for key in ("success_mean", "success_iqm", "success_optimality_gap", "touches_mean",
-                    "touches_iqm"):
-            r = m[key]
-            cells.append(f"{r['estimate']:.2f} [{r['ci95_low']:.2f}, {r['ci95_high']:.2f}]")
-        lines.append(f"| {agent} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-MARKERS = "osD^vP*Xhp<>"
-STYLES = ("-", "--", "-.", ":")
-
-
-def _style(i: int, n: int) -> dict:
-    """Line i of n: a viridis colour, a marker and a dash style of its own."""
-    import matplotlib
-
-    color = matplotlib.colormaps["viridis"](0.9 * i / max(n - 1, 1))
-    return {"color": color, "marker": MARKERS[i % len(MARKERS)],
-            "linestyle": STYLES[i % len(STYLES)]}
-
-
-def _curves_plot(models: Path, out: Path, algos=LEARNED) -> list[str]:
-    try:
-        import matplotlib
-    except ImportError:
-        return []
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ids = task_ids()
-    fig, axes = plt.subplots(2, len(ids), figsize=(4.6 * len(ids), 6.4), squeeze=False)
-    for j, env_id in enumerate(ids):
-        for i, algo in enumerate(algos):
-            path = model_path(algo, env_id, models).parent / "learning_curve.csv"
-            if not path.is_file():
-                continue
-            curve = _curve(path)
-            t = np.array([c["timesteps"] for c in curve], dtype=float)
-            for k, key in enumerate(("reward", "touches")):
-                v = np.array([c[key] for c in curve], dtype=float)
-                x, y = moving_mean(t, v, 25)                      # over 4% of episodes
-                axes[k][j].plot(x, y, label=algo, markevery=max(len(x) // 8, 1), ms=4,
-                                **_style(i, len(algos)))
-        axes[0][j].set_title(f"{env_id.split('/')[1]}: the shipped seed's training")
-        axes[0][j].set_ylabel("training return [bits per episode]\n(moving mean)")
-        axes[1][j].set_ylabel("touches per episode (moving mean)")
-        axes[1][j].set_xlabel("training steps")
-        for ax in axes[:, j]:
-            ax.grid(alpha=0.3)
-    for ax in axes[0]:
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
-    save_figure(fig, out / "learning_curves.png", pdf=True)
-    return ["learning_curves.png"]
-
-
-def table(summary: list[dict]) -> str:
-    """The terminal table: per task and agent, touches, success, error, class / radius."""
-    by = {}
-    for r in summary:
-        by.setdefault((r["task"], r["agent"]), {})[r["metric"]] = r
-    lines = ["| task | agent | touches median (mean) | success [95% CI] | error mm [95% CI] "
-             "| class correct | radius error mm |", "|---|---|---|---|---|---|---|"]
-
-    def ci(m, scale=1.0, fmt=".2f"):
-        return (f"{scale * m['mean']:{fmt}} [{scale * m['ci95_low']:{fmt}}, "
-                f"{scale * m['ci95_high']:{fmt}}]")
-
-    for (name, agent), m in by.items():
-        rad = f"{m['radius_error_mm']['mean']:.2f}" if "radius_error_mm" in m else "-"
-        cls = f"{100 * m['model_correct']['mean']:.0f}%" if task.get(name).n_models > 1 \
-            else "-"
-        mark = " (stale)" if m["touches"].get("stale") else ""
-        lines.append(f"| {name} | {agent}{mark} | {m['touches']['median']:.0f} "
-                     f"({m['touches']['mean']:.2f}) | {ci(m['success'], 100, '.0f')}% | "
-                     f"{ci(m['error_mm'])} | {cls} | {rad} |")
-    return "\n".join(lines)
-
-
-def episode_plots(episodes, summary, out: Path) -> list[str]:
-    """``touches.png``, ``entropy.png`` and ``success.png`` of ``episodes`` (EpisodeMetrics)
-    and their ``summary`` rows into ``out`` (none without matplotlib); the file names."""
-    try:
-        import matplotlib
-    except ImportError:
-        return []
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    tasks = list(dict.fromkeys(e.env for e in episodes))
-    agents = list(dict.fromkeys(e.agent for e in episodes))
-    colors = {a: _style(i, len(agents))["color"] for i, a in enumerate(agents)}
-    files = []
-    width = 4.6 * len(tasks)
-    fig, axes = plt.subplots(1, len(tasks), figsize=(width, 3.8), squeeze=False)
-    for ax, tid in zip(axes[0], tasks, strict=True):
-        data = [[e.touches for e in episodes if e.env == tid and e.agent == a] for a in agents]
-        keep = [i for i, d in enumerate(data) if d]
-        box = ax.boxplot([data[i] for i in keep], tick_labels=[agents[i] for i in keep],
-                         patch_artist=True)
-        for patch, i in zip(box["boxes"], keep, strict=True):
-            patch.set_facecolor(colors[agents[i]])
-            patch.set_alpha(0.6)
-        ax.set_title(tid.split("/")[1])
-        ax.set_ylabel("touches per episode")
-        ax.tick_params(axis="x", rotation=45)
-        ax.grid(axis="y", alpha=0.3)
-    save_figure(fig, out / "touches.png", pdf=True)
-    files.append("touches.png")
-
-    fig, axes = plt.subplots(1, len(tasks), figsize=(width, 3.8), squeeze=False)
-    for ax, tid in zip(axes[0], tasks, strict=True):
-        for i, a in enumerate(agents):
-            runs = [e.entropy_bits for e in episodes if e.env == tid and e.agent == a]
-            if not runs:
-                continue
-            n = max(len(r) for r in runs)
-            arr = np.array([r + [r[-1]] * (n - len(r)) for r in runs])   # ended: stays
-            mean = arr.mean(axis=0)
-            lo, hi = np.percentile(arr, 25, axis=0), np.percentile(arr, 75, axis=0)
-            x = np.arange(n)
-            ax.plot(x, mean, label=a, ms=4, **_style(i, len(agents)))
-            ax.fill_between(x, lo, hi, alpha=0.12, color=colors[a])
-        ax.set_title(tid.split("/")[1])
-        ax.set_xlabel("touches")
-        ax.set_ylabel("belief entropy [bits]\n(mean; band: 25-75%)")
-        ax.grid(alpha=0.3)
-    axes[0][-1].legend(fontsize=7)
-    save_figure(fig, out / "entropy.png", pdf=True)
-    files.append("entropy.png")
-
-    fig, axes = plt.subplots(1, len(tasks), figsize=(width, 3.8), squeeze=False)
-    for ax, tid in zip(axes[0], tasks, strict=True):
-        rows = [r for r in summary if r["task"] == tid.split("/")[1] and r["metric"] == "success"]
-        names = [r["agent"] for r in rows]
-        mean = np.array([r["mean"] for r in rows])
-        err = np.array([[r["mean"] - r["ci95_low"] for r in rows],
-                        [r["ci95_high"] - r["mean"] for r in rows]])
-        ax.bar(names, mean, yerr=np.nan_to_num(err), capsize=3,
-               color=[colors.get(n, "0.5") for n in names])
-        ax.set_ylim(0, 1.05)
-        ax.set_title(tid.split("/")[1])
-        ax.set_ylabel("success rate (bars: 95% CI)")
-        ax.tick_params(axis="x", rotation=45)
-        ax.grid(axis="y", alpha=0.3)
-    save_figure(fig, out / "success.png", pdf=True)
-    files.append("success.png")
-    return files
 
 
 def reevaluate_shipped(models: str | Path, env_ids=None, algos=None, progress=None) -> list[dict]:

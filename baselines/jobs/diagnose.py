@@ -165,18 +165,10 @@ def physics_agreement(env_id: str, touches: int = 1000, seed: int = 0, progress=
     per touch (median, mm), the largest paired difference (mm) and the two-sample
     Kolmogorov-Smirnov p-value of the displacements on a 1 um lattice (finer is the
     solver's rounding); MuJoCo steps per touch; and the MuJoCo warnings raised."""
-    from scipy.stats import ks_2samp
-
-    from nbt_envs.sim.touch import TouchConfig, Toucher
-    from nbt_envs.world.scenes import Scene
-
     env = gym.make(env_id).unwrapped
     spec = env.spec_task
     sigma_p, sigma_n = env.noise.sigma_p, env.noise.sigma_n
-    physics = ("dynamic", "fast", "dynamic")        # the reference, fast, perturbed
-    worlds = [[Scene.build(name, value) for _ in physics] for name, value in spec.scenes]
-    touchers = [[Toucher(sc, TouchConfig(physics=p)) for sc, p in zip(w, physics, strict=True)]
-                for w in worlds]
+    worlds, touchers = _twin_scenes(spec)
     cands = env.candidates
     rng = np.random.default_rng(seed)
     half = np.asarray(spec.half_width)
@@ -198,21 +190,54 @@ def physics_agreement(env_id: str, touches: int = 1000, seed: int = 0, progress=
             moved[j].append(1e3 * float(np.linalg.norm(scene.object_position() - before)))
             steps[j].append(r.physics_steps)
             out.append(r)
-        ref = out[0]
-        for j, r in enumerate(out[1:]):
-            if r.stop_index != ref.stop_index:
-                continue
-            same[j] += 1
-            for s in np.flatnonzero(r.contact * ref.contact):
-                compared[j] += 1
-                dp = float(np.linalg.norm(r.position[s] - ref.position[s]))
-                c = float(np.clip(r.normal[s] @ ref.normal[s], -1.0, 1.0))
-                agree[j] += dp <= sigma_p and np.arccos(c) <= sigma_n
-                worst[j] = max(worst[j], 1e3 * dp)
+        _tally(out, sigma_p, sigma_n, same, agree, compared, worst)
         if progress is not None:
             progress(1)
     warnings = sum(int(s.data.warning.number.sum()) for w in worlds for s in w)
     env.close()
+    return _agreement_row(env_id, touches, warnings, moved, steps,
+                          (same, agree, compared, worst))
+
+
+def _twin_scenes(spec) -> tuple[list, list]:
+    """Per model of the task, three twin scenes and their touchers: the reference (every
+    MuJoCo step), the fast touch, and the perturbed twin (every step too)."""
+    from nbt_envs.sim.touch import TouchConfig, Toucher
+    from nbt_envs.world.scenes import Scene
+
+    physics = ("dynamic", "fast", "dynamic")        # the reference, fast, perturbed
+    worlds = [[Scene.build(name, value) for _ in physics] for name, value in spec.scenes]
+    touchers = [[Toucher(sc, TouchConfig(physics=p)) for sc, p in zip(w, physics, strict=True)]
+                for w in worlds]
+    return worlds, touchers
+
+
+def _tally(readings: list, sigma_p: float, sigma_n: float, same: list, agree: list,
+           compared: list, worst: list) -> None:
+    """Add one touch's twin ``readings`` (the reference first) to the counts of
+    :func:`physics_agreement`, per twin: the same stop step, the contacts both read, those
+    of them that agree within ``sigma_p`` and ``sigma_n``, and the largest point difference
+    (mm)."""
+    ref = readings[0]
+    for j, r in enumerate(readings[1:]):
+        if r.stop_index != ref.stop_index:
+            continue
+        same[j] += 1
+        for s in np.flatnonzero(r.contact * ref.contact):
+            compared[j] += 1
+            dp = float(np.linalg.norm(r.position[s] - ref.position[s]))
+            c = float(np.clip(r.normal[s] @ ref.normal[s], -1.0, 1.0))
+            agree[j] += dp <= sigma_p and np.arccos(c) <= sigma_n
+            worst[j] = max(worst[j], 1e3 * dp)
+
+
+def _agreement_row(env_id: str, touches: int, warnings: int, moved: tuple, steps: tuple,
+                   counts: tuple) -> dict:
+    """:func:`physics_agreement`'s row from the displacements and MuJoCo steps of each twin
+    (the reference, fast, perturbed) and the ``counts`` of :func:`_tally`."""
+    from scipy.stats import ks_2samp
+
+    same, agree, compared, worst = counts
     lattice = [np.round(np.asarray(v) * 1e3) for v in moved]      # 1 um
     row = {"env": env_id, "touches": touches,
            "moved_mm": float(np.median(moved[0])), "warnings": warnings,

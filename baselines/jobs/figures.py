@@ -250,15 +250,17 @@ def _wrap(text: str, width: int = 34) -> str:
     return "\n".join(textwrap.wrap(text, width))
 
 
+_MARKERS = ("o", "s", "^", "D", "v")      # the plots' markers and line styles
+_STYLES = ("-", "--", ":", "-.")
+
+
 def _plots(results: dict, out: Path) -> list[str]:
+    """Every figure of ``results`` into ``out``, as PNG and PDF; the file names."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     files = []
-    cmap = "viridis"
-    markers = ("o", "s", "^", "D", "v")
-    styles = ("-", "--", ":", "-.")
 
     def save(fig, name):
         fig.tight_layout()
@@ -267,17 +269,31 @@ def _plots(results: dict, out: Path) -> list[str]:
             files.append(f"{name}.{ext}")
         plt.close(fig)
 
-    def belief_image(ax, marginal, y, z, title):
-        im = ax.imshow(np.array(marginal).T, origin="lower", cmap=cmap, aspect="equal",
-                       extent=[y[0], y[-1], z[0], z[-1]])
-        ax.set_title(_wrap(title), fontsize=8)
-        ax.set_xlabel("y offset [mm]")
-        ax.set_ylabel("z offset [mm]")
-        fig = ax.get_figure()
-        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04).set_label(
-            "belief mass per (y, z) cell", fontsize=7)
+    save(_mug_cup_figure(results["mug_cup"]), "mug_cup")
+    save(_screwdriver_figure(results["screwdriver"]), "screwdriver")
+    door = results["door"]
+    save(_door_priors_figure(door), "door_priors")
+    for key, name in (("paper_episode", "door_episode_paper"), ("episode", "door_episode")):
+        save(_door_episode_figure(door, door[key]), name)
+    return files
 
-    mug = results["mug_cup"]
+
+def _belief_image(ax, marginal, y, z, title) -> None:
+    """A belief's (y, z) marginal on ``ax``, with its colour bar."""
+    im = ax.imshow(np.array(marginal).T, origin="lower", cmap="viridis", aspect="equal",
+                   extent=[y[0], y[-1], z[0], z[-1]])
+    ax.set_title(_wrap(title), fontsize=8)
+    ax.set_xlabel("y offset [mm]")
+    ax.set_ylabel("z offset [mm]")
+    fig = ax.get_figure()
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04).set_label(
+        "belief mass per (y, z) cell", fontsize=7)
+
+
+def _mug_cup_figure(mug: dict):
+    """Figs. 10d and 11: per prior, the IG of each paper action and P(cup) along it."""
+    import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
     x = np.arange(3)
     w = 0.2
@@ -300,7 +316,7 @@ def _plots(results: dict, out: Path) -> list[str]:
         ax = axes[row, 1]
         for a, name in enumerate(mug["actions"]):
             p = np.array(d["p_cup_null"][a])
-            ax.plot(p, linestyle=styles[a], marker=markers[a], markevery=max(1, len(p) // 12),
+            ax.plot(p, linestyle=_STYLES[a], marker=_MARKERS[a], markevery=max(1, len(p) // 12),
                     label=f"{name}: P(cup)")
         ax.set_ylim(-0.02, 1.02)
         ax.set_xlabel("step along the action (null contacts so far)")
@@ -308,9 +324,14 @@ def _plots(results: dict, out: Path) -> list[str]:
         ax.set_title(_wrap(f"Model probability along each action (Fig. 11), {title}", 60),
                      fontsize=9)
         ax.legend(fontsize=7)
-    save(fig, "mug_cup")
+    return fig
 
-    sd = results["screwdriver"]
+
+def _screwdriver_figure(sd: dict):
+    """Figs. 8c and 8d: the IG of each paper action on the prior, and the covariance after
+    each of NBT's touches."""
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     ax[0].bar(np.arange(3) - 0.2, sd["ig_bits"], 0.4, label="contact", edgecolor="k")
     ax[0].bar(np.arange(3) + 0.2, sd["whole_ig_bits"], 0.4, label="whole reading",
@@ -325,7 +346,7 @@ def _plots(results: dict, out: Path) -> list[str]:
     steps = np.arange(len(var))
     ax[1].plot(steps, sd["trace_cov_mm2"], "k-o", label="sum of eigenvalues")
     for i, axis in enumerate("xyz"):
-        ax[1].plot(steps, var[:, i], linestyle=styles[i + 1], marker=markers[i + 1],
+        ax[1].plot(steps, var[:, i], linestyle=_STYLES[i + 1], marker=_MARKERS[i + 1],
                    label=f"variance along {axis}")
     ax[1].set_xticks(steps, ["prior", *[f"{i + 1}: {n}" for i, n in enumerate(sd["order"])]])
     ax[1].set_yscale("log")
@@ -335,41 +356,49 @@ def _plots(results: dict, out: Path) -> list[str]:
                           f"{sd['radius_mm']:.1f} mm (true {sd['true_radius_mm']:.0f} mm)",
                           60), fontsize=9)
     ax[1].legend(fontsize=7)
-    save(fig, "screwdriver")
+    return fig
 
-    door = results["door"]
-    ep = door["episode"]
-    y, z = ep["axes_mm"][1], ep["axes_mm"][2]
+
+def _door_priors_figure(door: dict):
+    """Fig. 7: per prior, its (y, z) marginal with the best touch, and the posterior after
+    that touch."""
+    import matplotlib.pyplot as plt
+
+    y, z = door["episode"]["axes_mm"][1:3]     # the belief's grid (mm)
     names = list(door["priors"])
     fig, ax = plt.subplots(2, len(names), figsize=(4 * len(names), 7.2))
     for i, name in enumerate(names):
         row = door["priors"][name]
-        belief_image(ax[0, i], row["yz_marginal"], y, z,
-                     f"prior {name.replace('_', ' ')}; best paper action: "
-                     f"{row['paper']['best']} (generated: {row['generated']['best']})")
-        belief_image(ax[1, i], row["posterior_yz_marginal"], y, z,
-                     f"posterior after {row['paper']['best']} "
-                     f"({'contact' if row['paper']['contact'] else 'no contact'})")
+        _belief_image(ax[0, i], row["yz_marginal"], y, z,
+                      f"prior {name.replace('_', ' ')}; best paper action: "
+                      f"{row['paper']['best']} (generated: {row['generated']['best']})")
+        _belief_image(ax[1, i], row["posterior_yz_marginal"], y, z,
+                      f"posterior after {row['paper']['best']} "
+                      f"({'contact' if row['paper']['contact'] else 'no contact'})")
     fig.suptitle("Door handle: the best touch for four priors, and the posterior after it "
                  "(Fig. 7)", fontsize=10)
-    save(fig, "door_priors")
+    return fig
 
-    for key, name in (("paper_episode", "door_episode_paper"), ("episode", "door_episode")):
-        ep = door[key]
-        n = len(ep["yz_marginals"])
-        fig, ax = plt.subplots(1, n + 1, figsize=(3.6 * (n + 1), 3.6))
-        for i in range(n):
-            belief_image(ax[i], ep["yz_marginals"][i], y, z,
-                         "uniform prior" if i == 0 else
-                         f"after touch {i}: {ep['actions'][i - 1]}")
-        ax[n].semilogy(ep["trace_cov_mm2"], "k-o", label="sum of eigenvalues")
-        ax[n].axhline(ep["threshold_trace_mm2"], color="b", linestyle="--", label="threshold")
-        ax[n].set_xlabel("touch")
-        ax[n].set_ylabel("summed variance [mm$^2$]")
-        ax[n].legend(fontsize=7)
-        ax[n].set_title(f"Uncertainty, {ep['action_set']} actions (Fig. 12)", fontsize=9)
-        save(fig, name)
-    return files
+
+def _door_episode_figure(door: dict, ep: dict):
+    """Fig. 12: the belief after each touch of the episode ``ep``, and its uncertainty
+    against the threshold."""
+    import matplotlib.pyplot as plt
+
+    y, z = door["episode"]["axes_mm"][1:3]     # the belief's grid (mm)
+    n = len(ep["yz_marginals"])
+    fig, ax = plt.subplots(1, n + 1, figsize=(3.6 * (n + 1), 3.6))
+    for i in range(n):
+        _belief_image(ax[i], ep["yz_marginals"][i], y, z,
+                      "uniform prior" if i == 0 else
+                      f"after touch {i}: {ep['actions'][i - 1]}")
+    ax[n].semilogy(ep["trace_cov_mm2"], "k-o", label="sum of eigenvalues")
+    ax[n].axhline(ep["threshold_trace_mm2"], color="b", linestyle="--", label="threshold")
+    ax[n].set_xlabel("touch")
+    ax[n].set_ylabel("summed variance [mm$^2$]")
+    ax[n].legend(fontsize=7)
+    ax[n].set_title(f"Uncertainty, {ep['action_set']} actions (Fig. 12)", fontsize=9)
+    return fig
 
 
 def _md(head: list[str], rows: list[list]) -> str:

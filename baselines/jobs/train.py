@@ -179,17 +179,10 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
     env_id = task_id(env_id)
     cfg = config(algo, env_id)
     env_kwargs = env_keywords(algo, env_kwargs)
-    steps = int(cfg["n_timesteps"]) if steps is None else steps
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
-    for name, v in (("validation_episodes", validation_episodes),
-                    ("evaluations", evaluations)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-    if evaluations > steps:
-        raise ValueError(f"evaluations must be <= steps ({steps}), got {evaluations}")
+    steps = _checked_budget(int(cfg["n_timesteps"]) if steps is None else steps,
+                            validation_episodes, evaluations)
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+    from stable_baselines3.common.callbacks import CallbackList
 
     # One thread: the policies are small, and training runs side by side on few cores.
     torch.set_num_threads(1)
@@ -200,6 +193,65 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
     env.reset(seed=seed)
     env.action_space.seed(seed)
     curve: list[dict] = []
+    hyper = {k: v for k, v in cfg.items() if k not in ("n_timesteps", "policy", "env_wrapper")}
+    every = max(steps // evaluations, 1)
+    with _quiet_eval_warnings():
+        evaluator = _evaluation_callback(algo, make_env(algo, env_id, **env_kwargs), every,
+                                         validation_episodes, out)
+        model = cls(cfg["policy"], env, seed=seed, verbose=0, device="cpu", **hyper)
+        start = time.perf_counter()
+        model.learn(total_timesteps=steps, callback=CallbackList(
+            [_curve_callback(curve, algo, steps, progress), evaluator]))
+        wall = time.perf_counter() - start
+    model_path = out / "model.zip"
+    (out / "best_model.zip").replace(model_path)
+    (out / "evaluations.npz").unlink(missing_ok=True)      # its content is evaluations.csv
+    evals = _evaluations(evaluator)
+    best = max(evals, key=lambda e: e["mean_return"])       # the first of equals, as SB3
+    write_csv(out / "learning_curve.csv", curve, ["timesteps", "reward", "touches"])
+    write_csv(out / "evaluations.csv", evals, ["timesteps", "mean_return", "std_return",
+                                               "mean_length", "success_rate"])
+    files = [str(model_path), str(out / "learning_curve.csv"), str(out / "evaluations.csv")]
+    record = {"algo": algo, "env": env_id, "steps": int(steps),
+              "trained_timesteps": int(model.num_timesteps), "seed": int(seed),
+              "env_kwargs": env_kwargs, "policy": cfg["policy"], "hyperparameters": hyper,
+              "env_wrapper": cfg.get("env_wrapper"),
+              "config": f"baselines/zoo/{Path(_zoo_file(algo)).name}",
+              "env_revision": ENV_REVISION,
+              "touch_cost": TOUCH_COST, "episodes": len(curve), "wall_s": round(wall, 1),
+              "steps_per_s": round(steps / wall, 1),
+              "validation": {"seed": VALIDATION_SEED, "episodes": int(validation_episodes),
+                             "every": every, "best_timesteps": best["timesteps"],
+                             "best_mean_return": best["mean_return"],
+                             "best_success_rate": best["success_rate"],
+                             "final_mean_return": evals[-1]["mean_return"]},
+              "versions": _versions(), "plateau": _try_plateau(curve, seed)}
+    with open(out / "training.json", "w") as f:
+        json.dump(record, f, indent=2)
+    files.append(str(out / "training.json"))
+    files.extend(_curve_plot(out, curve, evals, best, validation_episodes,
+                             f"{algo} on {env_id}, seed {seed}"))
+    return {"files": files, "curve": curve, "record": record}
+
+
+def _checked_budget(steps, validation_episodes, evaluations) -> int:
+    """``steps``, or a ``ValueError`` where it, ``validation_episodes`` or ``evaluations``
+    is not an integer >= 1, or there are more evaluations than steps."""
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+    for name, v in (("validation_episodes", validation_episodes),
+                    ("evaluations", evaluations)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    if evaluations > steps:
+        raise ValueError(f"evaluations must be <= steps ({steps}), got {evaluations}")
+    return steps
+
+
+def _curve_callback(curve: list[dict], algo: str, steps: int, progress: bool):
+    """An SB3 callback appending each finished training episode to ``curve`` (steps so
+    far, reward, touches), with a progress bar over the ``steps`` if ``progress``."""
+    from stable_baselines3.common.callbacks import BaseCallback
 
     class Curve(BaseCallback):
         def __init__(self):
@@ -225,18 +277,13 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
             if self.bar is not None:
                 self.bar.close()
 
-    hyper = {k: v for k, v in cfg.items() if k not in ("n_timesteps", "policy", "env_wrapper")}
-    every = max(steps // evaluations, 1)
-    with _quiet_eval_warnings():
-        evaluator = _evaluation_callback(algo, make_env(algo, env_id, **env_kwargs), every,
-                                         validation_episodes, out)
-        model = cls(cfg["policy"], env, seed=seed, verbose=0, device="cpu", **hyper)
-        start = time.perf_counter()
-        model.learn(total_timesteps=steps, callback=CallbackList([Curve(), evaluator]))
-        wall = time.perf_counter() - start
-    model_path = out / "model.zip"
-    (out / "best_model.zip").replace(model_path)
-    (out / "evaluations.npz").unlink(missing_ok=True)      # its content is evaluations.csv
+    return Curve()
+
+
+def _evaluations(evaluator) -> list[dict]:
+    """The rows of ``evaluations.csv`` from the evaluation callback: per validation
+    evaluation, its steps, the mean and std of the return, the mean episode length and the
+    success rate."""
     evals = [{"timesteps": int(t), "mean_return": round(float(np.mean(r)), 4),
               "std_return": round(float(np.std(r)), 4),
               "mean_length": round(float(np.mean(n)), 3)}
@@ -248,33 +295,25 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
         raise RuntimeError(f"{len(successes)} success records for {len(evals)} evaluations")
     for e, s in zip(evals, successes, strict=True):
         e["success_rate"] = round(float(np.mean(s)), 4)
-    best = max(evals, key=lambda e: e["mean_return"])       # the first of equals, as SB3
-    write_csv(out / "learning_curve.csv", curve, ["timesteps", "reward", "touches"])
-    write_csv(out / "evaluations.csv", evals, ["timesteps", "mean_return", "std_return",
-                                               "mean_length", "success_rate"])
-    files = [str(model_path), str(out / "learning_curve.csv"), str(out / "evaluations.csv")]
+    return evals
+
+
+def _versions() -> dict:
+    """The versions of the libraries a training run depends on (its record's)."""
     import sb3_contrib
     import stable_baselines3
-    record = {"algo": algo, "env": env_id, "steps": int(steps),
-              "trained_timesteps": int(model.num_timesteps), "seed": int(seed),
-              "env_kwargs": env_kwargs, "policy": cfg["policy"], "hyperparameters": hyper,
-              "env_wrapper": cfg.get("env_wrapper"),
-              "config": f"baselines/zoo/{Path(_zoo_file(algo)).name}",
-              "env_revision": ENV_REVISION,
-              "touch_cost": TOUCH_COST, "episodes": len(curve), "wall_s": round(wall, 1),
-              "steps_per_s": round(steps / wall, 1),
-              "validation": {"seed": VALIDATION_SEED, "episodes": int(validation_episodes),
-                             "every": every, "best_timesteps": best["timesteps"],
-                             "best_mean_return": best["mean_return"],
-                             "best_success_rate": best["success_rate"],
-                             "final_mean_return": evals[-1]["mean_return"]},
-              "versions": {"stable_baselines3": stable_baselines3.__version__,
-                           "sb3_contrib": sb3_contrib.__version__,
-                           "torch": torch.__version__, "nbt_envs": nbt_envs.__version__},
-              "plateau": _try_plateau(curve, seed)}
-    with open(out / "training.json", "w") as f:
-        json.dump(record, f, indent=2)
-    files.append(str(out / "training.json"))
+    import torch
+    return {"stable_baselines3": stable_baselines3.__version__,
+            "sb3_contrib": sb3_contrib.__version__,
+            "torch": torch.__version__, "nbt_envs": nbt_envs.__version__}
+
+
+def _curve_plot(out: Path, curve: list[dict], evals: list[dict], best: dict,
+                validation_episodes: int, title: str) -> list[str]:
+    """``learning_curve.png`` into ``out``: the training episodes' return and touches with
+    their moving mean, the validation evaluations and the kept checkpoint (none without
+    matplotlib or episodes); the file's path."""
+    files = []
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -296,14 +335,14 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
             ax[0].axvline(best["timesteps"], color="C1", ls=":", label="kept checkpoint")
             ax[1].plot(et, [e["mean_length"] for e in evals], "s--", color="C1")
             ax[0].legend(fontsize=7)
-            fig.suptitle(f"{algo} on {env_id}, seed {seed}")
+            fig.suptitle(title)
             fig.tight_layout()
             save_figure(fig, out / "learning_curve.png")
             plt.close(fig)
             files.append(str(out / "learning_curve.png"))
     except ImportError:
         pass
-    return {"files": files, "curve": curve, "record": record}
+    return files
 
 
 def _zoo_file(algo: str) -> Path:

@@ -28,8 +28,8 @@ import numpy as np
 from gymnasium import spaces
 
 from nbt_envs.model.candidates import backed_off
-from nbt_envs.model.geometry import projected_extent
 from nbt_envs.model.ondemand import TouchModels
+from nbt_envs.model.primitives import projected_extent
 from nbt_envs.world.actions import POKE_SURFACES, TouchAction, poke
 
 ACTION_DIM = 5

@@ -175,14 +175,22 @@ class TaskSpec:
     def model_confidence(self, pm) -> float:
         """The probability that the reported model is right: with a ``parameter``, that it
         lies within its tolerance of its posterior mean (the estimate reported); else the
-        mass :meth:`estimated_model` accepts."""
+        mass :meth:`estimated_model` accepts (:meth:`model_confidences` of one row)."""
         import numpy as np
 
-        pm = np.asarray(pm, dtype=float)
+        return float(self.model_confidences(np.asarray(pm, dtype=float)[None])[0])
+
+    def model_confidences(self, PM):
+        """:meth:`model_confidence` of every row of ``PM`` (..., models) at once (the
+        planner's look-ahead scores many posteriors)."""
+        import numpy as np
+
+        PM = np.asarray(PM, dtype=float)
         if self.parameter is not None:
             v = 1000 * np.asarray(self.parameter.values, dtype=float)
-            return float(pm[np.abs(v - pm @ v) <= self.parameter.tolerance_mm + 1e-9].sum())
-        return float((self.accept_matrix().astype(float) @ pm).max())
+            near = np.abs(v - (PM @ v)[..., None]) <= self.parameter.tolerance_mm + 1e-9
+            return np.where(near, PM, 0.0).sum(axis=-1)
+        return (PM @ self.accept_matrix().astype(float).T).max(axis=-1)
 
     def identified(self, pm, truth: int) -> bool:
         """Whether model probabilities ``pm`` identify the true model ``truth`` by the

@@ -241,6 +241,15 @@ def contents(directory: Path | None = None) -> list[dict]:
     return sorted(rows, key=lambda r: -r["modified"])
 
 
+def clear(directory: Path) -> list[dict]:
+    """Remove every file of the cache in ``directory``; returns their :func:`contents`
+    rows."""
+    rows = contents(directory)
+    for r in rows:
+        (directory / r["file"]).unlink(missing_ok=True)
+    return rows
+
+
 def describe_cap() -> str:
     """The size cap in words: ``cap 1,024 MB``, or ``no cap``."""
     cap = max_bytes()

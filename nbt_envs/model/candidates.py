@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from nbt_envs.model.geometry import Primitive, leading_clearance, projected_extent, ray_interval
+from nbt_envs.model.geometry import leading_clearance
+from nbt_envs.model.primitives import Primitive, projected_extent, ray_interval
 from nbt_envs.world.actions import POKE_SURFACES, TouchAction, cage, pinch, poke
 from nbt_envs.world.hand import HandModel
 

@@ -30,15 +30,12 @@ from nbt_envs.model._kernels import (
 )
 from nbt_envs.model.belief import Belief, diffusion_share
 from nbt_envs.model.candidates import LIFT_QUANTILE, reaim_projection, reaim_shift
-from nbt_envs.model.geometry import surface_terms
 from nbt_envs.model.paths import path_flags
+from nbt_envs.model.primitives import surface_terms
 from nbt_envs.model.sensing import (
     TRAVEL_QUANTUM,
     MeasurementModel,
-    cell_contact_log_likelihood,
-    contact_log_likelihood,
     step_weights,
-    tactile_log_density,
     travel_range,
 )
 from nbt_envs.model.tables import ACTION_SETS, Tables
@@ -190,14 +187,22 @@ class InferenceModel:
         (:meth:`nbt_envs.envs.task.TaskSpec.model_confidence`)."""
         return self._configured().model_confidence(belief.model_probabilities())
 
-    def resolves(self, belief: Belief) -> bool:
-        """The stopping rule: ``belief``'s position std (the root of its covariance's
-        trace) within :attr:`threshold` and its :meth:`model_confidence` at least
+    def model_confidences(self, PM) -> np.ndarray:
+        """:meth:`model_confidence` of every row of model probabilities ``PM`` (..., models)
+        (:meth:`nbt_envs.envs.task.TaskSpec.model_confidences`)."""
+        return self._configured().model_confidences(PM)
+
+    def meets_rule(self, std, confidence):
+        """The stopping rule on a position std (m) and a model confidence (scalars or
+        arrays alike): std within :attr:`threshold` and confidence at least
         :attr:`model_threshold`."""
-        spec = self._configured()
+        return (std <= self.threshold) & (confidence >= self.model_threshold)
+
+    def resolves(self, belief: Belief) -> bool:
+        """The stopping rule (:meth:`meets_rule`) for ``belief``: its position std (the root
+        of its covariance's trace) and its :meth:`model_confidence`."""
         std = math.sqrt(max(float(np.trace(belief.covariance())), 0.0))
-        return std <= self.threshold and \
-            spec.model_confidence(belief.model_probabilities()) >= self.model_threshold
+        return bool(self.meets_rule(std, self.model_confidence(belief)))
 
     def _configured(self):
         if self.spec is None:
@@ -381,8 +386,7 @@ class InferenceModel:
         :meth:`log_likelihood`, its reference."""
         cand = self.candidates[a]
         mm = self.measurement
-        table = contact_log_likelihood(np.arange(cand.T + 1), z.stop_index, z.stopped,
-                                       cand.T, mm.alpha, mm.beta)
+        table = mm.stop_log_likelihood(np.arange(cand.T + 1), z.stop_index, z.stopped, cand.T)
         e = np.exp(table - table.max())
         W = self.step_weights(a)
         if z.stopped:
@@ -408,26 +412,20 @@ class InferenceModel:
         best-aligned normal of the surfaces near the contact (faces, edges, curved sides
         over the cell's extent), not the nearest face's alone."""
         mm = self.measurement
-        sp, sn = mm.sigma_p, mm.sigma_n
-        norm, floor1, cutoff = mm.log_norm, mm.tactile_floor, mm.cutoff
-        axes = self.axes
         out = np.ones(self.n_cells)
         if self._scratch is None:
             self._scratch = (np.empty(self.shape), np.empty(self.shape))
         best, nterm = self._scratch
-        pk = self.tables.packed
+        prims, axes = self.tables.packed.arrays, tuple(self.axes)
         for point, nrm in zip(z.points, z.normals, strict=True):
-            tactile_factor_all(pk.kinds, pk.pos, pk.rot, pk.size, pk.ext, pk.plane_axis,
-                               pk.owner, point, nrm, axes[0], axes[1], axes[2], cutoff, sp, sn,
-                               norm, floor1, mm.surface_reach, mm.normal_window, best, nterm,
-                               out)
-        return out, math.exp(floor1 * len(z.points))
+            tactile_factor_all(prims, point, nrm, axes, mm.kernel_params, best, nterm, out)
+        return out, math.exp(mm.phantom_log_density(len(z.points)))
 
     def log_likelihood(self, a: int, z: Measurement, shift=None) -> np.ndarray:
         """The log-likelihood of ``z`` per joint cell (shape :attr:`shape`) in numpy, the
         reference of :meth:`update`: Eq. 9 integrated over each cell
         (:func:`nbt_envs.model.sensing.cell_contact_log_likelihood`), the tactile term from the
-        surface distance and the best-aligned normal (:func:`nbt_envs.model.geometry.
+        surface distance and the best-aligned normal (:func:`nbt_envs.model.primitives.
         surface_terms`, :func:`nbt_envs.model.sensing.tactile_log_density`). ``shift``: the
         aim (grid cells) candidate ``a`` was executed at (default: its current aim)."""
         cand = self.candidates[a]
@@ -435,8 +433,8 @@ class InferenceModel:
         table = self.travel[a] if shift is None else self.tables.table(a, shift)
         u = table.reshape(self.n_models, -1) / TRAVEL_QUANTUM     # (models, cells), steps
         tactile = self.tactile_log_likelihood(z) if z.stopped else None
-        ll = cell_contact_log_likelihood(u, self.spread(a), z.stop_index, z.stopped, cand.T,
-                                         mm.alpha, mm.beta, tactile)
+        ll = mm.cell_log_likelihood(u, self.spread(a), z.stop_index, z.stopped, cand.T,
+                                    tactile)
         return ll.reshape(self.shape)
 
     def tactile_log_likelihood(self, z: Measurement) -> tuple[np.ndarray, float]:
@@ -450,5 +448,5 @@ class InferenceModel:
             for m, prims in enumerate(self.tables.prims):
                 d, nterm = surface_terms(prims, point, nrm, self.axes, mm.cutoff,
                                          mm.surface_reach, mm.normal_window)
-                out[m] += tactile_log_density(d, nterm, mm)
-        return out.reshape(self.n_models, -1), mm.tactile_floor * len(z.points)
+                out[m] += mm.tactile_log_density(d, nterm)
+        return out.reshape(self.n_models, -1), mm.phantom_log_density(len(z.points))

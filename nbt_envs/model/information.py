@@ -38,7 +38,8 @@ the yaw the whole reading's IG delivers within 7%.
 Everything is computed on the belief's own model (:class:`nbt_envs.model.inference.
 InferenceModel`), never on the simulation. :func:`reference_information_gain` is the
 slow, obviously-correct path (plain loops over cells and outcomes, not compiled) that
-the tests hold the compiled :func:`_scores` to.
+the tests hold the compiled :func:`nbt_envs.model._kernels.scores_contact` and
+:func:`~nbt_envs.model._kernels.scores_reading` to.
 """
 
 from __future__ import annotations
@@ -48,200 +49,17 @@ import math
 
 import numpy as np
 
-from nbt_envs._jit import njit
-from nbt_envs.model._kernels import _WAYS, SKIPPED_MASS, shifted_histogram
+from nbt_envs.model._kernels import scores_contact, scores_reading
 from nbt_envs.model.belief import Belief
 from nbt_envs.model.inference import InferenceModel
-from nbt_envs.model.sensing import contact_log_likelihood, silent_log_likelihood, travel_range
+from nbt_envs.model.sensing import MeasurementModel, null_matrix, outcome_matrix, travel_range  # noqa: F401  (were here)
 
 _LN2 = math.log(2.0)
-
-
-def outcome_matrix(T: int, alpha: float, beta: float) -> np.ndarray:
-    """M[k, o] = P(outcome o | first contact at step k), k, o in 0..T (o = T: no stop)."""
-    k = np.arange(T + 1)
-    M = np.empty((T + 1, T + 1))
-    for o in range(T):
-        M[:, o] = np.exp(contact_log_likelihood(k, o, True, T, alpha, beta))
-    M[:, T] = np.exp(contact_log_likelihood(k, T - 1, False, T, alpha, beta))
-    return M
-
-
-def null_matrix(T: int, alpha: float, beta: float) -> np.ndarray:
-    """N[k, j] = P(the detector stays silent at steps 0..j | first contact at k)."""
-    k = np.arange(T + 1)[:, None]
-    n = np.arange(1, T + 1)[None, :]                      # steps read: j + 1
-    return np.exp(silent_log_likelihood(n, k, alpha, beta))
 
 
 def _entropy_rows(P: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         return -np.where(P > 0, P * np.log(P), 0.0).sum(axis=-1)
-
-
-@njit(nogil=True)
-def live_rows(p):
-    """(models, nx, ny) uint8: the z-rows of the belief ``p`` that hold more than their
-    share of SKIPPED_MASS (the scoring passes skip the others)."""
-    Mm, nx, ny, nz = p.shape
-    live = np.zeros((Mm, nx, ny), dtype=np.uint8)
-    floor = SKIPPED_MASS / (Mm * nx * ny)
-    for m in range(Mm):
-        for i in range(nx):
-            for j in range(ny):
-                acc = 0.0
-                for k in range(nz):
-                    acc += p[m, i, j, k]
-                live[m, i, j] = acc > floor
-    return live
-
-
-@njit(nogil=True)
-def _scores(flat, starts, dims, lo, q_lo, p, k_lo, kw, M, H_rows, hist, out):
-    """IG (nats) of every candidate: its q-histogram (read from its extended table at its
-    current aim, :func:`nbt_envs.model._kernels.shifted_histogram`), the step histogram through
-    the sparse step weights (k_lo[a, q] and kw[a, q, :]), p(o) through M, minus the
-    belief-weighted outcome entropy H_rows[a, q]. The z-rows of the belief holding less than
-    SKIPPED_MASS together are left out (the IG moves by about that much)."""
-    K = starts.shape[0] - 1
-    n_bins = hist.shape[1]
-    T1 = M.shape[0]
-    hk = np.empty(T1)
-    live = live_rows(p)
-    tmp = np.empty((_WAYS, n_bins))
-    for a in range(K):
-        row = hist[a]
-        shifted_histogram(flat, starts[a], dims[a, 0], dims[a, 1], dims[a, 2], lo[a, 0],
-                          lo[a, 1], lo[a, 2], q_lo, p, live, tmp, row)
-        hk[:] = 0.0
-        cond = 0.0
-        for q in range(n_bins):
-            h = row[q]
-            if h == 0.0:
-                continue
-            cond += h * H_rows[a, q]
-            base = k_lo[a, q]
-            for j in range(kw.shape[2]):
-                w = kw[a, q, j]
-                if w != 0.0:
-                    hk[base + j] += h * w
-        H = 0.0
-        for o in range(T1):
-            po = 0.0
-            for k in range(T1):
-                po += hk[k] * M[k, o]
-            if po > 0.0:
-                H -= po * math.log(po)
-        out[a] = max(H - cond, 0.0)
-
-
-@njit(nogil=True)
-def _scores_reading(flat, rflat, starts, dims, lo, q_lo, p, k_lo, kw, M_in, M_out, M_end,
-                    n_read, band, H_rows, joint, pairs, hkf, out):
-    """IG (nats) of every candidate's whole reading (stop step and reading class): the
-    belief's joint histogram over (quantized travel, class) at the current aim (``pairs``
-    lists the bins it touched), through the sparse step weights into (class, first-contact
-    step), p(o, f) through the split outcome matrix (real contacts ``M_in``, false
-    positives ``M_out`` spread over the template's classes, ``M_end`` the end reached),
-    minus the belief-weighted entropy H_rows[a, q]. ``band``: steps of M_in below the
-    diagonal that carry weight (beyond, beta ** band is below 1e-18). A class no real
-    contact reaches has the false positives' share at every stop. Z-rows holding <
-    SKIPPED_MASS are skipped."""
-    K = starts.shape[0] - 1
-    Fmax = joint.shape[1]
-    T1 = M_in.shape[0]
-    T = T1 - 1
-    Mm, nx, ny, nz = p.shape
-    live = live_rows(p)
-    hk = np.empty(T1)
-    hq = np.zeros(joint.shape[0])
-    xf = np.empty(Fmax)
-    active = np.empty(Fmax, dtype=np.int64)
-    seen = np.zeros(Fmax, dtype=np.uint8)
-    for a in range(K):
-        F = n_read[a]
-        X, Y, Z = dims[a, 0], dims[a, 1], dims[a, 2]
-        l0, l1, l2 = lo[a, 0], lo[a, 1], lo[a, 2]
-        n_pairs = 0
-        for m in range(Mm):
-            for i in range(nx):
-                for j in range(ny):
-                    if live[m, i, j] == 0:
-                        continue
-                    o = starts[a] + ((m * X + i + l0) * Y + j + l1) * Z + l2
-                    for k in range(nz):
-                        w = p[m, i, j, k]
-                        if w == 0.0:
-                            continue
-                        q = flat[o + k] - q_lo
-                        f = rflat[o + k]
-                        if joint[q, f] == 0.0:
-                            pairs[n_pairs] = q * Fmax + f
-                            n_pairs += 1
-                        joint[q, f] += w
-        hk[:] = 0.0
-        n_act = 0
-        kmin = T1
-        kmax = -1
-        for t in range(n_pairs):
-            q = pairs[t] // Fmax
-            f = pairs[t] - q * Fmax
-            h = joint[q, f]
-            joint[q, f] = 0.0
-            if seen[f] == 0:
-                seen[f] = 1
-                active[n_act] = f
-                n_act += 1
-                hkf[f, :] = 0.0
-            hq[q] += h
-            base = k_lo[a, q]
-            for j in range(kw.shape[2]):
-                w = kw[a, q, j]
-                if w != 0.0:
-                    hkf[f, base + j] += h * w
-                    hk[base + j] += h * w
-                    if base + j < kmin:
-                        kmin = base + j
-                    if base + j > kmax:
-                        kmax = base + j
-        cond = 0.0
-        for t in range(n_pairs):
-            q = pairs[t] // Fmax
-            if hq[q] != 0.0:
-                cond += hq[q] * H_rows[a, q]
-                hq[q] = 0.0
-        for t in range(n_act):
-            seen[active[t]] = 0
-        H = 0.0
-        for o in range(T):
-            b = 0.0
-            for k in range(max(kmin, o + 1), kmax + 1):
-                b += hk[k] * M_out[k, o]
-            b /= F
-            k0 = max(kmin, o - band)
-            k1 = min(kmax, o)
-            if k0 > k1:                       # no real contact can stop here
-                if b > 0.0:
-                    H -= F * b * math.log(b)
-                continue
-            for t in range(n_act):
-                xf[t] = b
-            for k in range(k0, k1 + 1):
-                mk = M_in[k, o]
-                for t in range(n_act):
-                    xf[t] += hkf[active[t], k] * mk
-            for t in range(n_act):
-                x = xf[t]
-                if x > 0.0:
-                    H -= x * math.log(x)
-            if b > 0.0:
-                H -= (F - n_act) * b * math.log(b)
-        pe = 0.0
-        for k in range(kmin, kmax + 1):
-            pe += hk[k] * M_end[k]
-        if pe > 0.0:
-            H -= pe * math.log(pe)
-        out[a] = max(H - cond, 0.0)
 
 
 def split_outcomes(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -255,12 +73,13 @@ def split_outcomes(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @functools.lru_cache(maxsize=16)
-def _outcome_matrices(T: int, alpha: float, beta: float) -> tuple:
-    """:func:`outcome_matrix`, :func:`null_matrix` and :func:`split_outcomes` of one
-    measurement model, read-only, computed once per process (an :class:`InformationGain`
-    is made per scored touch by continuous NBT)."""
-    M = outcome_matrix(T, alpha, beta)
-    out = (M, null_matrix(T, alpha, beta), *split_outcomes(M))
+def _outcome_matrices(measurement: MeasurementModel, T: int) -> tuple:
+    """The outcome and null matrices of one measurement model
+    (:meth:`~nbt_envs.model.sensing.MeasurementModel.outcome_matrix`, ``null_matrix``) and
+    :func:`split_outcomes`, read-only, computed once per process (an
+    :class:`InformationGain` is made per scored touch by continuous NBT)."""
+    M = measurement.outcome_matrix(T)
+    out = (M, measurement.null_matrix(T), *split_outcomes(M))
     for x in out:
         x.setflags(write=False)
     return out
@@ -321,10 +140,9 @@ class InformationGain:
         self.T = T
         self.q_lo, q_hi = travel_range(T)
         self.n_bins = q_hi - self.q_lo + 1
-        alpha, beta = model.measurement.alpha, model.measurement.beta
         # Copies of the process's matrices: writable, as the compiled scores were built for.
         self.M, self._null, self.M_in, self.M_out = (
-            x.copy() for x in _outcome_matrices(T, float(alpha), float(beta)))
+            x.copy() for x in _outcome_matrices(model.measurement, T))
         K = len(model.candidates)
         weights = [model.step_weights(a) for a in range(K)]
         nz = [W != 0 for W in weights]
@@ -345,8 +163,7 @@ class InformationGain:
             self.H_rows = np.stack([
                 reading_entropy_rows(W @ self.M_in, W @ self.M_out, W @ self.M[:, T], int(F))
                 for W, F in zip(weights, self.n_readings, strict=True)])
-            b = max(beta, 1e-300)
-            self._band = T if b >= 1 else min(T, math.ceil(math.log(1e-18) / math.log(b)))
+            self._band = model.measurement.miss_band(T)
             F = int(self.n_readings.max())
             self._joint = np.zeros((self.n_bins, F))
             self._pairs = np.empty(self.n_bins * F, dtype=np.int64)
@@ -362,13 +179,13 @@ class InformationGain:
         t = model.tables
         p = _probabilities(belief).reshape(model.shape)
         if self.tactile:
-            _scores_reading(t.travel, t.reading, t.starts, t.dims, model.offsets, self.q_lo, p,
-                            self.k_lo, self.kw, self.M_in, self.M_out,
-                            np.ascontiguousarray(self.M[:, self.T]), self.n_readings,
-                            self._band, self.H_rows, self._joint, self._pairs, self._hkf, out)
+            scores_reading(t.travel, t.reading, t.starts, t.dims, model.offsets, self.q_lo, p,
+                           self.k_lo, self.kw, self.M_in, self.M_out,
+                           np.ascontiguousarray(self.M[:, self.T]), self.n_readings,
+                           self._band, self.H_rows, self._joint, self._pairs, self._hkf, out)
         else:
-            _scores(t.travel, t.starts, t.dims, model.offsets, self.q_lo, p, self.k_lo,
-                    self.kw, self.M, self.H_rows, self._hist, out)
+            scores_contact(t.travel, t.starts, t.dims, model.offsets, self.q_lo, p, self.k_lo,
+                           self.kw, self.M, self.H_rows, self._hist, out)
         return out / _LN2
 
     def histogram(self, a: int, belief) -> np.ndarray:
@@ -477,9 +294,8 @@ def reading_likelihood(model, a: int, o: int, f: int | None) -> np.ndarray:
     W = model.step_weights(a)
     q = model.travel[a].reshape(-1)
     k = np.arange(T + 1)
-    alpha, beta = model.measurement.alpha, model.measurement.beta
     stop, stopped = (o, True) if o < T else (T - 1, False)
-    lik_k = np.exp(contact_log_likelihood(k, stop, stopped, T, alpha, beta))
+    lik_k = np.exp(model.measurement.stop_log_likelihood(k, stop, stopped, T))
     rows = q.astype(np.int64) - q_lo
     if f is None or o == T:
         return (W @ lik_k)[rows]

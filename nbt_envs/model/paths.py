@@ -36,7 +36,8 @@ import numpy as np
 
 from nbt_envs._checks import check_number
 from nbt_envs.model._kernels import shifted_run_sums
-from nbt_envs.model.geometry import Primitive, first_contact_travel
+from nbt_envs.model.geometry import first_contact_travel
+from nbt_envs.model.primitives import Primitive
 from nbt_envs.model.sensing import quantize_travel
 from nbt_envs.model.tables import Tables, extended_axes, grid_points, precompute_threads, z_runs_of
 from nbt_envs.world.actions import TouchAction

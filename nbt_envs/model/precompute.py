@@ -21,13 +21,9 @@ from tqdm import tqdm
 
 from nbt_envs.model import _cache
 from nbt_envs.model.candidates import backed_off, generated, reaim_extent
-from nbt_envs.model.geometry import (
-    PackedPrimitives,
-    PartMotion,
-    first_contact_reading,
-    object_primitives,
-)
+from nbt_envs.model.geometry import PartMotion, first_contact_reading
 from nbt_envs.model.inference import BeliefConfig, InferenceModel
+from nbt_envs.model.primitives import PackedPrimitives, object_primitives
 from nbt_envs.model.sensing import MeasurementModel, quantize_travel, travel_range
 from nbt_envs.model.tables import (
     Tables,

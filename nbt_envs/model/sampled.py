@@ -43,7 +43,7 @@ from nbt_envs.model._kernels import posterior_kl
 from nbt_envs.model.belief import Belief
 from nbt_envs.model.geometry import first_contact_points
 from nbt_envs.model.inference import InferenceModel
-from nbt_envs.model.information import outcome_matrix, split_outcomes
+from nbt_envs.model.information import split_outcomes
 from nbt_envs.model.sensing import travel_range
 from nbt_envs.world.hand import HandModel
 from nbt_envs.world.sensors import Measurement
@@ -108,7 +108,7 @@ class SampledInformationGain:
         got = self._mats.get(T)
         if got is None:
             mm = self.model.measurement
-            M = outcome_matrix(T, mm.alpha, mm.beta)
+            M = mm.outcome_matrix(T)
             got = self._mats[T] = (M, *split_outcomes(M))
         return got
 
@@ -130,21 +130,8 @@ class SampledInformationGain:
         (``rng``: a ``numpy.random.Generator``; default seed 0). ``model=True`` adds the
         same two for the model alone (the KL of the posterior's model marginal, class or
         radius, from the belief's), from the same draws: a 4-tuple."""
+        p, samples, rng = self._checked(belief, a, samples, rng, model)
         inf = self.model
-        K = len(inf.candidates)
-        if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or not 0 <= a < K:
-            raise ValueError(f"a must be a candidate index in [0, {K}), got {a!r}")
-        samples = check_int("samples", samples, 2, 10 ** 6)
-        if rng is None:
-            rng = np.random.default_rng(0)
-        elif not isinstance(rng, np.random.Generator):
-            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        if not isinstance(model, (bool, np.bool_)):
-            raise ValueError(f"model must be True or False, got {model!r}")
-        p = (belief.probs if isinstance(belief, Belief)
-             else np.asarray(belief, dtype=float)).reshape(-1)
-        if p.size != inf.n_cells:
-            raise ValueError(f"belief must have {inf.n_cells} cells, got {p.size}")
         q, A, B, E = self._parts(a, p)
         n_pos = len(inf.points)
         hm = np.stack([np.bincount(q[m * n_pos:(m + 1) * n_pos],
@@ -163,8 +150,39 @@ class SampledInformationGain:
         if real <= 0:
             out = (exact / _LN2, 0.0)
             return out + (exact_m / _LN2, 0.0) if model else out
-        # Sampled: a real contact's cell and stop, and its reading, on the belief's
-        # support (the cells above SUPPORT of the largest).
+        kl, kl_m = self._sampled_kl(a, p, q, A, B, real_by_q, pm, samples, rng)
+        out = (exact + real * float(kl.mean()), real * float(kl.std(ddof=1)) / math.sqrt(samples))
+        if model:
+            out += (exact_m + real * float(kl_m.mean()),
+                    real * float(kl_m.std(ddof=1)) / math.sqrt(samples))
+        return tuple(x / _LN2 for x in out)
+
+    def _checked(self, belief, a, samples, rng, model) -> tuple:
+        """:meth:`estimate`'s arguments checked: the belief's flat probabilities, the
+        number of samples and the generator."""
+        inf = self.model
+        K = len(inf.candidates)
+        if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or not 0 <= a < K:
+            raise ValueError(f"a must be a candidate index in [0, {K}), got {a!r}")
+        samples = check_int("samples", samples, 2, 10 ** 6)
+        if rng is None:
+            rng = np.random.default_rng(0)
+        elif not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        if not isinstance(model, (bool, np.bool_)):
+            raise ValueError(f"model must be True or False, got {model!r}")
+        p = (belief.probs if isinstance(belief, Belief)
+             else np.asarray(belief, dtype=float)).reshape(-1)
+        if p.size != inf.n_cells:
+            raise ValueError(f"belief must have {inf.n_cells} cells, got {p.size}")
+        return p, samples, rng
+
+    def _sampled_kl(self, a, p, q, A, B, real_by_q, pm, samples, rng) -> tuple:
+        """The KL of the posterior (and of its model marginal) after each of ``samples``
+        real contacts drawn on the belief's support (the cells above SUPPORT of the
+        largest): the cell, then the stop, then the reading at the predicted contact."""
+        inf = self.model
+        n_pos = len(inf.points)
         keep = np.flatnonzero(p > SUPPORT * p.max())
         whole = len(keep) == len(p)
         pk, qk = np.ascontiguousarray(p[keep]), q[keep]
@@ -177,14 +195,7 @@ class SampledInformationGain:
             row = np.cumsum(A[q[c]])
             stops[s] = min(int(np.searchsorted(row, rng.random() * row[-1], side="right")),
                            len(row) - 1)
-        points = np.full((samples, 3), np.nan)
-        normals = np.full((samples, 3), np.nan)
-        cand = inf.candidates[a]
-        for m in np.unique(cells // n_pos):
-            sel = np.flatnonzero(cells // n_pos == m)
-            _, P, N = first_contact_points(inf.tables.prims[m], self.hand, cand,
-                                           inf.points[cells[sel] % n_pos])
-            points[sel], normals[sel] = P, N
+        points, normals = self._contacts(a, cells, samples)
         mm = inf.measurement
         kl = np.empty(samples)
         kl_m = np.empty(samples)
@@ -196,17 +207,26 @@ class SampledInformationGain:
                 # Nothing to read: the stop's posterior.
                 R, floor = np.ones(len(keep)), 1.0
             else:
-                zp = points[s] + rng.normal(0.0, mm.sigma_p, size=3)
-                zn = normals[s] + rng.normal(0.0, mm.sigma_n, size=3)
-                zn /= np.linalg.norm(zn)
+                zp, zn = mm.draw_contact(points[s], normals[s], rng)
                 R, floor = inf.tactile_factor(Measurement(o, True, zp[None], zn[None]))
                 if not whole:
                     R = R[keep]
             # One point: a cell beyond the cutoff has the floor's factor.
             kl[s] = posterior_kl(pk, qk, a_col, b_col, R, floor, floor, model_of, zm)
             kl_m[s] = _model_kl(zm[:, None], pm)[0]
-        out = (exact + real * float(kl.mean()), real * float(kl.std(ddof=1)) / math.sqrt(samples))
-        if model:
-            out += (exact_m + real * float(kl_m.mean()),
-                    real * float(kl_m.std(ddof=1)) / math.sqrt(samples))
-        return tuple(x / _LN2 for x in out)
+        return kl, kl_m
+
+    def _contacts(self, a: int, cells: np.ndarray, samples: int) -> tuple:
+        """The point and normal of the first contact of candidate ``a`` at each drawn cell,
+        by the belief's geometry (NaN where it predicts none)."""
+        inf = self.model
+        n_pos = len(inf.points)
+        points = np.full((samples, 3), np.nan)
+        normals = np.full((samples, 3), np.nan)
+        cand = inf.candidates[a]
+        for m in np.unique(cells // n_pos):
+            sel = np.flatnonzero(cells // n_pos == m)
+            _, P, N = first_contact_points(inf.tables.prims[m], self.hand, cand,
+                                           inf.points[cells[sel] % n_pos])
+            points[sel], normals[sel] = P, N
+        return points, normals

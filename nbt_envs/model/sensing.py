@@ -11,6 +11,7 @@ kernels of :mod:`nbt_envs.model._kernels` are tested against these functions.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -68,6 +69,23 @@ def contact_log_likelihood(first_contact: np.ndarray, stop_index: int, stopped: 
     if stopped:
         out = out + np.where(stop_index < k, _log(alpha), _log(1.0 - beta))
     return out
+
+
+def outcome_matrix(T: int, alpha: float, beta: float) -> np.ndarray:
+    """M[k, o] = P(outcome o | first contact at step k), k, o in 0..T (o = T: no stop)."""
+    k = np.arange(T + 1)
+    M = np.empty((T + 1, T + 1))
+    for o in range(T):
+        M[:, o] = np.exp(contact_log_likelihood(k, o, True, T, alpha, beta))
+    M[:, T] = np.exp(contact_log_likelihood(k, T - 1, False, T, alpha, beta))
+    return M
+
+
+def null_matrix(T: int, alpha: float, beta: float) -> np.ndarray:
+    """N[k, j] = P(the detector stays silent at steps 0..j | first contact at k)."""
+    k = np.arange(T + 1)[:, None]
+    n = np.arange(1, T + 1)[None, :]                      # steps read: j + 1
+    return np.exp(silent_log_likelihood(n, k, alpha, beta))
 
 
 def _window_mean(e: np.ndarray, u: np.ndarray, spread: float) -> np.ndarray:
@@ -243,6 +261,70 @@ class MeasurementModel:
     def cutoff(self) -> float:
         """Distance (m) beyond which a surface is at the floor whatever the normal."""
         return math.sqrt(2 * FLOOR_SIGMAS ** 2) * self.sigma_p
+
+    # --- Eq. 9: the detector ----------------------------------------------------------------
+    def stop_log_likelihood(self, first_contact, stop_index: int, stopped: bool,
+                            T: int) -> np.ndarray:
+        """Eq. 9: the log-likelihood of the guarded move's stop (:func:`contact_log_likelihood`
+        with this model's rates), per first-contact step ``first_contact``."""
+        return contact_log_likelihood(first_contact, stop_index, stopped, T, self.alpha,
+                                      self.beta)
+
+    def silent_log_likelihood(self, n_silent, first_contact) -> np.ndarray:
+        """Eq. 9 for a silent prefix (:func:`silent_log_likelihood` with this model's rates)."""
+        return silent_log_likelihood(n_silent, first_contact, self.alpha, self.beta)
+
+    def cell_log_likelihood(self, travel: np.ndarray, spread: float, stop_index: int,
+                            stopped: bool, T: int, tactile=None) -> np.ndarray:
+        """Eq. 9 integrated over each cell, with the tactile term where given
+        (:func:`cell_contact_log_likelihood` with this model's rates)."""
+        return cell_contact_log_likelihood(travel, spread, stop_index, stopped, T, self.alpha,
+                                           self.beta, tactile)
+
+    def outcome_matrix(self, T: int) -> np.ndarray:
+        """:func:`outcome_matrix` with this model's rates."""
+        return outcome_matrix(T, self.alpha, self.beta)
+
+    def null_matrix(self, T: int) -> np.ndarray:
+        """:func:`null_matrix` with this model's rates."""
+        return null_matrix(T, self.alpha, self.beta)
+
+    def miss_band(self, T: int) -> int:
+        """How many steps past the first contact a stop can still come with weight (beta to
+        that power is below 1e-18 beyond; at most ``T``): the band of the outcome matrix
+        below its diagonal that matters."""
+        b = max(self.beta, 1e-300)
+        return T if b >= 1 else min(T, math.ceil(math.log(1e-18) / math.log(b)))
+
+    # --- Eqs. 10-11: the tactile reading ----------------------------------------------------
+    def tactile_log_density(self, distance, normal_term) -> np.ndarray:
+        """Eqs. 10-11 (:func:`tactile_log_density` with this model)."""
+        return tactile_log_density(distance, normal_term, self)
+
+    def phantom_log_density(self, n_points: int) -> float:
+        """The log density of a false positive's ``n_points`` tactile readings: the floor of
+        each (a phantom contact is explained by no surface)."""
+        return self.tactile_floor * n_points
+
+    def draw_contact(self, point: np.ndarray, normal: np.ndarray,
+                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """A tactile reading drawn as this model says it is read (Eqs. 10-11, with its
+        spreads) at a true contact ``point`` with unit ``normal``: the position, then the
+        normal, renormalised."""
+        zp = point + rng.normal(0.0, self.sigma_p, size=3)
+        zn = normal + rng.normal(0.0, self.sigma_n, size=3)
+        zn /= np.linalg.norm(zn)
+        return zp, zn
+
+    @functools.cached_property
+    def kernel_params(self) -> np.ndarray:
+        """The tactile model as the compiled update reads it
+        (:func:`nbt_envs.model._kernels.tactile_factor_all`): ``[cutoff, sigma_p, sigma_n,
+        log_norm, tactile_floor, surface_reach, normal_window]``, float64, read-only."""
+        out = np.array([self.cutoff, self.sigma_p, self.sigma_n, self.log_norm,
+                        self.tactile_floor, self.surface_reach, self.normal_window])
+        out.setflags(write=False)
+        return out
 
 
 def tactile_log_density(distance, normal_term, model: MeasurementModel):

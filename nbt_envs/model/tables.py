@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nbt_envs.model._kernels import blocked_boxes, code_ranks
-from nbt_envs.model.geometry import PackedPrimitives, strip_position
+from nbt_envs.model.primitives import PackedPrimitives
+from nbt_envs.model.readings import strip_position
 
 ACTION_SETS = ("generated", "paper")
 """The candidate sets a configuration may have: generated from the model's faces (Section
