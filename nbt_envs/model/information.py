@@ -52,7 +52,11 @@ import numpy as np
 from nbt_envs.model._kernels import scores_contact, scores_reading
 from nbt_envs.model.belief import Belief
 from nbt_envs.model.inference import InferenceModel
-from nbt_envs.model.sensing import MeasurementModel, null_matrix, outcome_matrix, travel_range  # noqa: F401  (were here)
+
+# null_matrix and outcome_matrix are re-exported: their home was here.
+from nbt_envs.model.sensing import MeasurementModel, travel_range
+from nbt_envs.model.sensing import null_matrix as null_matrix
+from nbt_envs.model.sensing import outcome_matrix as outcome_matrix
 
 _LN2 = math.log(2.0)
 

@@ -73,19 +73,28 @@ def contact_log_likelihood(first_contact: np.ndarray, stop_index: int, stopped: 
 
 def outcome_matrix(T: int, alpha: float, beta: float) -> np.ndarray:
     """M[k, o] = P(outcome o | first contact at step k), k, o in 0..T (o = T: no stop)."""
-    k = np.arange(T + 1)
-    M = np.empty((T + 1, T + 1))
-    for o in range(T):
-        M[:, o] = np.exp(contact_log_likelihood(k, o, True, T, alpha, beta))
-    M[:, T] = np.exp(contact_log_likelihood(k, T - 1, False, T, alpha, beta))
-    return M
+    return _outcomes(lambda k, o, stopped: contact_log_likelihood(k, o, stopped, T, alpha, beta),
+                     T)
 
 
 def null_matrix(T: int, alpha: float, beta: float) -> np.ndarray:
     """N[k, j] = P(the detector stays silent at steps 0..j | first contact at k)."""
+    return _silences(lambda n, k: silent_log_likelihood(n, k, alpha, beta), T)
+
+
+def _outcomes(stop_ll, T: int) -> np.ndarray:
+    k = np.arange(T + 1)
+    M = np.empty((T + 1, T + 1))
+    for o in range(T):
+        M[:, o] = np.exp(stop_ll(k, o, True))
+    M[:, T] = np.exp(stop_ll(k, T - 1, False))
+    return M
+
+
+def _silences(silent_ll, T: int) -> np.ndarray:
     k = np.arange(T + 1)[:, None]
     n = np.arange(1, T + 1)[None, :]                      # steps read: j + 1
-    return np.exp(silent_log_likelihood(n, k, alpha, beta))
+    return np.exp(silent_ll(n, k))
 
 
 def _window_mean(e: np.ndarray, u: np.ndarray, spread: float) -> np.ndarray:
@@ -129,10 +138,16 @@ def cell_contact_log_likelihood(travel: np.ndarray, spread: float, stop_index: i
     over k = 0..T averaged over each cell's window (numpy; the env's update reads the
     same numbers from quantized tables, :func:`step_weights`).
     """
+    table = contact_log_likelihood(np.arange(T + 1), stop_index, stopped, T, alpha, beta)
+    return _cell_log_likelihood(table, travel, spread, stop_index, T, tactile)
+
+
+def _cell_log_likelihood(table: np.ndarray, travel, spread: float, stop_index: int, T: int,
+                         tactile) -> np.ndarray:
+    # cell_contact_log_likelihood from the readings' log-likelihood per step k = 0..T.
     u = np.asarray(travel, dtype=float)
     if not (np.isfinite(spread) and spread >= 0):
         raise ValueError(f"spread must be a finite number >= 0, got {spread!r}")
-    table = contact_log_likelihood(np.arange(T + 1), stop_index, stopped, T, alpha, beta)
     scale = float(np.max(table))
     if not np.isfinite(scale):
         return np.full(u.shape, -np.inf)
@@ -277,17 +292,17 @@ class MeasurementModel:
     def cell_log_likelihood(self, travel: np.ndarray, spread: float, stop_index: int,
                             stopped: bool, T: int, tactile=None) -> np.ndarray:
         """Eq. 9 integrated over each cell, with the tactile term where given
-        (:func:`cell_contact_log_likelihood` with this model's rates)."""
-        return cell_contact_log_likelihood(travel, spread, stop_index, stopped, T, self.alpha,
-                                           self.beta, tactile)
+        (:func:`cell_contact_log_likelihood`, from :meth:`stop_log_likelihood`)."""
+        table = self.stop_log_likelihood(np.arange(T + 1), stop_index, stopped, T)
+        return _cell_log_likelihood(table, travel, spread, stop_index, T, tactile)
 
     def outcome_matrix(self, T: int) -> np.ndarray:
-        """:func:`outcome_matrix` with this model's rates."""
-        return outcome_matrix(T, self.alpha, self.beta)
+        """:func:`outcome_matrix` from :meth:`stop_log_likelihood`."""
+        return _outcomes(lambda k, o, stopped: self.stop_log_likelihood(k, o, stopped, T), T)
 
     def null_matrix(self, T: int) -> np.ndarray:
-        """:func:`null_matrix` with this model's rates."""
-        return null_matrix(T, self.alpha, self.beta)
+        """:func:`null_matrix` from :meth:`silent_log_likelihood`."""
+        return _silences(self.silent_log_likelihood, T)
 
     def miss_band(self, T: int) -> int:
         """How many steps past the first contact a stop can still come with weight (beta to
