@@ -370,3 +370,27 @@ def test_compare_on_the_continuous_touches_runs_their_agents_and_learners(tmp_pa
         cmp.compare(1, 0, tmp_path / "x", agents=["ppo"], continuous=True)
     with pytest.raises(ValueError, match="no train, action_set or reaim"):
         cmp.compare(1, 0, tmp_path / "x", continuous=True, action_set="paper")
+
+
+def test_the_learned_verdict_reads_the_intervals_of_both_counts():
+    # By hand: a learner matches NBT when its success interval reaches NBT's lower bound
+    # and its touches interval reaches NBT's upper bound; both, not one.
+    from baselines.jobs.report import learned_verdict, learned_verdict_table
+
+    def rows(agent, success, touches):
+        return [{"task": "T", "agent": agent, "metric": m, "mean": v[0], "ci95_low": v[1],
+                 "ci95_high": v[2]} for m, v in (("success", success), ("touches", touches))]
+
+    summary = (rows("nbt", (0.9, 0.8, 1.0), (3.0, 2.5, 3.5))
+               + rows("ppo", (0.6, 0.45, 0.75), (3.0, 2.5, 3.5))     # success short
+               + rows("dqn", (0.85, 0.7, 1.0), (5.0, 4.0, 6.0))      # touches short
+               + rows("recurrent_ppo", (0.8, 0.6, 0.95), (3.8, 3.4, 4.2))   # both within
+               + rows("random", (1.0, 1.0, 1.0), (2.0, 2.0, 2.0)))   # not a learner
+    (got,) = learned_verdict(summary, ("ppo", "dqn", "recurrent_ppo"))
+    assert got["matching"] == "recurrent_ppo"
+    assert got["best_learned"] == "dqn"            # the highest success first
+    assert (got["success"], got["best_touches_high"]) == (0.9, 6.0)
+    assert "| T | 90 [80, 100]% | 3.00 [2.50, 3.50] | dqn |" in learned_verdict_table([got])
+    assert learned_verdict(summary, ("a2c",)) == []
+    summary = [r for r in summary if r["agent"] != "recurrent_ppo"]
+    assert learned_verdict(summary, ("ppo", "dqn"))[0]["matching"] == ""

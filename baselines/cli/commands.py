@@ -181,6 +181,10 @@ def cmd_compare(args) -> int:
     if res["aggregate"]:
         tables.append(("Across tasks, rliable's estimates [95% stratified-bootstrap CI] "
                        "(aggregate.csv):", cmp.aggregate_table(res["aggregate"])))
+    if res["verdict"]:
+        tables.append(("Does a learned agent match NBT? A learner matches when its 95% "
+                       "intervals reach NBT's on both success and mean touches "
+                       "(verdict.csv):", cmp.learned_verdict_table(res["verdict"])))
     _print_tables(tables, args)
     if args.reference:
         files = plan.write_reference(

@@ -23,6 +23,7 @@ import numpy as np
 from baselines.agents import LEARNED, run_job
 from baselines.io import write_csv
 from baselines.jobs.report import (
+    LEARNED_VERDICT_COLUMNS,
     MARKERS,  # noqa: F401  (importable here, as before)
     SEED_COLUMNS,
     STYLES,  # noqa: F401  (importable here, as before)
@@ -30,6 +31,8 @@ from baselines.jobs.report import (
     aggregate_table,  # noqa: F401  (importable here, as before)
     curves_plot,
     episode_plots,
+    learned_verdict,
+    learned_verdict_table,  # noqa: F401  (importable here, as the other tables)
     seed_records,
     seeds_table,  # noqa: F401  (importable here, as before)
     table,  # noqa: F401  (importable here, as before)
@@ -130,9 +133,13 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     written, aggregate = _write_aggregates([e.row() for e in episodes_all] + seed_episodes,
                                            tasks, out, log)
     files.extend(written)
+    verdict_rows = learned_verdict(summary, learners)
+    if verdict_rows:
+        write_csv(out / "verdict.csv", verdict_rows, LEARNED_VERDICT_COLUMNS)
+        files.append("verdict.csv")
     return {"summary": summary, "files": files, "skipped": skipped, "training": training,
             "stale": stale_models, "seeds": seeds, "aggregate": aggregate,
-            "episodes": episodes_all}
+            "episodes": episodes_all, "verdict": verdict_rows}
 
 
 def _agent_sets(continuous: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:

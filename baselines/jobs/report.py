@@ -299,3 +299,57 @@ def episode_plots(episodes, summary, out: Path) -> list[str]:
     save_figure(fig, out / "success.png", pdf=True)
     files.append("success.png")
     return files
+
+
+LEARNED_VERDICT_COLUMNS = ("task", "reference", "success", "success_low", "success_high", "touches",
+                   "touches_low", "touches_high", "best_learned", "best_success",
+                   "best_success_low", "best_success_high", "best_touches", "best_touches_low",
+                   "best_touches_high", "matching")
+
+
+def learned_verdict(summary: list[dict], learned=LEARNED, reference: str = "nbt") -> list[dict]:
+    """Per task of ``summary``: whether a learned agent matches ``reference`` (NBT). A
+    learner matches when its 95% intervals reach the reference's on both counts: success
+    (its upper bound at least the reference's lower) and mean touches (its lower bound at
+    most the reference's upper), so that these episodes cannot tell it from the reference,
+    or it is better. ``best_learned``: the learner of the highest mean success, then the
+    fewest mean touches; ``matching``: every learner that matches (space-separated). Tasks
+    without the reference or a learner are left out."""
+    by: dict = {}
+    for r in summary:
+        by.setdefault(r["task"], {}).setdefault(r["agent"], {})[r["metric"]] = r
+    rows = []
+    for name, agents in by.items():
+        ref = agents.get(reference)
+        mine = {a: m for a, m in agents.items() if a in learned}
+        if ref is None or not mine:
+            continue
+        best = min(mine, key=lambda a: (-mine[a]["success"]["mean"], mine[a]["touches"]["mean"]))
+        matching = [a for a, m in mine.items()
+                    if m["success"]["ci95_high"] >= ref["success"]["ci95_low"]
+                    and m["touches"]["ci95_low"] <= ref["touches"]["ci95_high"]]
+        row = {"task": name, "reference": reference, "best_learned": best,
+               "matching": " ".join(matching)}
+        for prefix, m in (("", ref), ("best_", mine[best])):
+            for metric in ("success", "touches"):
+                row[prefix + metric] = m[metric]["mean"]
+                row[f"{prefix}{metric}_low"] = m[metric]["ci95_low"]
+                row[f"{prefix}{metric}_high"] = m[metric]["ci95_high"]
+        rows.append(row)
+    return rows
+
+
+def learned_verdict_table(rows: list[dict]) -> str:
+    """:func:`learned_verdict` as a table."""
+    def ci(r, key, scale, fmt):
+        return (f"{scale * r[key]:{fmt}} [{scale * r[key + '_low']:{fmt}}, "
+                f"{scale * r[key + '_high']:{fmt}}]")
+
+    lines = ["| task | NBT success | NBT touches | best learned | its success | its touches "
+             "| learners within NBT's intervals |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['task']} | {ci(r, 'success', 100, '.0f')}% | "
+                     f"{ci(r, 'touches', 1, '.2f')} | {r['best_learned']} | "
+                     f"{ci(r, 'best_success', 100, '.0f')}% | {ci(r, 'best_touches', 1, '.2f')} "
+                     f"| {r['matching'] or 'none'} |")
+    return "\n".join(lines)
