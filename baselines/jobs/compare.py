@@ -33,6 +33,7 @@ from baselines.jobs.report import (
     episode_plots,
     learned_verdict,
     learned_verdict_table,  # noqa: F401  (importable here, as the other tables)
+    sample_efficiency_plot,
     seed_records,
     seeds_table,  # noqa: F401  (importable here, as before)
     table,  # noqa: F401  (importable here, as before)
@@ -137,6 +138,7 @@ def compare(episodes: int, seed: int, out: str | Path, train: bool = False,
     if verdict_rows:
         write_csv(out / "verdict.csv", verdict_rows, LEARNED_VERDICT_COLUMNS)
         files.append("verdict.csv")
+        files.extend(sample_efficiency_plot(models, summary, out, learned))
     return {"summary": summary, "files": files, "skipped": skipped, "training": training,
             "stale": stale_models, "seeds": seeds, "aggregate": aggregate,
             "episodes": episodes_all, "verdict": verdict_rows}

@@ -207,6 +207,75 @@ def curves_plot(models: Path, out: Path, algos=LEARNED) -> list[str]:
     return ["learning_curves.png"]
 
 
+def _evaluations(path: Path) -> dict[str, np.ndarray]:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows])
+            for k in rows[0]} if rows else {}
+
+
+def sample_efficiency_plot(models: Path, summary: list[dict], out: Path, algos=LEARNED,
+                           references=("nbt", "planner")) -> list[str]:
+    """``sample_efficiency.png``: per task, each learned comparator's validation success
+    (top; where its training recorded it) and mean touches (bottom) against training
+    steps, every training seed in ``models`` (the shipped seed bold), with the
+    ``references``' means from ``summary`` (NBT's and the planner's, this comparison's
+    episodes) as horizontal lines; into ``out`` (none without matplotlib); the file names."""
+    try:
+        import matplotlib
+    except ImportError:
+        return []
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    means = {(r["task"], r["agent"], r["metric"]): r["mean"] for r in summary}
+    ids = task_ids()
+    fig, axes = plt.subplots(2, len(ids), figsize=(4.6 * len(ids), 6.4), squeeze=False,
+                             sharex="col")
+    for j, env_id in enumerate(ids):
+        name = env_id.split("/")[1]
+        recorded = False
+        for i, algo in enumerate(algos):
+            folder = model_path(algo, env_id, models).parent
+            if not (folder / "training.json").is_file():
+                continue
+            shipped = json.loads((folder / "training.json").read_text())["seed"]
+            style = _style(i, len(algos))
+            for seed_dir in sorted((folder / "seeds").glob("seed*")):
+                ev = _evaluations(seed_dir / "evaluations.csv")
+                if not ev:
+                    continue
+                bold = seed_dir.name == f"seed{shipped}"
+                kw = {**style, "lw": 2.0 if bold else 0.8, "alpha": 1.0 if bold else 0.45,
+                      "label": algo if bold else None, "ms": 4 if bold else 0}
+                if "success_rate" in ev:
+                    recorded = True
+                    axes[0][j].plot(ev["timesteps"], 100 * ev["success_rate"], **kw)
+                axes[1][j].plot(ev["timesteps"], ev["mean_length"], **kw)
+        for k, metric in enumerate(("success", "touches")):
+            for r, ls in zip(references, ("-", "--"), strict=False):
+                v = means.get((name, r, metric))
+                if v is not None:
+                    axes[k][j].axhline(100 * v if metric == "success" else v, color="k",
+                                       ls=ls, lw=1.2, label=r)
+        if not recorded:
+            axes[0][j].text(0.5, 0.5, "validation success not recorded:\nthese models' "
+                            "training predates it", transform=axes[0][j].transAxes,
+                            ha="center", va="center", fontsize=8)
+        axes[0][j].set_ylim(-3, 103)
+        axes[0][j].set_title(f"{name}: validation during training")
+        axes[0][j].set_ylabel("success [%] (where recorded)")
+        axes[1][j].set_ylabel("touches per episode")
+        axes[1][j].set_xlabel("training steps")
+        for ax in axes[:, j]:
+            ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    save_figure(fig, out / "sample_efficiency.png", pdf=True)
+    return ["sample_efficiency.png"]
+
+
 def table(summary: list[dict]) -> str:
     """The terminal table: per task and agent, touches, success, error, class / radius."""
     by = {}

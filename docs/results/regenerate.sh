@@ -12,6 +12,7 @@ nbt-bench bench decide --record $r/bench-decide.md
 nbt-bench bench touch --record $r/bench-touch.md
 nbt-bench bench scenes --record $r/bench-scenes.md
 nbt-bench compare --record $r/compare.md --reference baselines/reference
+cp results/sample_efficiency.png docs/sample_efficiency.png
 nbt-bench compare --quick --record $r/compare-quick.md --out results/quick
 nbt-bench compare --continuous --record $r/compare-continuous.md --out results/continuous
 nbt-bench compare --agents nbt planner random scripted --episodes 50 --record $r/agents-50.md --out results/agents-50
