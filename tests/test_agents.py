@@ -96,7 +96,7 @@ def test_scripted_agent_follows_its_probe_sequence():
     assert agent.touch == 0
 
 
-@pytest.mark.parametrize("algo", ["ppo", "dqn", "maskable_ppo", "recurrent_ppo"])
+@pytest.mark.parametrize("algo", ["ppo", "dqn", "maskable_ppo", "recurrent_ppo", "qrdqn"])
 def test_a_short_training_saves_a_model_that_loads_and_evaluates(algo, tmp_path):
     pytest.importorskip("sb3_contrib")
     from baselines.agents.learned import RLAgent

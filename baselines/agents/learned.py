@@ -3,6 +3,7 @@
 * ``ppo``, ``dqn``: on :class:`~nbt_envs.envs.wrappers.BeliefFeatures` (the same belief NBT
   uses, summarised);
 * ``maskable_ppo``: the same, with ``action_masks()`` (sb3-contrib's MaskablePPO);
+* ``qrdqn``: the same, sb3-contrib's QR-DQN (the return's quantiles; DQN's settings);
 * ``recurrent_ppo``: on the raw readings (the latest reading and the action that took
   it, :class:`~nbt_envs.envs.wrappers.ReadingAndAction`), an LSTM policy keeping the history;
 * ``sac``, ``tqc``, ``crossq`` (:data:`CONTINUOUS_ALGOS`): the off-policy continuous-control
@@ -33,7 +34,7 @@ import numpy as np
 from nbt_envs.envs.base import as_touch_env
 from nbt_envs.envs.wrappers import BeliefFeatures, ReadingAndAction
 
-ALGOS: tuple[str, ...] = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo")
+ALGOS: tuple[str, ...] = ("ppo", "dqn", "maskable_ppo", "recurrent_ppo", "qrdqn")
 """The learned comparators on the discrete touches, by algorithm (the one list: the
 command line and ``nbt-bench compare`` read it)."""
 CONTINUOUS_ALGOS: tuple[str, ...] = ("sac", "tqc", "crossq")
@@ -52,7 +53,7 @@ def require_rl():
                          'pip install ".[rl]"') from None
 
 
-LOADABLE: tuple[str, ...] = (*ALGOS, "a2c", "trpo", "qrdqn", *CONTINUOUS_ALGOS)
+LOADABLE: tuple[str, ...] = (*ALGOS, "a2c", "trpo", *CONTINUOUS_ALGOS)
 """The algorithms whose model zips :class:`RLAgent` loads (weights only): the comparators'
 and the other discrete-action ones of Stable-Baselines3 and sb3-contrib, and the
 continuous learners, each trained on :class:`~nbt_envs.envs.wrappers.BeliefFeatures`

@@ -1,7 +1,7 @@
 """The learned comparators' hyperparameters, in RL Zoo's format: one YAML file per
-algorithm (``ppo.yml``, ``dqn.yml``, ``ppo_lstm.yml``, ``ppo_mask.yml``, and for the
-continuous touches ``sac.yml``, ``tqc.yml``, ``crossq.yml``; RL Zoo's names),
-one entry per task, read by :func:`baselines.agents.learned.train` and by RL Zoo itself
+algorithm (``ppo.yml``, ``dqn.yml``, ``ppo_lstm.yml``, ``ppo_mask.yml``, ``qrdqn.yml``, and
+for the continuous touches ``sac.yml``, ``tqc.yml``, ``crossq.yml``; RL Zoo's names),
+one entry per task, read by :func:`baselines.jobs.train.train` and by RL Zoo itself
 (``python -m rl_zoo3.train -conf baselines/zoo/ppo.yml ...``; MaskablePPO, which rl_zoo3
 does not list, through ``python -m baselines.zoo``, which registers it first).
 """
@@ -13,8 +13,8 @@ from pathlib import Path
 
 FOLDER = Path(__file__).resolve().parent
 ZOO_NAMES: dict[str, str] = {"ppo": "ppo", "dqn": "dqn", "maskable_ppo": "ppo_mask",
-                             "recurrent_ppo": "ppo_lstm", "sac": "sac", "tqc": "tqc",
-                             "crossq": "crossq"}
+                             "recurrent_ppo": "ppo_lstm", "qrdqn": "qrdqn", "sac": "sac",
+                             "tqc": "tqc", "crossq": "crossq"}
 """RL Zoo's name of each comparator (``--algo`` of ``rl_zoo3.train``)."""
 TRAINER_KEYS = ("n_timesteps", "policy", "env_wrapper")
 """The entries that configure the run rather than the algorithm's constructor."""

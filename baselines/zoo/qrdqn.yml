@@ -1,0 +1,26 @@
+# RL Zoo hyperparameters of QR-DQN (sb3-contrib) on the nbt-envs tasks: the one source of them.
+# `nbt-bench train --algo qrdqn` reads this file; so does RL Zoo:
+#   python -m rl_zoo3.train --algo qrdqn --env nbt_envs/DoorHandle-v0 --gym-packages nbt_envs \
+#       -conf baselines/zoo/qrdqn.yml --seed 0 --eval-freq 1250 --eval-episodes 20
+# Tuned no more than DQN: DQN's settings of dqn.yml (the budget, buffer, exploration, target
+# updates, training frequency, batch), and sb3-contrib's QR-DQN defaults for the rest
+# (200 quantiles, the Huber quantile loss, [64, 64] layers). Every task shares them (YAML
+# aliases); n_timesteps is the shipped budget. The wrappers: the training reward (entropy
+# reduction minus 0.5 bit per touch, which telescopes: it cannot be farmed) and the
+# features the policy sees.
+nbt_envs/DoorHandle-v0: &qrdqn
+  n_timesteps: 10000
+  policy: 'MlpPolicy'
+  learning_starts: 500
+  buffer_size: 50000
+  exploration_fraction: 0.3
+  target_update_interval: 500
+  train_freq: 4
+  batch_size: 64
+  env_wrapper:
+    - nbt_envs.envs.wrappers.EntropyReward:
+        touch_cost: 0.5
+    - nbt_envs.envs.wrappers.BeliefFeatures
+nbt_envs/Screwdriver-v0: *qrdqn
+nbt_envs/MugCup-v0: *qrdqn
+nbt_envs/MugCupYaw-v0: *qrdqn
