@@ -2,7 +2,7 @@
 and then evaluated on held-out seeds, in this process, on local processes, or as Ray tasks
 on a cluster (:mod:`baselines.jobs.cluster`).
 
-Every (algorithm, task, seed) is one job: train (:func:`baselines.agents.learned.train`, seeded, one
+Every (algorithm, task, seed) is one job: train (:func:`baselines.jobs.train.train`, seeded, one
 torch thread, keeping the checkpoint best on the validation seeds) into a temporary folder
 on whichever machine runs it, evaluate that checkpoint on ``episodes`` seeds from
 ``eval_seed`` (by default ``compare``'s: 0, 1, ...), and send back the files and the
@@ -29,7 +29,7 @@ EVAL_SEED = 0
 """The default first evaluation seed: ``compare``'s episodes (0, 1, ...), so the shipped
 seed's evaluation is the very episodes ``compare`` runs. Training starts its episodes
 from its own seed and continues the stream; validation uses
-:data:`baselines.agents.learned.VALIDATION_SEED` onwards."""
+:data:`baselines.jobs.train.VALIDATION_SEED` onwards."""
 COLUMNS = ("algo", "task", "seed", "steps", "episodes", "success", "touches", "error_mm",
            "model_correct", "validation_return", "best_timesteps", "curve", "steps_per_s",
            "wall_s")
@@ -83,7 +83,7 @@ def sweep(algos, env_ids, seeds, steps: int | None, episodes: int, out: str | Pa
     algorithm's shipped budget, its RL Zoo file's ``n_timesteps``); write
     ``out/<algo>-<task>-seed<k>/`` (the training's files and ``episodes.csv``),
     ``out/sweep.csv`` and ``sweep.json``. ``validation_episodes``: per evaluation of the
-    checkpoints (default :data:`baselines.agents.learned.VALIDATION_EPISODES`).
+    checkpoints (default :data:`baselines.jobs.train.VALIDATION_EPISODES`).
     ``workers`` local processes side by side (spawned), or Ray tasks (``ray``: a cluster's
     address, or ``"local"`` for a Ray of ``workers`` CPUs). Returns the rows.
 

@@ -3,8 +3,10 @@
 #   python -m rl_zoo3.train --algo qrdqn --env nbt_envs/DoorHandle-v0 --gym-packages nbt_envs \
 #       -conf baselines/zoo/qrdqn.yml --seed 0 --eval-freq 1250 --eval-episodes 20
 # Tuned no more than DQN: DQN's settings of dqn.yml (the budget, buffer, exploration, target
-# updates, training frequency, batch), and sb3-contrib's QR-DQN defaults for the rest
-# (200 quantiles, the Huber quantile loss, [64, 64] layers). Every task shares them (YAML
+# updates, training frequency, batch) and sb3-contrib's QR-DQN defaults for the rest (the
+# quantile Huber loss, [64, 64] layers), but 25 quantiles: RL Zoo's QR-DQN entries for the
+# small classic-control tasks use 10-25 (MountainCar-v0: 25). The default 200 is sized for
+# Atari; here it made a 14 MB model file per run. Every task shares the settings (YAML
 # aliases); n_timesteps is the shipped budget. The wrappers: the training reward (entropy
 # reduction minus 0.5 bit per touch, which telescopes: it cannot be farmed) and the
 # features the policy sees.
@@ -17,6 +19,8 @@ nbt_envs/DoorHandle-v0: &qrdqn
   target_update_interval: 500
   train_freq: 4
   batch_size: 64
+  policy_kwargs:
+    n_quantiles: 25
   env_wrapper:
     - nbt_envs.envs.wrappers.EntropyReward:
         touch_cost: 0.5
