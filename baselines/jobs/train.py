@@ -8,6 +8,7 @@ The algorithms and the features they act on are :mod:`baselines.agents.learned`'
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 from pathlib import Path
@@ -198,7 +199,10 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
     with _quiet_eval_warnings():
         evaluator = _evaluation_callback(algo, make_env(algo, env_id, **env_kwargs), every,
                                          validation_episodes, out)
-        model = cls(cfg["policy"], env, seed=seed, verbose=0, device="cpu", **hyper)
+        # A copy: the algorithms fill in their own policy keywords (QR-DQN its optimizer's),
+        # and the record keeps the file's.
+        model = cls(cfg["policy"], env, seed=seed, verbose=0, device="cpu",
+                    **copy.deepcopy(hyper))
         start = time.perf_counter()
         model.learn(total_timesteps=steps, callback=CallbackList(
             [_curve_callback(curve, algo, steps, progress), evaluator]))
