@@ -10,7 +10,6 @@ generic code.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -166,19 +165,12 @@ class TaskSpec:
                 A[m, list(row)] = True
         return A
 
-    @functools.cached_property
-    def _accept_weights(self):
-        # accept_matrix() as floats, once per spec (the planner asks for it per outcome).
-        A = self.accept_matrix().astype(float)
-        A.setflags(write=False)
-        return A
-
     def estimated_model(self, pm) -> int:
         """The model an episode reports for model probabilities ``pm``: the one whose
         :attr:`accepts` hold the most mass (the most likely model, without ``accepts``)."""
         import numpy as np
 
-        return int(np.argmax(self._accept_weights @ np.asarray(pm)))
+        return int(np.argmax(self.accept_matrix().astype(float) @ np.asarray(pm)))
 
     def model_confidence(self, pm) -> float:
         """The probability that the reported model is right: with a ``parameter``, that it
@@ -198,7 +190,7 @@ class TaskSpec:
             v = 1000 * np.asarray(self.parameter.values, dtype=float)
             near = np.abs(v - (PM @ v)[..., None]) <= self.parameter.tolerance_mm + 1e-9
             return np.where(near, PM, 0.0).sum(axis=-1)
-        return (PM @ self._accept_weights.T).max(axis=-1)
+        return (PM @ self.accept_matrix().astype(float).T).max(axis=-1)
 
     def identified(self, pm, truth: int) -> bool:
         """Whether model probabilities ``pm`` identify the true model ``truth`` by the
