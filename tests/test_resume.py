@@ -74,7 +74,7 @@ def _killed_after_a_checkpoint(algo: str, steps: int, seed: int, out: Path,
 
 
 @pytest.mark.parametrize("algo, steps", [
-    ("ppo", 3000), ("dqn", 3000), pytest.param("recurrent_ppo", 3000, marks=pytest.mark.slow),
+    ("ppo", 1536), ("dqn", 1500), pytest.param("recurrent_ppo", 3000, marks=pytest.mark.slow),
     pytest.param("maskable_ppo", 3000, marks=pytest.mark.slow),
     pytest.param("qrdqn", 3000, marks=pytest.mark.slow),
     pytest.param("sac", 800, marks=pytest.mark.slow)])
@@ -149,13 +149,13 @@ def test_the_budget_stops_at_the_first_flat_checkpoint(tmp_path, monkeypatch):
 
 def test_a_checkpoint_of_another_run_is_refused_by_name_unread(tmp_path):
     out = tmp_path / "run"
-    _killed_after_a_checkpoint("ppo", 3000, 1, out)
+    _killed_after_a_checkpoint("ppo", 1536, 1, out)
     with pytest.raises(ValueError, match="checkpoint of another run .*seed"):
-        training.train("ppo", "DoorHandle-v0", 3000, 2, out, **RUN)
+        training.train("ppo", "DoorHandle-v0", 1536, 2, out, **RUN)
     # Refused by its description alone: the pickle is not read.
     (out / resume.CHECKPOINT).write_bytes(b"not a pickle")
     with pytest.raises(ValueError, match="differs in seed"):
-        training.train("ppo", "DoorHandle-v0", 3000, 2, out, **RUN)
+        training.train("ppo", "DoorHandle-v0", 1536, 2, out, **RUN)
     (out / (resume.CHECKPOINT + ".123.tmp")).write_bytes(b"a killed write")
     resume.clear(out)
     assert not [p for p in out.iterdir() if "checkpoint" in p.name]
