@@ -23,6 +23,10 @@ nbt-bench compare --agents nbt --action-set paper --reading contact --episodes 5
 nbt-bench compare --agents nbt --no-reaim --tasks Screwdriver-v0 --episodes 50 --record $r/no-reaim-50.md --out results/no-reaim-50
 nbt-bench compare --agents nbt random --path-share 0.01 --episodes 50 --record $r/paths-50.md --out results/paths-50
 nbt-bench evaluate --agent examples/spread_agent.py:make_agent --name spread --record $r/evaluate-spread.md --out results/evaluate-spread
+# The screwdriver's shipped PPO seed trained on to its cap (about 1 h 45 min on 2 cores, so not
+# rerun here; its files are in $r/ppo-screwdriver-cap/):
+#   nbt-bench train --algo ppo --env Screwdriver-v0 --seed 1 --steps 200000 --no-until-flat --out $r/ppo-screwdriver-cap
+nbt-bench evaluate --model $r/ppo-screwdriver-cap/model.zip --algo ppo --name ppo-cap --tasks Screwdriver-v0 --record $r/evaluate-ppo-cap.md --out results/evaluate-ppo-cap
 nbt-bench figures --record $r/figures.md
 nbt-bench diagnose tactile --record $r/diagnose-tactile.md
 nbt-bench diagnose truth --record $r/diagnose-truth.md
