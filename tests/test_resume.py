@@ -147,6 +147,28 @@ def test_the_budget_stops_at_the_first_flat_checkpoint(tmp_path, monkeypatch):
     assert res["record"]["trained_timesteps"] == 1024
 
 
+def test_the_budget_waits_for_the_end_of_an_exploration_schedule(tmp_path, monkeypatch):
+    """A rule that says flat at every checkpoint stops PPO at the first one from min_steps
+    on, but DQN (epsilon decaying over 30% of the cap, dqn.yml) only from the schedule's
+    end, where its epsilon has reached its floor; the record says from where it could."""
+    from types import SimpleNamespace
+
+    assert resume.first_check(SimpleNamespace(), 50_000, 200_000) == 50_000
+    assert resume.first_check(SimpleNamespace(exploration_fraction=0.3), 50_000,
+                              200_000) == 60_000
+    assert resume.first_check(SimpleNamespace(exploration_fraction=0.1), 50_000,
+                              200_000) == 50_000
+    monkeypatch.setattr(training, "_is_flat", lambda curve, seed: True)
+    res = training.train("dqn", "DoorHandle-v0", 2000, 0, tmp_path / "dqn", min_steps=0,
+                         validation_episodes=2, evaluations=8, progress=False)
+    budget = res["record"]["budget"]
+    assert (budget["reason"], budget["min_steps"], budget["first_check"]) == ("flat", 0, 600)
+    # Checkpoints every 250 steps at DQN's 4-step rollouts: the first from 600 on is 752.
+    assert budget["stopped_at"] == 752
+    assert res["record"]["trained_timesteps"] == 753
+    assert res["record"]["hyperparameters"]["exploration_fraction"] == 0.3
+
+
 def test_a_checkpoint_of_another_run_is_refused_by_name_unread(tmp_path):
     out = tmp_path / "run"
     _killed_after_a_checkpoint("ppo", 1536, 1, out)

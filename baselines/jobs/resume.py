@@ -27,6 +27,7 @@ arguments or other library versions is refused by name without being loaded.
 from __future__ import annotations
 
 import json
+import math
 import os
 import pickle
 import random
@@ -118,6 +119,17 @@ def clear(folder: Path) -> None:
         pass                        # not empty: the run's own output folder
 
 
+def first_check(model, min_steps: int, steps: int) -> int:
+    """The first step from which the budget rule may stop a run: ``min_steps``, or, for an
+    algorithm with an exploration schedule (DQN's and QR-DQN's epsilon, which decays over
+    ``exploration_fraction`` of the cap ``steps``), the schedule's end if later: a run
+    still exploring by schedule has not finished learning, however flat its curve."""
+    fraction = getattr(model, "exploration_fraction", None)
+    if fraction is None:
+        return int(min_steps)
+    return max(int(min_steps), math.ceil(float(fraction) * int(steps)))
+
+
 def checkpointer(folder: Path, key: dict, every: int, curve: list, evaluator, best: Path,
                  flat=None, min_steps: int = 0, start: int | None = None, wall: float = 0.0):
     """The SB3 callback that writes a checkpoint into ``folder`` at the first loop boundary
@@ -138,6 +150,7 @@ def checkpointer(folder: Path, key: dict, every: int, curve: list, evaluator, be
         def __init__(self):
             super().__init__()
             self.stopped = None
+            self.first_check = int(min_steps)
             self.saved_at = start
             self.started = time.perf_counter()
 

@@ -37,8 +37,9 @@ VALIDATION_EVERY = 5_000
 a run of 200,000 steps is validated 40 times."""
 PLATEAU_MIN_STEPS = 50_000
 """A run that stops once its curve is flat (:func:`train`'s ``until_flat``) trains at
-least this many steps first (or its whole budget, where that is smaller), so that the
-rule judges windows of at least 10,000 steps each."""
+least this many steps first (or its whole budget, if smaller; and DQN's and QR-DQN's
+exploration schedule, :func:`~baselines.jobs.resume.first_check`), so that the rule
+judges windows of at least 10,000 steps each."""
 
 
 def config(algo: str, env_id: str) -> dict:
@@ -142,6 +143,10 @@ def _try_plateau(curve, seed):
         return None      # too short a training to judge
 
 
+def _is_flat(curve, seed) -> bool:
+    return (_try_plateau(curve, seed) or {}).get("flat", False)
+
+
 def _evaluation_callback(algo: str, eval_env, every: int, episodes: int, folder: Path):
     """SB3's ``EvalCallback`` (sb3-contrib's ``MaskableEvalCallback`` for MaskablePPO,
     which evaluates with the masks) saving the best checkpoint to ``folder``, with the
@@ -177,7 +182,8 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
     :data:`VALIDATION_SEED`, the same ones each time), and the best checkpoint is kept.
 
     The budget follows the curve: with ``until_flat``, the run stops at the first
-    checkpoint from ``min_steps`` on where the learning curve so far is flat by
+    checkpoint from ``min_steps`` (and the end of an exploration schedule,
+    :func:`baselines.jobs.resume.first_check`) on where the learning curve so far is flat by
     :func:`plateau` (the record says where and why it stopped). Resumable: a checkpoint is
     written into ``checkpoints`` (default ``out``) after every validation interval
     (:mod:`baselines.jobs.resume`), a run started where one is goes on from it and trains
@@ -194,6 +200,7 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
     :func:`plateau`'s verdict on the learning curve). Returns the paths, the curve and
     the record."""
     from baselines.jobs import resume
+    from baselines.zoo import config_path
 
     cls = algo_class(algo)
     env_id = task_id(env_id)
@@ -225,18 +232,18 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
         saver = resume.checkpointer(
             checkpoints, key, max(every, resume.loop_steps(model)), curve, evaluator,
             out / "best_model.zip", (lambda c: _is_flat(c, seed)) if until_flat else None,
-            min_steps, None if state is None else state["timesteps"],
-            0.0 if state is None else state["wall_s"])
+            resume.first_check(model, min_steps, steps),
+            *((None, 0.0) if state is None else (state["timesteps"], state["wall_s"])))
         model.learn(total_timesteps=steps - model.num_timesteps,
                     reset_num_timesteps=state is None, callback=CallbackList(
                         [_curve_callback(curve, algo, steps, progress, model.num_timesteps),
                          evaluator, saver]))
         wall = saver.seconds()
-    stop = _stop(saver.stopped, curve, until_flat, min_steps, state)
+    stop = _stop(saver, curve, until_flat, min_steps, state)
     res = _finish(out, curve, evaluator, {
         **key, "trained_timesteps": int(model.num_timesteps), "policy": cfg["policy"],
         "env_wrapper": cfg.get("env_wrapper"),
-        "config": f"baselines/zoo/{Path(_zoo_file(algo)).name}", "touch_cost": TOUCH_COST,
+        "config": f"baselines/zoo/{Path(config_path(algo)).name}", "touch_cost": TOUCH_COST,
         "episodes": len(curve), "wall_s": round(wall, 1),
         "steps_per_s": round((model.num_timesteps) / wall, 1), "budget": stop,
         "validation": {"seed": VALIDATION_SEED, "episodes": int(validation_episodes),
@@ -254,14 +261,15 @@ def _rule_key(validation_episodes, evaluations, until_flat, min_steps) -> dict:
             "env_revision": ENV_REVISION, "versions": _versions()}
 
 
-def _stop(stopped, curve: list, until_flat, min_steps, state) -> dict:
-    """The record's ``budget``: the rule, where and why the run stopped, where it resumed.
-    A run stopped on a flat curve also trained the step that stopped it; its curve is cut
-    back to the one the rule judged."""
-    if stopped is not None:
+def _stop(saver, curve: list, until_flat, min_steps, state) -> dict:
+    """The record's ``budget``: the rule, where and why the run stopped, where it resumed,
+    and from where the rule could stop it (``first_check``). A run stopped on a flat curve
+    also trained the step that stopped it; its curve is cut back to the one judged."""
+    if (stopped := saver.stopped) is not None:
         curve[:] = [c for c in curve if c["timesteps"] <= stopped]
     return {"rule": "flat" if until_flat else "cap", "stopped_at": stopped,
             "reason": "cap" if stopped is None else "flat", "min_steps": int(min_steps),
+            "first_check": saver.first_check if until_flat else None,
             "resumed_from": None if state is None else state["timesteps"]}
 
 
@@ -269,11 +277,6 @@ def evaluation_count(steps: int) -> int:
     """How many validation evaluations a run of ``steps`` gets by default: at least
     :data:`EVALUATIONS`, and at most :data:`VALIDATION_EVERY` steps apart."""
     return min(steps, max(EVALUATIONS, -(-steps // VALIDATION_EVERY)))
-
-
-def _is_flat(curve, seed) -> bool:
-    p = _try_plateau(curve, seed)
-    return p is not None and p["flat"]
 
 
 def _model(cls, cfg, hyper, algo, env_id, env_kwargs, seed, state, evaluator, out):
@@ -442,11 +445,6 @@ def _curve_plot(out: Path, curve: list[dict], evals: list[dict], best: dict,
     except ImportError:
         pass
     return files
-
-
-def _zoo_file(algo: str) -> Path:
-    from baselines.zoo import config_path
-    return config_path(algo)
 
 
 class _quiet_eval_warnings:

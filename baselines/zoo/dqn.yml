@@ -2,7 +2,8 @@
 # `nbt-bench train --algo dqn` reads this file; so does RL Zoo:
 #   python -m rl_zoo3.train --algo dqn --env nbt_envs/DoorHandle-v0 --gym-packages nbt_envs \
 #       -conf baselines/zoo/dqn.yml --seed 0 --eval-freq 5000 --eval-episodes 20
-# n_timesteps is the cap of the budget rule (baselines.jobs.train: from 50,000 steps on,
+# n_timesteps is the cap of the budget rule (baselines.jobs.train: from 50,000 steps, and
+# from the end of the exploration schedule, exploration_fraction of the cap, on,
 # training stops at the first validation checkpoint where the curve is flat, else at the
 # cap; validation every cap/8 steps, at most 5,000: 5,000 at the door's 200,000). The door's,
 # the screwdriver's and MugCup-v0's models were trained by the rule; MugCupYaw-v0's shipped

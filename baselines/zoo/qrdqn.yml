@@ -7,7 +7,8 @@
 # quantile Huber loss, [64, 64] layers), but 25 quantiles: RL Zoo's QR-DQN entries for the
 # small classic-control tasks use 10-25 (MountainCar-v0: 25). The default 200 is sized for
 # Atari; here it made a 14 MB model file per run.
-# n_timesteps is the cap of the budget rule (baselines.jobs.train: from 50,000 steps on,
+# n_timesteps is the cap of the budget rule (baselines.jobs.train: from 50,000 steps, and
+# from the end of the exploration schedule, exploration_fraction of the cap, on,
 # training stops at the first validation checkpoint where the curve is flat, else at the
 # cap; validation every cap/8 steps, at most 5,000: 5,000 at the door's 200,000). The door's,
 # the screwdriver's and MugCup-v0's models were trained by the rule; MugCupYaw-v0's shipped
