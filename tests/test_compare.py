@@ -62,7 +62,7 @@ def test_shipped_comparators_match_their_documented_training():
     under the budget rule, three before it) by validation return, trained at this env
     revision on the cap of its RL Zoo file, with every seed's record (validation, plateau
     verdict, evaluation episodes) beside it; a run that stopped before its cap stopped on
-    a flat curve; and the shipped seed's recorded evaluation is what the shipped model
+    a flat curve, and not before its exploration schedule's end; and the shipped seed's recorded evaluation is what the shipped model
     does now."""
     pytest.importorskip("sb3_contrib")
     import gymnasium as gym
@@ -95,6 +95,9 @@ def test_shipped_comparators_match_their_documented_training():
                     if stop["reason"] == "flat":
                         assert srec["plateau"]["flat"]
                         assert stop["min_steps"] <= stop["stopped_at"] < srec["steps"]
+                        # DQN and QR-DQN ran their whole exploration schedule first.
+                        explore = srec["hyperparameters"].get("exploration_fraction", 0)
+                        assert stop["stopped_at"] >= explore * srec["steps"]
                 assert srec["plateau"] is not None
                 eps = list(csv.DictReader(open(sub / "episodes.csv")))
                 assert [int(e["seed"]) for e in eps] == list(range(int(r["episodes"])))
