@@ -18,6 +18,7 @@ import numpy as np
 import nbt_envs  # registers the ids
 from baselines.agents.learned import algo_class, is_continuous, require_rl
 from baselines.io import moving_mean, save_figure, write_csv
+from baselines.zoo import config_path
 from nbt_envs.envs.task import ENV_REVISION
 
 TOUCH_COST = 0.5
@@ -200,16 +201,14 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0,
     :func:`plateau`'s verdict on the learning curve). Returns the paths, the curve and
     the record."""
     from baselines.jobs import resume
-    from baselines.zoo import config_path
 
     cls = algo_class(algo)
     env_id = task_id(env_id)
     cfg = config(algo, env_id)
     env_kwargs = env_keywords(algo, env_kwargs)
     steps = _checked_budget(int(cfg["n_timesteps"]) if steps is None else steps,
-                            validation_episodes, evaluations)
+                            validation_episodes, evaluations, until_flat, min_steps)
     evaluations = evaluation_count(steps) if evaluations is None else evaluations
-    check_stop(until_flat, min_steps)
     import torch
     from stable_baselines3.common.callbacks import CallbackList
 
@@ -332,10 +331,11 @@ def check_stop(until_flat, min_steps) -> None:
         raise ValueError(f"min_steps must be an integer >= 0, got {min_steps!r}")
 
 
-def _checked_budget(steps, validation_episodes, evaluations) -> int:
+def _checked_budget(steps, validation_episodes, evaluations, until_flat, min_steps) -> int:
     """``steps``, or a ``ValueError`` where it, ``validation_episodes`` or ``evaluations``
-    is not an integer >= 1 (``evaluations`` may be None), or there are more evaluations
-    than steps."""
+    is not an integer >= 1 (``evaluations`` may be None), there are more evaluations
+    than steps, or the budget rule's arguments are bad (:func:`check_stop`)."""
+    check_stop(until_flat, min_steps)
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     for name, v in (("validation_episodes", validation_episodes),
