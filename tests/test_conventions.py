@@ -81,7 +81,8 @@ def test_the_module_id_form_needs_no_import():
 @pytest.mark.slow
 def test_the_wheel_with_the_shipped_models_is_under_32_mb(tmp_path):
     # 14.2 MB before QR-DQN; its four models add 15 MB (25 quantiles per candidate in the
-    # output layer, and Adam's moments of them in each zip), 29.5 MiB in all.
+    # output layer, and Adam's moments of them in each zip). 27.0 MiB with the 200,000-step
+    # caps' models, their learning_curve.png left to the repository (32.2 MiB with them).
     done = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w",
                            str(tmp_path), str(ROOT)], capture_output=True, text=True,
                           timeout=600)
@@ -93,6 +94,7 @@ def test_the_wheel_with_the_shipped_models_is_under_32_mb(tmp_path):
     # 5 discrete comparators x 4 tasks, and the 3 continuous learners on the door and the
     # mug.
     assert sum(n.endswith("/model.zip") for n in names) == 20 + 6
+    assert not [n for n in names if n.endswith(".png")]
     assert any(n.endswith("baselines/models/sac-DoorHandle-v0/model.zip") for n in names)
     assert any(n.endswith("baselines/models/crossq-MugCup-v0/model.zip") for n in names)
     assert any(n.endswith("baselines/zoo/ppo_mask.yml") for n in names)
