@@ -2,6 +2,7 @@
 record verbatim, and a rerun of ``compare --quick`` writes its committed record again
 (slow); the README stays a short front door, and the pages build as a site."""
 
+import json
 import re
 import subprocess
 import sys
@@ -52,6 +53,29 @@ def test_the_readme_is_a_short_front_door_with_the_quick_start():
     for target in re.findall(r"\]\(([^)\s]+)\)", readme):
         assert not target.startswith(("../", "/", "http:", "https:")), target
         assert (ROOT / target.split("#")[0]).exists(), target
+
+
+# Where a page says how long the compare record took, it quotes the run that wrote
+# baselines/reference/protocol.json: its seconds, minutes, processes and commit.
+WALL = re.compile(r"took (\d+\.\d) minutes[^(]*\((\d+) s on (\d+) processes at commit "
+                  r"([0-9a-f]{7}), the `wall_s` of `baselines/reference/protocol\.json`")
+
+
+def test_the_pages_quote_the_compare_records_own_wall_time():
+    protocol = json.loads((ROOT / "baselines" / "reference" / "protocol.json").read_text())
+    quoted = []
+    for doc in (ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))):
+        text = " ".join(doc.read_text().split())
+        found = WALL.findall(text)
+        assert len(found) == text.count("`wall_s` of `baselines/reference/protocol.json`"), (
+            f"{doc.name} quotes protocol.json's wall_s in another form than WALL reads")
+        for minutes, seconds, workers, commit in found:
+            assert (float(minutes), int(seconds), int(workers)) == (
+                round(protocol["wall_s"] / 60, 1), round(protocol["wall_s"]),
+                protocol["workers"]), (doc.name, protocol["wall_s"], protocol["workers"])
+            assert protocol["commit"].startswith(commit), (doc.name, commit)
+            quoted.append(doc.name)
+    assert {"README.md", "index.md", "comparators.md"} <= set(quoted), quoted
 
 
 def test_the_docs_build_strictly_with_mkdocs(tmp_path):
