@@ -4,9 +4,8 @@
 #       -conf baselines/zoo/ppo_lstm.yml --seed 0 --eval-freq 5000 --eval-episodes 20
 # n_timesteps is the cap of the budget rule (baselines.jobs.train: from 50,000 steps on,
 # training stops at the first validation checkpoint where the curve is flat, else at the
-# cap; validation every cap/8 steps, at most 5,000: 5,000 at the door's 200,000). The door's,
-# the screwdriver's and MugCup-v0's models were trained by the rule; MugCupYaw-v0's shipped
-# model was trained for 10,000 steps, before it. Every task shares the other settings (YAML
+# cap; validation every cap/8 steps, at most 5,000: 5,000 at the door's 200,000). Every
+# task's shipped model was trained by the rule. Every task shares the other settings (YAML
 # anchors and merges).
 # The wrappers: the training reward (entropy reduction minus 0.5 bit per touch, which
 # telescopes: it cannot be farmed) and the features the policy sees.
@@ -32,4 +31,4 @@ nbt_envs/MugCup-v0:
   n_timesteps: 200000
 nbt_envs/MugCupYaw-v0:
   <<: *ppo_lstm
-  n_timesteps: 10000
+  n_timesteps: 200000
