@@ -167,3 +167,16 @@ def test_bench_decide_times_every_decision_on_every_task(tmp_path):
                     "continuous_prior_ms", "continuous_later_ms", "sampled_prior_ms",
                     "sampled_later_ms"):
             assert r[key] > 0, (r["env"], key)
+
+
+@pytest.mark.slow
+def test_bench_envs_times_the_discrete_and_the_continuous_step_of_every_task():
+    from baselines.cli import columns
+    from baselines.jobs import bench
+    rows = bench.bench_envs(steps=3)
+    assert [r["env"].split("/")[1] for r in rows] == ["DoorHandle-v0", "Screwdriver-v0",
+                                                      "MugCup-v0", "MugCupYaw-v0"]
+    for r in rows:
+        assert set(r) == {key for key, _, _ in columns.BENCH["envs"]}, r
+        assert r["step_ms"] > 0 and r["continuous_step_ms"] > 0, r
+        assert r["continuous_ratio"] == r["continuous_step_ms"] / r["step_ms"]

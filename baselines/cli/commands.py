@@ -56,7 +56,8 @@ def cmd_bench(args) -> int:
         rows = bench.bench_touch(args.touches, args.seed, progress=tick)
         bar.close()
     elif args.what == "envs":
-        bar, tick = progress(args.touches * len(task.benchmark_tasks()), "steps")
+        # Each task's discrete steps, then as many continuous ones.
+        bar, tick = progress(2 * args.touches * len(task.benchmark_tasks()), "steps")
         rows = bench.bench_envs(args.touches, args.seed, progress=tick)
         bar.close()
     elif args.what == "decide":

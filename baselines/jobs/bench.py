@@ -1,9 +1,9 @@
 """Speed benchmarks: ``nbt-bench bench touch|scenes|envs|decide``.
 
 ``touch``: guarded moves per second against raw ``mj_step``; ``scenes``: scene build
-times; ``envs``: the precompute, ``env.step`` and the belief update per task; ``decide``:
-NBT's scoring of every candidate. Benchmarks measure, tests never time. Each prints a
-table; ``--json`` saves it.
+times; ``envs``: the precompute, ``env.step`` (discrete and continuous) and the belief
+update per task; ``decide``: NBT's scoring of every candidate. Benchmarks measure, tests
+never time. Each prints a table; ``--json`` saves it.
 """
 
 from __future__ import annotations
@@ -203,7 +203,9 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
     back from the disk cache (both in a temporary cache directory), and the medians of
     ``env.step`` and of the belief update alone (likelihood + Bayes update), over
     ``steps`` random touches; and Gymnasium's ``benchmark_step`` (3 s of uniformly
-    sampled actions, masked ones included). The compiled kernels are loaded first (a
+    sampled actions, masked ones included); and the median ``env.step`` of the same task
+    made with ``continuous=True`` over ``steps`` uniform random actions, with its ratio to
+    the discrete step (:func:`continuous_step_ms`). The compiled kernels are loaded first (a
     small configuration, its paper candidates on a 1 cm grid, made, reset and stepped once):
     the cold column is the tables' precompute, not numba compiling the kernels, which a
     fresh install pays once (numba keeps them on disk)."""
@@ -262,14 +264,40 @@ def bench_envs(steps: int = 60, seed: int = 0, progress=None) -> list[dict]:
 
         env.action_space.seed(seed)
         gym_rate = benchmark_step(env, target_duration=3, seed=seed)
+        step_ms = 1e3 * statistics.median(step_t)
+        cont_ms = continuous_step_ms(env_id, steps, seed, progress)
         rows.append({
             "env": env_id, "cells": int(env.belief.n_cells), "candidates": len(env.candidates),
-            "precompute_s": t_pre, "from_disk_s": t_disk,
-            "step_ms": 1e3 * statistics.median(step_t),
+            "precompute_s": t_pre, "from_disk_s": t_disk, "step_ms": step_ms,
             "update_ms": 1e3 * statistics.median(update_t),
             "gym_steps_per_s": gym_rate,
+            "continuous_step_ms": cont_ms, "continuous_ratio": cont_ms / step_ms,
         })
     return rows
+
+
+def continuous_step_ms(env_id: str, steps: int = 60, seed: int = 0, progress=None) -> float:
+    """The median ``env.step`` (ms) of ``env_id`` made with ``continuous=True`` over
+    ``steps`` actions drawn uniformly from its ``Box`` (a seeded generator), resetting when
+    an episode ends: each touch's model is computed on demand unless the pose cache holds
+    it (:class:`nbt_envs.model.ondemand.TouchModels`), which random touches rarely do."""
+    import gymnasium as gym
+
+    env = gym.make(env_id, continuous=True).unwrapped
+    rng = np.random.default_rng(seed)
+    times = []
+    env.reset(seed=seed)
+    while len(times) < steps:
+        a = rng.uniform(-1.0, 1.0, env.action_space.shape)
+        t = time.perf_counter()
+        _, _, term, trunc, _ = env.step(a)
+        times.append(time.perf_counter() - t)
+        if progress is not None:
+            progress(1)
+        if term or trunc:
+            env.reset(seed=int(rng.integers(1 << 30)))
+    env.close()
+    return 1e3 * statistics.median(times)
 
 
 def bench_decide(repeats: int = 30, seed: int = 0, progress=None) -> list[dict]:
